@@ -1,0 +1,81 @@
+"""Reading and writing motion capture files, chosen by suffix.
+
+===========  ==========================================
+``.c3d``     C3D, through ezc3d; lossless rewrite
+``.trc``     Motion Analysis / OpenSim TRC
+``.txt``     point cloud, one frame per line (tabs or spaces)
+``.csv``     point cloud, one frame per line (commas)
+===========  ==========================================
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from mocapkit.errors import InputFileError, MocapkitError
+from mocapkit.io._atomic import atomic_path, check_not_input
+from mocapkit.io._c3d import read_c3d, write_c3d
+from mocapkit.io._pointcloud import read_pointcloud, write_pointcloud
+from mocapkit.io._trc import read_trc, write_trc
+from mocapkit.trial import PointCloudSequence, Trial
+
+__all__ = ["atomic_path", "read", "read_c3d", "read_pointcloud", "read_trc", "write",
+           "write_c3d", "write_pointcloud", "write_trc", "POINTCLOUD_SUFFIXES"]
+
+POINTCLOUD_SUFFIXES = (".txt", ".csv")
+
+
+def _suffix(path: Path) -> str:
+    return path.suffix.lower()
+
+
+def read(path: str | os.PathLike, *, rate: float = 100.0, units: str = "mm") -> Trial:
+    """Read any supported file as a :class:`~mocapkit.Trial`.
+
+    A point-cloud text file becomes a trial of unlabeled channels; ``rate`` and ``units``
+    apply to it alone, since the text stores neither.
+    """
+    path = Path(path)
+    suffix = _suffix(path)
+    if path.is_dir():
+        raise InputFileError("is a folder, not a file", path)
+    if suffix == ".c3d":
+        return read_c3d(path)
+    if suffix == ".trc":
+        return read_trc(path)
+    if suffix in POINTCLOUD_SUFFIXES:
+        return read_pointcloud(path, rate=rate, units=units).to_trial()
+    raise InputFileError(f"unknown file type {path.suffix!r} (use .c3d, .trc, .txt or .csv)",
+                         path)
+
+
+def read_frames(path: str | os.PathLike, *, rate: float = 100.0,
+                units: str = "mm") -> PointCloudSequence:
+    """Read any supported file as unlabeled points per frame."""
+    path = Path(path)
+    if _suffix(path) in POINTCLOUD_SUFFIXES:
+        return read_pointcloud(path, rate=rate, units=units)
+    return PointCloudSequence.from_trial(read(path))
+
+
+def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
+          nan: bool = False) -> None:
+    """Write a trial (or point cloud) to a file chosen by suffix, atomically.
+
+    ``nan=True`` writes missing TRC cells as ``NaN`` instead of blank.
+    """
+    path = Path(path)
+    suffix = _suffix(path)
+    check_not_input(path, data.source)
+    if suffix in POINTCLOUD_SUFFIXES:
+        seq = data if isinstance(data, PointCloudSequence) else \
+            PointCloudSequence.from_trial(data)
+        return write_pointcloud(seq, path)
+    trial = data.to_trial() if isinstance(data, PointCloudSequence) else data
+    if suffix == ".c3d":
+        return write_c3d(trial, path)
+    if suffix == ".trc":
+        return write_trc(trial, path, nan=nan)
+    raise MocapkitError(f"unknown output type {path.suffix!r} (use .c3d, .trc, .txt or .csv)",
+                        path)

@@ -1,0 +1,35 @@
+"""Atomic output: write to a temporary file beside the target, then rename."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from mocapkit.errors import MocapkitError
+
+
+def check_not_input(path: Path, source: dict) -> None:
+    """Refuse to overwrite the file a trial was read from: inputs are never modified."""
+    src = source.get("path")
+    if src and Path(src).exists() and path.exists() and path.samefile(src):
+        raise MocapkitError("refusing to overwrite the input file; choose another output",
+                            path)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path; on success it replaces ``path``, on failure it vanishes."""
+    path = Path(path)
+    if not path.parent.exists():
+        raise MocapkitError(f"output folder {str(path.parent)!r} does not exist", path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

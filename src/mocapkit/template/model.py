@@ -1,0 +1,133 @@
+"""The template model: named markers, links with length ranges, bone chains, rigid groups
+and an optional reference pose (seed paper, section III.A.1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocapkit.errors import MocapkitError
+
+ABSOLUTE = "absolute"  # tolerance in the template's units (mm in the seed paper)
+RELATIVE = "relative"  # tolerance as a fraction of the length (Cortex "ExtraStretch")
+
+
+@dataclass
+class Marker:
+    name: str
+    required: bool = True
+
+
+@dataclass
+class Link:
+    """Two markers whose distance stays within ``[min, max]`` (plus the tolerance).
+
+    ``tolerance`` overrides the template's tolerance for this link when not ``None``.
+    """
+
+    a: str
+    b: str
+    min: float
+    max: float
+    tolerance: float | None = None
+
+
+@dataclass
+class Template:
+    """A marker set of one subject or rigid object.
+
+    Parameters
+    ----------
+    name : str
+        Used as the ``Name:`` prefix of labels when several instances are labeled.
+    markers : list of Marker
+    links : list of Link
+    tolerance : float
+        Default link tolerance; see ``tolerance_mode``.
+    tolerance_mode : {"absolute", "relative"}
+        ``"absolute"``: a link accepts ``[min - tol, max + tol]``; ``"relative"``:
+        ``[min (1 - tol), max (1 + tol)]``.
+    chains : list of list of str
+        Ordered markers on the same bone chain (for the bone-length representation).
+    rigid_groups : list of list of str
+        Markers that move as one body.
+    reference : (M, 3) ndarray, optional
+        Marker coordinates of one labeled frame (NaN where unknown), in template order.
+    units : str
+    extra : dict
+        Format-specific content that mocapkit does not use but keeps when rewriting.
+    """
+
+    name: str
+    markers: list[Marker]
+    links: list[Link] = field(default_factory=list)
+    tolerance: float = 0.0
+    tolerance_mode: str = ABSOLUTE
+    chains: list[list[str]] = field(default_factory=list)
+    rigid_groups: list[list[str]] = field(default_factory=list)
+    reference: np.ndarray | None = None
+    units: str = "mm"
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.tolerance_mode not in (ABSOLUTE, RELATIVE):
+            raise MocapkitError(f"template {self.name!r}: tolerance_mode must be "
+                                f"'absolute' or 'relative', got {self.tolerance_mode!r}")
+        if self.reference is not None:
+            ref = np.asarray(self.reference, dtype=np.float64)
+            if ref.shape != (len(self.markers), 3):
+                raise MocapkitError(f"template {self.name!r}: reference pose must have shape "
+                                    f"({len(self.markers)}, 3), got {ref.shape}")
+            self.reference = ref
+
+    @property
+    def marker_names(self) -> list[str]:
+        return [m.name for m in self.markers]
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.markers)
+
+    def index(self, name: str) -> int:
+        """Position of a marker in :attr:`markers`."""
+        for k, m in enumerate(self.markers):
+            if m.name == name:
+                return k
+        raise MocapkitError(f"template {self.name!r} has no marker {name!r}")
+
+    @property
+    def link_index(self) -> np.ndarray:
+        """(K, 2) int marker positions of each link's two ends."""
+        names = {m.name: k for k, m in enumerate(self.markers)}
+        try:
+            return np.array([[names[l.a], names[l.b]] for l in self.links],
+                            dtype=np.int64).reshape(-1, 2)
+        except KeyError as exc:
+            raise MocapkitError(f"template {self.name!r}: link names unknown marker "
+                                f"{exc.args[0]!r}") from None
+
+    def link_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K,) lower and upper accepted length of each link, tolerance applied."""
+        lo = np.array([l.min for l in self.links], dtype=np.float64)
+        hi = np.array([l.max for l in self.links], dtype=np.float64)
+        tol = np.array([self.tolerance if l.tolerance is None else l.tolerance
+                        for l in self.links], dtype=np.float64)
+        if self.tolerance_mode == ABSOLUTE:
+            return np.maximum(lo - tol, 0.0), hi + tol
+        return lo * (1.0 - tol), hi * (1.0 + tol)
+
+    def with_tolerance(self, tolerance: float, mode: str | None = None) -> Template:
+        """A copy whose every link uses ``tolerance`` (per-link overrides dropped)."""
+        import copy
+
+        out = copy.deepcopy(self)
+        out.tolerance = float(tolerance)
+        out.tolerance_mode = mode or self.tolerance_mode
+        for l in out.links:
+            l.tolerance = None
+        return out
+
+    def __repr__(self) -> str:
+        return (f"Template({self.name!r}, {self.n_markers} markers, {len(self.links)} links, "
+                f"tolerance {self.tolerance:g} {self.tolerance_mode})")
