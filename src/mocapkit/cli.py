@@ -78,8 +78,19 @@ def _pointcloud_options(p) -> None:
     p.add_argument("--units", default="mm", help="units of a point-cloud text input")
 
 
-# -- subcommands added by later modules register here ---------------------------------------
-_ADDERS: list[Callable] = [_add_info, _add_convert]
+# -- eval: `mocapkit eval label` and `mocapkit eval fill` ------------------------------------
+_EVAL_ADDERS: list[Callable] = []  # each takes the eval subparsers and adds one command
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="benchmark labeling or gap filling on ground truth")
+    evsub = p.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
+    for add in _EVAL_ADDERS:
+        add(evsub)
+
+
+# -- subcommands register here, in the order `mocapkit --help` lists them -----------------
+_ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,1 @@
+"""Benchmarks on ground truth: corruption of clean data, metrics and protocols."""
