@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <numeric>
 
 namespace mocapkit {
 
@@ -15,33 +14,34 @@ SortedPairs sorted_pairs(const double* points, int64_t n) {
             valid.push_back(static_cast<int32_t>(k));
     }
     const size_t m = valid.size();
-    const size_t n_pairs = m < 2 ? 0 : m * (m - 1) / 2;
-    std::vector<double> d(n_pairs);
-    std::vector<int32_t> pi(n_pairs), pj(n_pairs);
-    size_t e = 0;
+    struct Pair {
+        double d;
+        int32_t i, j;
+    };
+    std::vector<Pair> pairs;
+    pairs.reserve(m < 2 ? 0 : m * (m - 1) / 2);
     for (size_t a = 0; a < m; ++a) {
         const double* p = points + 3 * valid[a];
-        for (size_t b = a + 1; b < m; ++b, ++e) {
+        for (size_t b = a + 1; b < m; ++b) {
             const double* q = points + 3 * valid[b];
             const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-            d[e] = std::sqrt(dx * dx + dy * dy + dz * dz);
-            pi[e] = valid[a];
-            pj[e] = valid[b];
+            pairs.push_back({std::sqrt(dx * dx + dy * dy + dz * dz), valid[a], valid[b]});
         }
     }
-    // Pairs are generated in (i, j) order, so a stable sort by length breaks ties by (i, j).
-    std::vector<int64_t> order(n_pairs);
-    std::iota(order.begin(), order.end(), 0);
-    std::stable_sort(order.begin(), order.end(),
-                     [&d](int64_t x, int64_t y) { return d[x] < d[y]; });
+    // Ties are broken by (i, j) so the order is total and matches the NumPy reference.
+    std::sort(pairs.begin(), pairs.end(), [](const Pair& x, const Pair& y) {
+        if (x.d != y.d) return x.d < y.d;
+        if (x.i != y.i) return x.i < y.i;
+        return x.j < y.j;
+    });
     SortedPairs out;
-    out.dist.resize(n_pairs);
-    out.i.resize(n_pairs);
-    out.j.resize(n_pairs);
-    for (size_t k = 0; k < n_pairs; ++k) {
-        out.dist[k] = d[order[k]];
-        out.i[k] = pi[order[k]];
-        out.j[k] = pj[order[k]];
+    out.dist.resize(pairs.size());
+    out.i.resize(pairs.size());
+    out.j.resize(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k) {
+        out.dist[k] = pairs[k].d;
+        out.i[k] = pairs[k].i;
+        out.j[k] = pairs[k].j;
     }
     return out;
 }

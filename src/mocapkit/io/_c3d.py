@@ -30,6 +30,40 @@ def _load(path: Path) -> ezc3d.c3d:
         raise InputFileError(f"cannot read C3D ({reason})", path) from None
 
 
+def _header_frames(path: Path) -> int | None:
+    """Frame count from the raw 512-byte header (words 4 and 5, 1-based, little-endian).
+
+    ezc3d rewrites its header copy to the frames it managed to read, so a truncated file
+    can only be told by the header on disk. ``None`` when the header cannot say (counts past
+    65535 live in parameters instead)."""
+    with open(path, "rb") as fh:
+        head = fh.read(10)
+    first, last = int.from_bytes(head[6:8], "little"), int.from_bytes(head[8:10], "little")
+    if last >= 65535 or last < first:
+        return None
+    return last - first + 1
+
+
+def _check_complete(c: ezc3d.c3d, path: Path) -> None:
+    """ezc3d reads a truncated file without complaint, so compare the frames it read with
+    the frames the header on disk promises. Some writers (NDI Optotrak) leave a wrong
+    header frame count on complete files; those end exactly on a frame boundary, while a
+    cut file ends inside a frame."""
+    expected = _header_frames(path)
+    pts, ana = c["data"]["points"], c["data"]["analogs"]
+    got = pts.shape[2]
+    if expected is None or got >= expected:
+        return
+    point = c["parameters"].get("POINT", {})
+    start = int(_param(point, "DATA_START", [2])[0])
+    word = 4 if _param(point, "SCALE", [-1.0])[0] < 0 else 2
+    per_frame = (pts.shape[1] * 4 + ana.shape[1] * (ana.shape[2] // max(got, 1))) * word
+    data_bytes = path.stat().st_size - (start - 1) * 512
+    if per_frame == 0 or data_bytes != got * per_frame:
+        raise InputFileError(f"truncated C3D: {got} of the {expected} frames its header "
+                             "promises", path)
+
+
 def _param(group: dict, name: str, default=None):
     entry = group.get(name)
     if entry is None:
@@ -57,6 +91,7 @@ def read_c3d(path: str | Path) -> Trial:
     """
     path = Path(path)
     c = _load(path)
+    _check_complete(c, path)
     params = c["parameters"]
     point = params.get("POINT", {})
     pts = c["data"]["points"]  # (4, M, F)
@@ -85,6 +120,9 @@ def read_c3d(path: str | Path) -> Trial:
                   residuals=residuals, source=source)
     mk = params.get("MOCAPKIT", {})
     if mk:
+        first = _param(mk, "FIRST_FRAME", None)
+        if first is not None:
+            trial.first_frame = int(first[0])
         log_text = "".join(_param(mk, "LOG", []))
         filled_text = "".join(_param(mk, "FILLED", []))
         try:
@@ -128,6 +166,17 @@ def _base_file(trial: Trial) -> ezc3d.c3d | None:
     return c
 
 
+def _trim_analog_lists(c: ezc3d.c3d) -> None:
+    """Per-channel ANALOG lists longer than the channel count (padding some writers leave)
+    are cut to it: ezc3d refuses to write them otherwise."""
+    analog = c["parameters"].get("ANALOG", {})
+    n = c["data"]["analogs"].shape[1]
+    for name in ("LABELS", "DESCRIPTIONS", "SCALE", "OFFSET", "UNITS"):
+        entry = analog.get(name)
+        if entry is not None and len(entry["value"]) > n:
+            entry["value"] = entry["value"][:n]
+
+
 def write_c3d(trial: Trial, path: str | Path) -> None:
     """Write a trial as C3D, keeping everything of its source file it did not change."""
     path = Path(path)
@@ -145,9 +194,10 @@ def write_c3d(trial: Trial, path: str | Path) -> None:
         residuals = trial.residuals.T.copy()
     else:
         residuals = np.zeros((n_m, n_f))
-    residuals[missing.T] = -1.0
-    residuals[(~missing & (residuals < 0)).T] = 0.0
-    residuals[trial.filled.T & ~missing.T] = 0.0
+    observed = ~missing.T
+    residuals[~observed] = -1.0
+    # an observed sample must not carry a "missing" residual; a filled one has none
+    residuals[observed & ((residuals < 0) | trial.filled.T)] = 0.0
     same_layout = old_labels == trial.labels
     if same_layout:
         masks = c["data"]["meta_points"]["camera_masks"]
@@ -163,7 +213,11 @@ def write_c3d(trial: Trial, path: str | Path) -> None:
     _set(c, "POINT", "RATE", [float(trial.rate)])
     c["data"]["points"] = points
     c["data"]["meta_points"] = {"residuals": residuals[None], "camera_masks": masks}
-    c["header"]["points"]["first_frame"] = trial.first_frame - 1
+    # The C3D header counts frames from 1; a trial starting at frame 0 keeps its number in
+    # MOCAPKIT:FIRST_FRAME.
+    c["header"]["points"]["first_frame"] = max(trial.first_frame - 1, 0)
+    _set(c, "MOCAPKIT", "FIRST_FRAME", [int(trial.first_frame)])
+    _trim_analog_lists(c)
     _set(c, "MOCAPKIT", "LOG", _chunks(json.dumps(trial.log, separators=(",", ":"))))
     _set(c, "MOCAPKIT", "FILLED", _chunks(json.dumps(filled_runs(trial.filled),
                                                      separators=(",", ":"))))

@@ -96,6 +96,11 @@ def read_trc(path: str | Path) -> Trial:
     return trial
 
 
+def _number(v: float) -> str:
+    """Shortest text that reads back as the same float; integers without a point."""
+    return str(int(v)) if float(v).is_integer() else repr(float(v))
+
+
 def _format(v: float, nan: str) -> str:
     return nan if v != v else repr(float(v))
 
@@ -107,8 +112,8 @@ def write_trc(trial: Trial, path: str | Path, *, nan: bool = False) -> None:
     n_f, n_m = trial.n_frames, trial.n_markers
     hdr = ["PathFileType\t4\t(X/Y/Z)\t" + path.name,
            "\t".join(_HEADER_KEYS),
-           "\t".join([f"{trial.rate:g}", f"{trial.rate:g}", str(n_f), str(n_m),
-                      trial.units or "mm", f"{trial.rate:g}", str(trial.first_frame),
+           "\t".join([_number(trial.rate), _number(trial.rate), str(n_f), str(n_m),
+                      trial.units or "mm", _number(trial.rate), str(trial.first_frame),
                       str(n_f)]),
            "\t".join(["Frame#", "Time"] + [f"{s}\t\t" for s in trial.labels]).rstrip("\t"),
            "\t".join(["", ""] + [f"X{m + 1}\tY{m + 1}\tZ{m + 1}" for m in range(n_m)]),
