@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mocapkit.errors import InputFileError, MocapkitError
-from mocapkit.io import read, read_pointcloud, write
 from mocapkit.io import _c3d as c3d_module
+from mocapkit.io import read, read_pointcloud, write
 from mocapkit.trial import PointCloudSequence, Trial
 
 
