@@ -101,6 +101,20 @@ def _number(v: float) -> str:
     return str(int(v)) if float(v).is_integer() else repr(float(v))
 
 
+def _header_values(trial: Trial) -> list[str]:
+    """Line 3 of the header; the Orig* fields of a TRC source are kept as they were."""
+    rate = _number(trial.rate)
+    values = {"DataRate": rate, "CameraRate": rate, "NumFrames": str(trial.n_frames),
+              "NumMarkers": str(trial.n_markers), "Units": trial.units or "mm",
+              "OrigDataRate": rate, "OrigDataStartFrame": str(trial.first_frame),
+              "OrigNumFrames": str(trial.n_frames)}
+    old = trial.source.get("header", {}) if trial.source.get("format") == "trc" else {}
+    for key in ("CameraRate", "OrigDataRate", "OrigDataStartFrame", "OrigNumFrames"):
+        if old.get(key):
+            values[key] = old[key]
+    return [values[k] for k in _HEADER_KEYS]
+
+
 def _format(v: float, nan: str) -> str:
     return nan if v != v else repr(float(v))
 
@@ -112,9 +126,7 @@ def write_trc(trial: Trial, path: str | Path, *, nan: bool = False) -> None:
     n_f, n_m = trial.n_frames, trial.n_markers
     hdr = ["PathFileType\t4\t(X/Y/Z)\t" + path.name,
            "\t".join(_HEADER_KEYS),
-           "\t".join([_number(trial.rate), _number(trial.rate), str(n_f), str(n_m),
-                      trial.units or "mm", _number(trial.rate), str(trial.first_frame),
-                      str(n_f)]),
+           "\t".join(_header_values(trial)),
            "\t".join(["Frame#", "Time"] + [f"{s}\t\t" for s in trial.labels]).rstrip("\t"),
            "\t".join(["", ""] + [f"X{m + 1}\tY{m + 1}\tZ{m + 1}" for m in range(n_m)]),
            ""]
