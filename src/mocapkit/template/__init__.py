@@ -1,6 +1,17 @@
-"""Marker-set templates: the model and its file formats."""
+"""Marker-set templates: the model, its file formats, learning one from a labeled trial,
+validation and near-symmetries."""
 
-from mocapkit.template._seed import read_seed_links
+from mocapkit.template._build import build_template
+from mocapkit.template._io import link_pairs, read_template, write_template
+from mocapkit.template._lengths import acceptance, raw_marker_columns, template_columns
+from mocapkit.template._plot import plot_template
+from mocapkit.template._seed import read_seed_links, write_seed_links
+from mocapkit.template._symmetry import Symmetry, find_symmetries
+from mocapkit.template._validate import Issue, check_template, validate_template
 from mocapkit.template.model import ABSOLUTE, RELATIVE, Link, Marker, Template
 
-__all__ = ["ABSOLUTE", "RELATIVE", "Link", "Marker", "Template", "read_seed_links"]
+__all__ = ["ABSOLUTE", "RELATIVE", "Issue", "Link", "Marker", "Symmetry", "Template",
+           "acceptance", "build_template", "check_template", "find_symmetries", "link_pairs",
+           "plot_template", "raw_marker_columns",
+           "read_seed_links", "read_template", "template_columns", "validate_template",
+           "write_seed_links", "write_template"]

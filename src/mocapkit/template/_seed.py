@@ -29,16 +29,38 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
         except ValueError:
             raise InputFileError(f"line {k}: marker numbers and lengths must be numbers",
                                  path) from None
-        rows.setdefault(cells[0], []).append((i, j, lo, hi))
+        if min(i, j) < 1:
+            raise InputFileError(f"line {k}: markers are numbered from 1, got {i} {j}", path)
+        rows.setdefault(cells[0], []).append((i, j, lo, hi, k))
     if not rows:
         raise InputFileError("no links in the file", path)
     templates = []
     for name, links in rows.items():
-        n = max(max(i, j) for i, j, _, _ in links)
+        n = max(max(i, j) for i, j, _, _, _ in links)
         markers = [Marker(f"{name}_{k}") for k in range(1, n + 1)]
         templates.append(Template(
             name, markers,
-            [Link(f"{name}_{i}", f"{name}_{j}", lo, hi) for i, j, lo, hi in links],
-            tolerance=tolerance, tolerance_mode=ABSOLUTE,
-            extra={"format": "seed", "path": str(path)}))
+            [Link(f"{name}_{i}", f"{name}_{j}", lo, hi, line=k) for i, j, lo, hi, k in links],
+            tolerance=tolerance, tolerance_mode=ABSOLUTE, origin=str(path)))
     return templates
+
+
+def write_seed_links(templates: list[Template], path: str | Path) -> None:
+    """Write ``name i j min max`` rows; markers are numbered in template order from 1.
+
+    The table stores no tolerance, no marker names and no chains: a lossy export for the
+    published MATLAB code.
+    """
+    for t in templates:
+        if not t.name or len(t.name.split()) != 1 or t.name.startswith("#"):
+            raise InputFileError(f"template name {t.name!r} cannot be a column of a seed "
+                                 "link table (no spaces, no leading #)", path)
+    out = ["# mocapkit template export: name  marker_i  marker_j  min  max",
+           "# markers numbered from 1 in this order:"]
+    for t in templates:
+        out.append(f"#   {t.name}: " + " ".join(t.marker_names))
+    for t in templates:
+        number = {m.name: k for k, m in enumerate(t.markers, start=1)}
+        for l in t.links:
+            out.append(f"{t.name}\t{number[l.a]}\t{number[l.b]}\t{l.min:.6f}\t{l.max:.6f}")
+    Path(path).write_text("\n".join(out) + "\n")

@@ -15,8 +15,11 @@ RELATIVE = "relative"  # tolerance as a fraction of the length (Cortex "ExtraStr
 
 @dataclass
 class Marker:
+    """A named marker; ``line`` is where a reader found it (for messages, not compared)."""
+
     name: str
     required: bool = True
+    line: int | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass
@@ -31,6 +34,12 @@ class Link:
     min: float
     max: float
     tolerance: float | None = None
+    line: int | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def pair(self) -> frozenset[str]:
+        """The two marker names, unordered."""
+        return frozenset((self.a, self.b))
 
 
 @dataclass
@@ -57,6 +66,8 @@ class Template:
     units : str
     extra : dict
         Format-specific content that mocapkit does not use but keeps when rewriting.
+    origin : str, optional
+        The file the template was read from (for messages; not compared).
     """
 
     name: str
@@ -69,6 +80,20 @@ class Template:
     reference: np.ndarray | None = None
     units: str = "mm"
     extra: dict = field(default_factory=dict)
+    origin: str | None = field(default=None, compare=False, repr=False)
+
+    def __eq__(self, other) -> bool:
+        """Same markers, links, chains, groups, tolerance, units, extra and reference pose."""
+        if not isinstance(other, Template):
+            return NotImplemented
+        same_ref = (self.reference is None) == (other.reference is None) and (
+            self.reference is None
+            or np.array_equal(self.reference, other.reference, equal_nan=True))
+        return same_ref and all(getattr(self, k) == getattr(other, k) for k in (
+            "name", "markers", "links", "tolerance", "tolerance_mode", "chains",
+            "rigid_groups", "units", "extra"))
+
+    __hash__ = None  # mutable, compared by value
 
     def __post_init__(self):
         if self.tolerance_mode not in (ABSOLUTE, RELATIVE):
@@ -107,12 +132,20 @@ class Template:
             raise MocapkitError(f"template {self.name!r}: link names unknown marker "
                                 f"{exc.args[0]!r}") from None
 
+    def neighbours(self, name: str) -> list[str]:
+        """Markers linked to ``name``, in link order."""
+        return [l.b if l.a == name else l.a for l in self.links if name in (l.a, l.b)]
+
+    def link_tolerances(self) -> np.ndarray:
+        """(K,) tolerance in force for each link (the link's own, else the template's)."""
+        return np.array([self.tolerance if l.tolerance is None else l.tolerance
+                         for l in self.links], dtype=np.float64)
+
     def link_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(K,) lower and upper accepted length of each link, tolerance applied."""
         lo = np.array([l.min for l in self.links], dtype=np.float64)
         hi = np.array([l.max for l in self.links], dtype=np.float64)
-        tol = np.array([self.tolerance if l.tolerance is None else l.tolerance
-                        for l in self.links], dtype=np.float64)
+        tol = self.link_tolerances()
         if self.tolerance_mode == ABSOLUTE:
             return np.maximum(lo - tol, 0.0), hi + tol
         return lo * (1.0 - tol), hi * (1.0 + tol)

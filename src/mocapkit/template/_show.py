@@ -1,0 +1,67 @@
+"""What ``mocapkit template show`` prints: markers, links with ranges, chains, the tolerance
+in force, validation findings and near-symmetries."""
+
+from __future__ import annotations
+
+from mocapkit.template._symmetry import find_symmetries
+from mocapkit.template._validate import validate_template
+from mocapkit.template.model import ABSOLUTE, Template
+
+
+def tolerance_text(t: Template) -> str:
+    if t.tolerance_mode == ABSOLUTE:
+        return (f"absolute: each link accepts [min - {t.tolerance:g}, max + {t.tolerance:g}] "
+                f"{t.units}")
+    return (f"relative (Cortex ExtraStretch): each link accepts [min x (1 - {t.tolerance:g}), "
+            f"max x (1 + {t.tolerance:g})]")
+
+
+def template_summary(t: Template) -> dict:
+    """A JSON-ready description of one template."""
+    lo, hi = t.link_bounds()
+    return {
+        "name": t.name, "units": t.units, "n_markers": t.n_markers, "n_links": len(t.links),
+        "tolerance": t.tolerance, "tolerance_mode": t.tolerance_mode,
+        "markers": [{"name": m.name, "required": m.required, "links": len(t.neighbours(m.name))}
+                    for m in t.markers],
+        "links": [{"a": l.a, "b": l.b, "min": l.min, "max": l.max,
+                   "tolerance": t.tolerance if l.tolerance is None else l.tolerance,
+                   "accepts": [float(a), float(b)]}
+                  for l, a, b in zip(t.links, lo, hi, strict=True)],
+        "chains": t.chains, "rigid_groups": t.rigid_groups,
+        "reference_pose": t.reference is not None,
+        "issues": [{"severity": i.severity, "where": i.where, "message": i.message,
+                    "line": i.line} for i in validate_template(t)],
+        "symmetries": [s.to_dict() for s in find_symmetries(t)],
+    }
+
+
+def format_template(t: Template) -> str:
+    """A readable description of one template."""
+    s = template_summary(t)
+    out = [f"template {t.name!r}: {t.n_markers} markers, {len(t.links)} links, "
+           f"units {t.units}",
+           f"  tolerance {tolerance_text(t)}"]
+    out.append("  markers: " + ", ".join(
+        m["name"] + ("" if m["required"] else " (optional)") for m in s["markers"]))
+    if t.links:
+        out.append(f"  links{'':24s}{'min':>10s} {'max':>10s}  accepts")
+        for l in s["links"]:
+            pair = f"{l['a']}-{l['b']}"
+            out.append(f"    {pair:28s}{l['min']:10.3f} {l['max']:10.3f}  "
+                       f"[{l['accepts'][0]:.3f}, {l['accepts'][1]:.3f}]")
+    for k, chain in enumerate(t.chains, start=1):
+        out.append(f"  chain {k}: " + " - ".join(chain))
+    for k, group in enumerate(t.rigid_groups, start=1):
+        out.append(f"  rigid group {k}: " + ", ".join(group))
+    if t.reference is not None:
+        out.append("  reference pose: yes")
+    for issue in validate_template(t):
+        out.append(f"  {issue}")
+    syms = find_symmetries(t)
+    if syms:
+        out.append(f"  near-symmetries ({len(syms)}): labels these links cannot tell apart")
+        out += [f"    {sym.describe()}" for sym in syms]
+    elif t.links:
+        out.append("  near-symmetries: none")
+    return "\n".join(out)

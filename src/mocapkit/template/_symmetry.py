@@ -1,0 +1,289 @@
+"""Near-symmetries of a template: relabelings that the link lengths cannot tell apart.
+
+A matcher checks only the template's links. Relabeling the markers by a permutation ``p``
+puts the physical pair ``(p(a), p(b))`` where the link ``(a, b)`` is expected, so ``p`` is
+accepted whenever every link maps onto a link whose length range lies within the first
+link's range widened by the tolerance. Such a ``p`` is an automorphism of the link graph
+with compatible lengths; labels may flip between its images from frame to frame. Each is
+reported with a link (or a marker) that would break it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocapkit.template.model import Template
+
+MAX_NODES = 200_000  # search steps; templates of a few hundred links finish far below
+MAX_FOUND = 256
+
+
+@dataclass
+class Symmetry:
+    """One near-symmetry.
+
+    Attributes
+    ----------
+    template : str
+    mapping : dict of str to str
+        The moved markers: each label could be taken by the marker it maps to.
+    mismatch : float
+        Largest difference of min or max length between a link and its image (units of
+        the template).
+    break_link : tuple of str, optional
+        A pair, not yet linked, whose link would rule the relabeling out.
+    break_lengths : tuple of float, optional
+        The reference-pose lengths of ``break_link`` and of its image, when known.
+    break_marker : str
+        A moved marker next to which an extra marker, off the symmetry, would break it.
+    motion : {"rotation", "mirror", "neither", "unknown"}
+        With a reference pose: whether a proper rigid motion (then a rigid fit cannot tell
+        the labelings apart either) or only a reflection (then a mirror check against the
+        reference pose can) carries the pose onto its relabeling; ``"unknown"`` without a
+        reference pose.
+    """
+
+    template: str
+    mapping: dict[str, str]
+    mismatch: float
+    break_link: tuple[str, str] | None
+    break_lengths: tuple[float, float] | None
+    break_marker: str
+    motion: str = "unknown"
+
+    @property
+    def moved(self) -> list[str]:
+        return list(self.mapping)
+
+    def cycles(self) -> list[list[str]]:
+        """The permutation as cycles, e.g. ``[["a", "b"], ["c", "d"]]`` for two swaps."""
+        seen, out = set(), []
+        for start in self.mapping:
+            if start in seen:
+                continue
+            cycle, node = [], start
+            while node not in seen:
+                seen.add(node)
+                cycle.append(node)
+                node = self.mapping[node]
+            out.append(cycle)
+        return out
+
+    def describe(self) -> str:
+        swaps = ", ".join(" <-> ".join(c) if len(c) == 2 else " -> ".join(c + c[:1])
+                          for c in self.cycles())
+        text = f"{swaps} (link lengths differ by at most {self.mismatch:.3g}); break it with "
+        if self.break_link:
+            a, b = self.break_link
+            pa, pb = self.mapping.get(a, a), self.mapping.get(b, b)
+            text += f"a link {a}-{b}"
+            if self.break_lengths:
+                text += (f" ({self.break_lengths[0]:.1f}, against {pa}-{pb} "
+                         f"{self.break_lengths[1]:.1f})")
+            else:
+                text += f" (its length must differ from {pa}-{pb} by more than the tolerance)"
+            text += " or "
+        text += f"an extra marker near {self.break_marker}, off the symmetry"
+        if self.motion == "mirror":
+            text += "; the reference pose tells the mirror images apart (a mirror check)"
+        elif self.motion == "rotation":
+            text += "; a rigid fit to the reference pose cannot tell them apart either"
+        return text
+
+    def to_dict(self) -> dict:
+        return {"template": self.template, "mapping": self.mapping, "cycles": self.cycles(),
+                "mismatch": self.mismatch, "break_link": self.break_link,
+                "break_lengths": self.break_lengths, "break_marker": self.break_marker,
+                "motion": self.motion}
+
+
+def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
+    """All non-identity permutations compatible with the links (up to the caps)."""
+    m = template.n_markers
+    idx = template.link_index
+    lo, hi = template.link_bounds()
+    link_of = -np.ones((m, m), dtype=np.int64)
+    link_of[idx[:, 0], idx[:, 1]] = link_of[idx[:, 1], idx[:, 0]] = np.arange(len(idx))
+    mins = np.array([l.min for l in template.links])
+    maxs = np.array([l.max for l in template.links])
+    # fits[u, v]: link v's lengths lie within link u's accepted range
+    fits = (mins[None, :] >= lo[:, None]) & (maxs[None, :] <= hi[:, None])
+    degree = (link_of >= 0).sum(axis=1)
+    order = _order(link_of, degree)
+    perm = -np.ones(m, dtype=np.int64)
+    used = np.zeros(m, dtype=bool)
+    found: list[tuple[int, ...]] = []
+    nodes = 0
+
+    def ok(i: int, j: int) -> bool:
+        for k in order:
+            pk = perm[k]
+            if pk < 0:
+                continue
+            u, v = link_of[i, k], link_of[j, pk]
+            if (u >= 0) != (v >= 0) or (u >= 0 and not fits[u, v]):
+                return False
+        return True
+
+    def extend(depth: int) -> bool:
+        nonlocal nodes
+        if depth == m:
+            if (perm != np.arange(m)).any():
+                found.append(tuple(int(p) for p in perm))
+            return len(found) < MAX_FOUND
+        i = order[depth]
+        # an unlinked marker is tested by no link: moving it would be a vacuous symmetry
+        cands = np.flatnonzero(~used & (degree == degree[i])) if degree[i] else [i]
+        for j in cands:
+            nodes += 1
+            if nodes > MAX_NODES:
+                return False
+            if ok(i, j):
+                perm[i], used[j] = j, True
+                going = extend(depth + 1)
+                perm[i], used[j] = -1, False
+                if not going:
+                    return False
+        return True
+
+    complete = extend(0)
+    return found, complete
+
+
+def _order(link_of: np.ndarray, degree: np.ndarray) -> list[int]:
+    """Markers breadth-first from the best-linked one, so constraints bite early."""
+    m = len(degree)
+    order: list[int] = []
+    for start in np.argsort(-degree, kind="stable"):
+        if start in order:
+            continue
+        queue = [int(start)]
+        order.append(int(start))
+        while queue:
+            n = queue.pop(0)
+            for nb in np.argsort(-degree, kind="stable"):
+                if link_of[n, nb] >= 0 and int(nb) not in order:
+                    order.append(int(nb))
+                    queue.append(int(nb))
+    return order + [k for k in range(m) if k not in order]
+
+
+def _hops(template: Template, start: int) -> np.ndarray:
+    """(M,) links between ``start`` and every marker (-1 where unreachable)."""
+    m = template.n_markers
+    adj = [[] for _ in range(m)]
+    for a, b in template.link_index.tolist():
+        adj[a].append(b)
+        adj[b].append(a)
+    hops = -np.ones(m, dtype=np.int64)
+    hops[start] = 0
+    frontier = [start]
+    while frontier:
+        nxt = []
+        for n in frontier:
+            for nb in adj[n]:
+                if hops[nb] < 0:
+                    hops[nb] = hops[n] + 1
+                    nxt.append(nb)
+        frontier = nxt
+    return hops
+
+
+def _breaker(template: Template, perm: tuple[int, ...]) -> tuple[tuple[str, str] | None,
+                                                                 tuple[float, float] | None]:
+    """A pair, not linked, in the moved markers' part of the graph, whose image under
+    ``perm`` is another pair: with the reference pose, the one whose two lengths differ
+    most; without, the nearest in the graph, to a marker that stays put if possible."""
+    m = template.n_markers
+    names = template.marker_names
+    linked = {frozenset(p) for p in template.link_index.tolist()}
+    cands = []
+    for a in (k for k in range(m) if perm[k] != k):
+        hops = _hops(template, a)
+        cands += [(int(hops[b]), perm[b] != b, a, b) for b in range(m)
+                  if hops[b] > 1 and frozenset((a, b)) not in linked
+                  and frozenset((perm[a], perm[b])) != frozenset((a, b))]
+    if not cands:
+        return None, None
+    ref = template.reference
+    if ref is not None:
+        def lengths(a, b):
+            return (float(np.linalg.norm(ref[a] - ref[b])),
+                    float(np.linalg.norm(ref[perm[a]] - ref[perm[b]])))
+        scored = [(abs(np.subtract(*lengths(a, b))), a, b) for _, _, a, b in cands]
+        scored = [s for s in scored if np.isfinite(s[0])]
+        if scored:
+            _, a, b = max(scored)
+            return (names[a], names[b]), lengths(a, b)
+    _, _, a, b = min(cands)  # fewest hops, then a partner that stays put
+    return (names[a], names[b]), None
+
+
+def rigid_motion(template: Template, perm: tuple[int, ...]) -> str:
+    """Which rigid motion maps the reference pose onto its relabeling ``ref[perm]``.
+
+    The best rotation (Kabsch) and the best reflection are fitted to the markers seen in
+    the reference pose; one fits when its RMS error is within the template's tolerance
+    (relative tolerances apply to the pose's size).
+    """
+    ref = template.reference
+    if ref is None:
+        return "unknown"
+    p = np.asarray(perm)
+    seen = np.isfinite(ref).all(axis=1) & np.isfinite(ref[p]).all(axis=1)
+    if seen.sum() < 3:
+        return "unknown"
+    a = ref[seen] - ref[seen].mean(axis=0)
+    b = ref[p][seen] - ref[p][seen].mean(axis=0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    size = float(np.sqrt((a ** 2).sum(axis=1).mean()))
+    tol = template.tolerance * (size if template.tolerance_mode != "absolute" else 1.0)
+    rms = {}
+    for sign in (1.0, -1.0):
+        # R = U diag(1, 1, s) V^T, with s fixing det R to +1 (rotation) or -1 (reflection)
+        s = sign * np.sign(np.linalg.det(u @ vt)) or sign
+        r = u @ np.diag([1.0, 1.0, s]) @ vt
+        rms[sign] = float(np.sqrt(((a @ r - b) ** 2).sum(axis=1).mean()))
+    if rms[1.0] <= max(tol, 1e-9 * size):
+        return "rotation"
+    if rms[-1.0] <= max(tol, 1e-9 * size):
+        return "mirror"
+    return "neither"
+
+
+def find_symmetries(template: Template) -> list[Symmetry]:
+    """Near-symmetries of a template: the smallest relabelings its links cannot rule out.
+
+    A relabeling composed of two independent ones is not listed again. Returns ``[]`` for a
+    template without links (every relabeling would pass; there is nothing to test).
+    """
+    if not template.links or template.n_markers < 2:
+        return []
+    found, complete = _search(template)
+    if not complete and len(found) < MAX_FOUND:
+        warnings.warn(f"template {template.name!r}: the symmetry search stopped after "
+                      f"{MAX_NODES} steps; the list may be incomplete", RuntimeWarning,
+                      stacklevel=2)
+    supports = [({k for k, p in enumerate(perm) if p != k}, perm) for perm in found]
+    supports.sort(key=lambda s: len(s[0]))
+    kept: list[tuple[set[int], tuple[int, ...]]] = []
+    for support, perm in supports:
+        if not any(s <= support for s, _ in kept):
+            kept.append((support, perm))
+    names = template.marker_names
+    mins = np.array([l.min for l in template.links])
+    maxs = np.array([l.max for l in template.links])
+    link_of = {frozenset(p): k for k, p in enumerate(template.link_index.tolist())}
+    out = []
+    for support, perm in kept:
+        image = [link_of[frozenset((perm[a], perm[b]))] for a, b in template.link_index]
+        mismatch = float(np.max(np.maximum(np.abs(mins - mins[image]),
+                                           np.abs(maxs - maxs[image]))))
+        link, lengths = _breaker(template, perm)
+        out.append(Symmetry(template.name, {names[k]: names[perm[k]] for k in sorted(support)},
+                            mismatch, link, lengths, names[min(support)],
+                            rigid_motion(template, perm)))
+    return out

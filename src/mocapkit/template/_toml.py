@@ -1,0 +1,137 @@
+"""mocapkit's native template format: TOML that round-trips the whole model.
+
+::
+
+    format = "mocapkit-template"
+    version = 1
+
+    [[template]]
+    name = "box"
+    units = "mm"
+    tolerance = 1.0
+    tolerance_mode = "absolute"
+    markers = [{name = "box1", required = true}, ...]
+    links = [{a = "box1", b = "box2", min = 197.2, max = 197.7}, ...]
+    chains = [["box1", "box2"]]
+    rigid_groups = [["box1", "box2", "box3", "box4"]]
+    reference = [[x, y, z], ...]      # nan where unknown
+    [template.extra]                  # format-specific content kept verbatim
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from mocapkit.errors import InputFileError
+from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
+
+FORMAT = "mocapkit-template"
+VERSION = 1
+
+
+def _plain(value):
+    """``extra`` content as TOML values (TOML has no null and no tuples)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def template_to_dict(t: Template) -> dict:
+    """One template as plain TOML-ready values."""
+    out = {"name": t.name, "units": t.units, "tolerance": float(t.tolerance),
+           "tolerance_mode": t.tolerance_mode,
+           "markers": [{"name": m.name, "required": m.required} for m in t.markers],
+           "links": [], "chains": [list(c) for c in t.chains],
+           "rigid_groups": [list(g) for g in t.rigid_groups]}
+    for l in t.links:
+        row = {"a": l.a, "b": l.b, "min": float(l.min), "max": float(l.max)}
+        if l.tolerance is not None:
+            row["tolerance"] = float(l.tolerance)
+        out["links"].append(row)
+    if t.reference is not None:
+        out["reference"] = t.reference.tolist()
+    if t.extra:
+        out["extra"] = _plain(t.extra)
+    return out
+
+
+def write_toml(templates: list[Template], path: Path) -> None:
+    doc = {"format": FORMAT, "version": VERSION,
+           "template": [template_to_dict(t) for t in templates]}
+    path.write_text(tomli_w.dumps(doc))
+
+
+def _get(table: dict, key: str, kind, where: str, path: Path, default=None):
+    value = table.get(key, default)
+    if value is None:
+        raise InputFileError(f"{where}: missing {key!r}", path)
+    if not isinstance(value, kind):
+        raise InputFileError(f"{where}: {key!r} must be {getattr(kind, '__name__', kind)}, "
+                             f"got {value!r}", path)
+    return value
+
+
+def _template(table: dict, k: int, path: Path) -> Template:
+    where = f"template {k + 1}"
+    if not isinstance(table, dict):
+        raise InputFileError(f"{where} is not a table", path)
+    name = _get(table, "name", str, where, path)
+    where = f"template {name!r}"
+    markers = []
+    for j, m in enumerate(_get(table, "markers", list, where, path)):
+        if isinstance(m, str):  # a bare name is a required marker
+            m = {"name": m}
+        if not isinstance(m, dict):
+            raise InputFileError(f"{where}, marker {j + 1}: expected a table or a name", path)
+        markers.append(Marker(_get(m, "name", str, f"{where}, marker {j + 1}", path),
+                              bool(m.get("required", True))))
+    links = []
+    for j, l in enumerate(_get(table, "links", list, where, path, [])):
+        at = f"{where}, link {j + 1}"
+        if not isinstance(l, dict):
+            raise InputFileError(f"{at}: expected a table", path)
+        tol = l.get("tolerance")
+        links.append(Link(_get(l, "a", str, at, path), _get(l, "b", str, at, path),
+                          float(_get(l, "min", int | float, at, path)),
+                          float(_get(l, "max", int | float, at, path)),
+                          None if tol is None else float(tol)))
+    ref = table.get("reference")
+    try:
+        return Template(name, markers, links,
+                        tolerance=float(table.get("tolerance", 0.0)),
+                        tolerance_mode=table.get("tolerance_mode", ABSOLUTE),
+                        chains=[list(c) for c in table.get("chains", [])],
+                        rigid_groups=[list(g) for g in table.get("rigid_groups", [])],
+                        reference=None if ref is None else np.array(ref, dtype=np.float64),
+                        units=str(table.get("units", "mm")), extra=table.get("extra", {}),
+                        origin=str(path))
+    except (TypeError, ValueError) as exc:
+        raise InputFileError(f"{where}: {exc}", path) from None
+
+
+def read_toml(path: Path) -> list[Template]:
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"malformed TOML: {exc}", path) from None
+    except UnicodeDecodeError:
+        raise InputFileError("not a text file", path) from None
+    if doc.get("format", FORMAT) != FORMAT:
+        raise InputFileError(f"not a mocapkit template (format = {doc.get('format')!r})", path)
+    if int(doc.get("version", VERSION)) > VERSION:
+        raise InputFileError(f"template format version {doc['version']} is newer than this "
+                             f"mocapkit reads ({VERSION})", path)
+    tables = doc.get("template")
+    if not isinstance(tables, list) or not tables:
+        raise InputFileError("no [[template]] tables", path)
+    return [_template(t, k, path) for k, t in enumerate(tables)]
