@@ -172,3 +172,19 @@ def test_pointcloud_sequence_trial_roundtrip():
     t = seq.to_trial()
     assert t.unlabeled.all()
     assert PointCloudSequence.from_trial(t).counts.tolist() == seq.counts.tolist()
+
+
+def test_c3d_exact_zeros_are_missing_and_logged(tmp_path):
+    import ezc3d
+
+    a = _trial()
+    write(a, tmp_path / "z.c3d")
+    c = ezc3d.c3d(str(tmp_path / "z.c3d"))
+    c["data"]["points"][:3, 2, 20:25] = 0.0  # an exporter's "missing" with a valid residual
+    c.write(str(tmp_path / "zeros.c3d"))
+    t = read(tmp_path / "zeros.c3d")
+    assert t.missing[20:25, 2].all()
+    assert t.log[-1]["params"]["zeros_as_missing"] == 5
+    from mocapkit.io import read_c3d
+
+    assert not read_c3d(tmp_path / "zeros.c3d", zeros_as_missing=False).missing[20:25, 2].any()

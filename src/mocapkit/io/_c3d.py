@@ -83,11 +83,12 @@ def _strings(group: dict, base: str, count: int) -> list[str]:
     return out + [""] * (count - len(out))
 
 
-def read_c3d(path: str | Path) -> Trial:
+def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
     """Read the points of a C3D file.
 
     Labels keep their ``Subject:`` prefixes; units, rate, first frame and residuals come
-    from the file. Samples with a negative residual are NaN.
+    from the file. Samples with a negative residual are NaN, and so are samples at exactly
+    (0, 0, 0) unless ``zeros_as_missing=False``; their count is logged.
     """
     path = Path(path)
     c = _load(path)
@@ -101,6 +102,10 @@ def read_c3d(path: str | Path) -> Trial:
     positions = np.ascontiguousarray(np.transpose(pts[:3], (2, 1, 0)), dtype=np.float64)
     residuals = np.ascontiguousarray(c["data"]["meta_points"]["residuals"][0].T)
     positions[residuals < 0] = np.nan
+    # Some writers (QTM, Vicon Workstation, Plug-in-Gait) store a missing sample as exactly
+    # (0, 0, 0) with a valid residual; a real marker never sits exactly at the origin.
+    zeros = (positions == 0).all(axis=2) & zeros_as_missing
+    positions[zeros] = np.nan
     if np.isinf(positions).any():
         raise InputFileError("infinite coordinates in POINT data", path)
     labels = _strings(point, "LABELS", n_markers)
@@ -111,13 +116,15 @@ def read_c3d(path: str | Path) -> Trial:
     source = {"path": str(path.resolve()), "format": "c3d",
               "units_in_file": units is not None,
               "model_outputs": sorted({s.strip() for g in ("ANGLES", "FORCES", "MOMENTS",
-                                                            "POWERS")
+                                                            "POWERS", "SCALARS")
                                        for s in _param(point, g, [])} & set(labels)),
               "n_analog_channels": int(c["data"]["analogs"].shape[1])}
     trial = Trial(positions, labels, rate=rate,
                   units=str(units[0]).strip() if units is not None else "mm",
                   first_frame=int(c["header"]["points"]["first_frame"]) + 1,
                   residuals=residuals, source=source)
+    if zeros.any():
+        trial.add_log("read", zeros_as_missing=int(zeros.sum()))
     mk = params.get("MOCAPKIT", {})
     if mk:
         first = _param(mk, "FIRST_FRAME", None)
@@ -126,7 +133,7 @@ def read_c3d(path: str | Path) -> Trial:
         log_text = "".join(_param(mk, "LOG", []))
         filled_text = "".join(_param(mk, "FILLED", []))
         try:
-            trial.log = json.loads(log_text) if log_text else []
+            trial.log[:0] = json.loads(log_text) if log_text else []
             apply_filled_runs(trial, json.loads(filled_text) if filled_text else [])
         except ValueError:
             pass  # a damaged log loses provenance, not data
