@@ -1,0 +1,36 @@
+"""Gap filling: interpolation, Woltring spline, pattern, rigid-body, PCA and model-averaged
+fills, with an automatic choice per gap.
+
+>>> from mocapkit.fill import fill
+>>> filled, report = fill(trial, method="auto", max_gap=600)  # doctest: +SKIP
+
+The learned LSTM lives in :mod:`mocapkit.fill.lstm` (torch optional); ``auto`` uses it for
+long gaps when a model matching the trial's markers is installed.
+"""
+
+from mocapkit.fill._analysis import GapInfo, analyze_gaps
+from mocapkit.fill._bones import learned_links, project_bones
+from mocapkit.fill._fill import (
+                                 AVERAGE_CANDIDATES,
+                                 GAP_METHODS,
+                                 METHOD_NAMES,
+                                 SHORT_GAP_SECONDS,
+                                 average_fill,
+                                 fill,
+)
+from mocapkit.fill._interp import linear_fill, spline_fill, woltring_fill, woltring_gcv
+from mocapkit.fill._pca import PCAFiller, PCAModel, train_pca
+from mocapkit.fill._rigid import kabsch, pattern_fill, rigid_fill
+from mocapkit.fill._segments import (
+                                 distance_spread,
+                                 learn_segments,
+                                 segments_from_template,
+                                 template_links,
+)
+
+__all__ = ["AVERAGE_CANDIDATES", "GAP_METHODS", "METHOD_NAMES", "SHORT_GAP_SECONDS",
+           "GapInfo", "PCAFiller", "PCAModel", "analyze_gaps", "average_fill",
+           "distance_spread", "fill", "kabsch", "learn_segments", "learned_links",
+           "linear_fill", "pattern_fill", "project_bones", "rigid_fill",
+           "segments_from_template", "spline_fill", "template_links", "train_pca",
+           "woltring_fill", "woltring_gcv"]

@@ -1,0 +1,592 @@
+"""``fill``: every gap of a trial by one method, or by the expected best one (``auto``)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from mocapkit.errors import MocapkitError
+from mocapkit.fill._analysis import GapInfo, analyze_gaps
+from mocapkit.fill._bones import learned_links, project_bones
+from mocapkit.fill._interp import linear_fill, spline_fill, woltring_fill, woltring_gcv
+from mocapkit.fill._pca import PCAFiller
+from mocapkit.fill._rigid import pattern_fill, rigid_fill
+from mocapkit.fill._segments import (
+    distance_spread,
+    learn_segments,
+    segments_from_template,
+    template_links,
+)
+from mocapkit.trial import Trial
+
+SHORT_GAP_SECONDS = 0.2  # auto: a cubic spline is the most accurate up to here
+SPLINE_REACH_SECONDS = 0.5  # model averaging drops the splines beyond this gap length
+RIGID_REL_SPREAD = 0.08  # learned rigid donors: distance varies by less than 8 %
+AVERAGE_CANDIDATES = ("spline", "pattern", "rigid", "pca")
+
+
+@dataclass
+class Window:
+    """Rows ``offset .. offset + len(x)`` of the positions around one gap ``s .. e - 1``
+    (window rows) of marker ``m``; ``x`` may hide more of ``m`` than the trial does."""
+
+    x: np.ndarray
+    offset: int
+    m: int
+    s: int
+    e: int
+
+    @property
+    def rows(self) -> np.ndarray:
+        return np.arange(self.s, self.e)
+
+
+class Problem:
+    """What the fills of one trial share: the predictor positions, marker relations and
+    caches.
+
+    ``base`` holds the observed samples plus every gap of at most ``short`` frames filled
+    by cubic spline, so that scattered dropouts of other markers do not stop the
+    model-based methods from using them.
+    """
+
+    def __init__(self, trial: Trial, templates: Sequence = (), short: int = 0,
+                 smoothing: float | None = None):
+        self.trial = trial
+        self.rate = trial.rate
+        self.observed = ~trial.missing
+        self.templates = list(templates)
+        self.links = template_links(trial, templates) if templates else []
+        self.short = short
+        self.smoothing = smoothing
+        self._lam: dict[int, float] = {}
+        self.external: dict[str, dict] = {}  # whole-trial estimates (the LSTM), by method
+        self.short_choice: dict[tuple[int, int], str] = {}
+
+    # what only the model-based methods need is built on first use
+    @cached_property
+    def spread(self) -> tuple[np.ndarray, np.ndarray]:
+        return distance_spread(self.trial.positions)
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.spread[0]
+
+    @property
+    def std(self) -> np.ndarray:
+        return self.spread[1]
+
+    @cached_property
+    def segments(self) -> list[list[int]]:
+        groups = segments_from_template(self.trial, self.templates) if self.templates else []
+        return groups or learn_segments(self.trial, spread=self.spread)
+
+    @cached_property
+    def base(self) -> np.ndarray:
+        base = self.trial.positions.copy()
+        if self.short > 0:
+            for m, rows in _short_gap_rows(self.observed, self.short).items():
+                base[rows, m] = spline_fill(self.trial.positions[:, m], rows)
+        return base
+
+    @cached_property
+    def pca(self) -> PCAFiller:
+        return PCAFiller(self.base, self.observed, self.mean)
+
+    def window(self, m: int, s: int, e: int, context: int) -> Window:
+        """The rows around gap ``s .. e - 1`` of ``m``: other markers as in ``base``, ``m``
+        as observed (its own short gaps are not prefilled for it)."""
+        a, b = max(s - context, 0), min(e + context, self.trial.n_frames)
+        x = self.base[a:b].copy()
+        x[:, m] = self.trial.positions[a:b, m]
+        return Window(x, a, m, s - a, e - a)
+
+    def lam(self, m: int) -> float:
+        if self.smoothing is not None:
+            return self.smoothing
+        if m not in self._lam:
+            self._lam[m] = woltring_gcv(self.trial.positions[:, m])
+        return self._lam[m]
+
+    def donors(self, w: Window, k: int, max_rel: float | None = None,
+               pool: Sequence[int] | None = None) -> list[int]:
+        """Up to ``k`` markers of ``pool`` (default all) observed through the gap and its
+        ends, most rigidly linked to ``w.m`` first."""
+        # visible in base first (cheap), then in the window, which may hide more markers
+        rows = slice(w.s - 1, w.e + 1)
+        seen = self.base_finite[w.offset + w.s - 1:w.offset + w.e + 1].all(axis=0)
+        cand = np.arange(self.std.shape[0]) if pool is None else np.asarray(pool, int)
+        spread = self.std[w.m, cand]
+        ok = (cand != w.m) & seen[cand] & np.isfinite(spread)
+        if max_rel is not None:
+            ok &= spread <= max_rel * self.mean[w.m, cand]
+        out = []
+        for i in np.argsort(np.where(ok, spread, np.inf), kind="stable"):
+            if not ok[i] or len(out) == k:
+                break
+            if np.isfinite(w.x[rows, cand[i]]).all():
+                out.append(int(cand[i]))
+        return out
+
+    @cached_property
+    def base_finite(self) -> np.ndarray:
+        return np.isfinite(self.base).all(axis=2)
+
+    def segment_of(self, m: int) -> list[int]:
+        for seg in self.segments:
+            if m in seg:
+                return [c for c in seg if c != m]
+        return []
+
+
+def _short_gap_rows(observed: np.ndarray, short: int) -> dict[int, np.ndarray]:
+    from mocapkit.gaps import find_gaps
+
+    out: dict[int, list] = {}
+    for g in find_gaps(~observed, interior=True):
+        if g.length <= short:
+            out.setdefault(g.marker, []).append(np.arange(g.start, g.start + g.length))
+    return {m: np.concatenate(r) for m, r in out.items()}
+
+
+# -- methods on one gap: (problem, window) -> (L, 3) estimate, or None if not applicable --
+def _linear(p: Problem, w: Window):
+    return linear_fill(w.x[:, w.m], w.rows)
+
+
+def _spline(p: Problem, w: Window):
+    c = max(2 * (w.e - w.s), 30)  # a cubic spline's reach: beyond this it changes nothing
+    a = max(w.s - c, 0)
+    return spline_fill(w.x[a:w.e + c, w.m], w.rows - a)
+
+
+def _woltring(p: Problem, w: Window):
+    c = max(2 * (w.e - w.s), 60)
+    a = max(w.s - c, 0)
+    return woltring_fill(w.x[a:w.e + c, w.m], w.rows - a, p.lam(w.m))
+
+
+def _pattern(p: Problem, w: Window):
+    donors = p.donors(w, k=3)
+    if not donors:
+        return None
+    weights = 1.0 / np.maximum(p.std[w.m, donors], 1e-9) ** 2
+    return pattern_fill(w.x, w.m, w.s, w.e, donors, weights)
+
+
+def _rigid(p: Problem, w: Window):
+    donors = p.donors(w, k=5, pool=p.segment_of(w.m))
+    if len(donors) < 3:
+        donors = p.donors(w, k=4, max_rel=RIGID_REL_SPREAD)
+    return rigid_fill(w.x, w.m, w.s, w.e, donors)
+
+
+def _pca(p: Problem, w: Window):
+    return p.pca.fill(w.x, w.offset, w.m, w.s, w.e)
+
+
+def _external(name: str) -> Callable:
+    def run(p: Problem, w: Window):
+        est = p.external.get(name)
+        if est is None:
+            return None
+        key = (w.m, w.offset + w.s, w.offset + w.e)
+        return est.get(key)
+    return run
+
+
+GAP_METHODS: dict[str, Callable[[Problem, Window], np.ndarray | None]] = {
+    "linear": _linear,
+    "spline": _spline,
+    "woltring": _woltring,
+    "pattern": _pattern,
+    "rigid": _rigid,
+    "pca": _pca,
+    "lstm": _external("lstm"),
+}
+
+
+# -- model averaging (Tits et al. 2018) -----------------------------------------------------
+def _test_intervals(w: Window, ok: np.ndarray, n: int = 2) -> list[tuple[int, int]]:
+    """Stretches of ``w.m`` as long as the gap (or shorter, down to a quarter), observed
+    (``ok``, window rows) with a margin, just before and just after the gap: where the
+    candidates are scored."""
+    length = w.e - w.s
+    margin = max(length // 4, 3)
+    out = []
+    for side in (-1, 1):
+        for want in (length, length // 2, length // 4):
+            if want < 3:
+                break
+            if side < 0:
+                a, b = w.s - margin - want, w.s - margin
+            else:
+                a, b = w.e + margin, w.e + margin + want
+            if a >= 1 and b + 1 <= len(ok) and ok[a - 1:b + 1].all():
+                out.append((a, b))
+                break
+    return out[:n]
+
+
+def _hide(w: Window, a: int, b: int) -> Window:
+    """The window with rows ``a .. b - 1`` hidden for ``w.m`` and for every marker that is
+    not visible through the real gap: the test stretch copies the gap's visibility."""
+    absent = ~np.isfinite(w.x[w.s - 1:w.e + 1]).all(axis=(0, 2))
+    absent[w.m] = True
+    x = w.x.copy()
+    x[a:b, absent] = np.nan
+    return Window(x, w.offset, w.m, a, b)
+
+
+def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CANDIDATES,
+                 validation: dict | None = None,
+                 bones: bool = False) -> tuple[np.ndarray | None, dict]:
+    """Model averaging: each candidate's estimate weighted by ``1 / e^2``, ``e`` its RMS
+    error when it reconstructs observed stretches of the same marker next to the gap,
+    with the markers that are missing in the gap hidden there too.
+
+    ``validation`` carries whole-trial candidates' estimates on those stretches (keyed
+    by method, then by ``(marker, start, stop)`` in trial rows). With ``bones`` the
+    average is projected onto the link lengths (:func:`project_bones`) when that lowers
+    the error on the test stretches.
+
+    Returns
+    -------
+    estimate : (L, 3) ndarray or None
+    info : dict
+        ``weights`` and ``errors`` per candidate (validation RMS, trial units) and
+        ``bones`` (whether the projection was applied).
+    """
+    est = {}
+    if w.e - w.s > SPLINE_REACH_SECONDS * p.rate:  # splines never compete on long gaps
+        candidates = [c for c in candidates if c not in INTERPOLATORS] or list(candidates)
+    for name in candidates:
+        e = GAP_METHODS[name](p, w)
+        if e is not None and np.isfinite(e).all():
+            est[name] = e
+    if not est:
+        return None, {}
+    tests = _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), w.m])
+    trials = []  # per test stretch: (window, truth, {name: estimate})
+    for a, b in tests:
+        hw = _hide(w, a, b)
+        got = {}
+        for name in est:
+            if name in p.external:
+                e = (validation or {}).get(name, {}).get((w.m, w.offset + a, w.offset + b))
+            else:
+                e = GAP_METHODS[name](p, hw)
+            if e is not None and np.isfinite(e).all():
+                got[name] = e
+        trials.append((hw, w.x[a:b, w.m], got))
+    err = {}
+    for name in est:
+        sq = [np.sum((got[name] - truth) ** 2, axis=1) for _, truth, got in trials
+              if name in got]
+        if sq:
+            err[name] = float(np.sqrt(np.mean(np.concatenate(sq))))
+    if not err:  # nowhere to test: trust the order of the candidate list
+        name = next(n for n in candidates if n in est)
+        out = _bone_projection(p, w, est[name]) if bones else est[name]
+        return out, {"weights": {name: 1.0}, "errors": {}, "bones": bones}
+    best = min(err.values())
+    floor = max(best, 1e-9 * (1.0 + np.abs(w.x[w.s - 1, w.m]).max()))
+    # candidates far worse than the best only add noise: keep those within 3x
+    weights = {n: 1.0 / max(e, floor) ** 2 for n, e in err.items() if e <= 3.0 * best}
+    total = sum(weights.values())
+    weights = {n: v / total for n, v in weights.items()}
+    out = sum(weights[n] * est[n] for n in weights)
+    use_bones = False
+    if bones:
+        plain = projected = 0.0
+        for hw, truth, got in trials:
+            if not all(n in got for n in weights):
+                continue
+            avg = sum(weights[n] * got[n] for n in weights)
+            plain += float(np.sum((avg - truth) ** 2))
+            projected += float(np.sum((_bone_projection(p, hw, avg) - truth) ** 2))
+        use_bones = projected < plain
+        if use_bones:
+            out = _bone_projection(p, w, out)
+    return out, {"weights": weights, "errors": err, "bones": use_bones}
+
+
+# -- fill -------------------------------------------------------------------------------
+METHOD_NAMES = ("auto", "linear", "spline", "woltring", "pattern", "rigid", "pca", "average",
+                "lstm")
+
+
+def _context(p: Problem, length: int, method: str) -> int:
+    if method in ("linear", "spline", "woltring"):
+        return max(2 * length, 60)
+    # the model-based methods see the gap's ends and the stretches model averaging tests
+    # them on (the PCA learns from the whole trial, not from the window)
+    return 2 * length + 30
+
+
+def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
+         template=None, *, smoothing: float | None = None, bones: bool | None = None,
+         short_gap: float = SHORT_GAP_SECONDS, candidates: Sequence[str] | None = None,
+         lstm: bool | None = None,
+         progress: Callable[[int], None] | None = None) -> tuple[Trial, dict]:
+    """Fill the gaps of a trial.
+
+    Parameters
+    ----------
+    trial : Trial
+        Not modified.
+    method : str
+        ``linear``, ``spline`` (cubic), ``woltring`` (quintic smoothing spline),
+        ``pattern`` (donor), ``rigid`` (Kabsch on >= 3 segment markers), ``pca``
+        (Gløersen & Federolf), ``average`` (Tits et al. model averaging of spline,
+        pattern, rigid and PCA), ``lstm`` (:mod:`mocapkit.fill.lstm`) or ``auto``: a cubic
+        spline for gaps up to ``short_gap`` seconds, model averaging (with the LSTM among
+        the candidates when a matching model is installed) for longer ones.
+    max_gap : int, optional
+        Leave gaps longer than this many frames empty (they are reported).
+    template : Template or list of Template, optional
+        Rigid groups or chains give segment membership (else learned from the trial);
+        links give the bone lengths kept by the projection.
+    smoothing : float, optional
+        Woltring penalty; default by generalised cross-validation.
+    bones : bool, optional
+        Project filled long gaps onto link lengths (template links, else the trial's most
+        rigid pairs). Default on for ``auto`` and ``average``.
+    candidates : sequence of str, optional
+        Methods that ``average`` and ``auto`` combine.
+    lstm : bool, optional
+        ``False`` keeps ``auto`` from adding the LSTM to its candidates (by default it
+        does when :func:`mocapkit.fill.lstm.model_matches` the trial).
+    progress : callable, optional
+        Called with the number of gaps done since the last call.
+
+    Returns
+    -------
+    filled : Trial
+        A copy; gaps filled, ``filled`` marks the new samples, one log entry added.
+    report : dict
+        Per gap: marker, frame, length, method and (for averaging) the weights; gaps left
+        empty with the reason.
+    """
+    t0 = time.perf_counter()
+    if method not in METHOD_NAMES:
+        raise MocapkitError(f"unknown fill method {method!r}; use one of "
+                            f"{', '.join(METHOD_NAMES)}")
+    if max_gap is not None and int(max_gap) < 1:
+        raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
+    templates = [] if template is None else (
+        list(template) if isinstance(template, list | tuple) else [template])
+    short = int(round(short_gap * trial.rate))
+    cands = tuple(candidates or AVERAGE_CANDIDATES)
+    for c in cands:
+        if c not in GAP_METHODS:
+            raise MocapkitError(f"unknown candidate method {c!r}")
+    if bones is None:
+        bones = method in ("auto", "average")
+
+    out = trial.copy()
+    gaps = analyze_gaps(trial, interior=False)
+    todo: list[GapInfo] = []
+    for g in gaps:
+        if not g.interior:
+            g.note = "before the first or after the last observation"
+        elif max_gap is not None and g.length > max_gap:
+            g.note = f"longer than max_gap ({max_gap} frames)"
+        else:
+            todo.append(g)
+    if not todo:
+        return _finish(out, trial, gaps, method, max_gap, t0)
+
+    p = Problem(trial, templates, short=short, smoothing=smoothing)
+    has_long = any(g.length > short for g in todo)
+    lstm_ok = method == "lstm" or (method == "auto" and lstm is not False and has_long
+                                   and _lstm_available(trial))
+    if method == "lstm" and not lstm_ok:
+        raise MocapkitError("method 'lstm' needs mocapkit.fill.lstm (and torch)")
+    if method == "auto" and lstm_ok:
+        cands = cands + ("lstm",)
+    validation = {}
+    if lstm_ok:
+        try:
+            validation = _run_external(p, todo, short, method, cands)
+        except MocapkitError:
+            if method == "lstm":
+                raise
+            p.external.clear()  # auto goes on without the network
+
+    batched: dict[tuple[int, str], list[GapInfo]] = {}
+    for g in todo:
+        name = method
+        if method == "auto":
+            name = _short_method(p, g.marker, g.length) if g.length <= short else "average"
+        if name in INTERPOLATORS and not (bones and g.length > short):
+            batched.setdefault((g.marker, name), []).append(g)
+            continue
+        w = p.window(g.marker, g.start, g.stop, _context(p, g.length, method))
+        if name == "average":
+            est, info = average_fill(p, w, cands, validation, bones=bones)
+            if info.get("weights"):
+                g.method = "average(" + ", ".join(f"{k} {v:.2f}"
+                                                   for k, v in info["weights"].items()) + ")"
+                if info.get("bones"):
+                    g.method += " + bones"
+        else:
+            est = GAP_METHODS[name](p, w)
+            g.method = name
+        if est is None or not np.isfinite(est).all():
+            g.method, g.note = None, f"{name}: not applicable (too few visible markers)"
+        else:
+            if bones and name != "average" and g.length > short:
+                est = _bone_projection(p, w, est)
+            out.positions[g.start:g.stop, g.marker] = est
+            out.filled[g.start:g.stop, g.marker] = True
+        if progress is not None:
+            progress(1)
+    # interpolations: one curve per marker through all its samples fills all its gaps
+    for (m, name), group in batched.items():
+        rows = np.concatenate([np.arange(g.start, g.stop) for g in group])
+        out.positions[rows, m] = _interpolate(p, name, trial.positions[:, m], rows, m)
+        out.filled[rows, m] = True
+        for g in group:
+            g.method = name
+        if progress is not None:
+            progress(len(group))
+    for g in todo:
+        g.visible_neighbours = [trial.labels[o] for o in p.segment_of(g.marker)
+                                if p.observed[g.start - 1:g.stop + 1, o].all()]
+    return _finish(out, trial, gaps, method, max_gap, t0)
+
+
+INTERPOLATORS = ("linear", "spline", "woltring")
+
+
+def _interpolate(p: Problem, name: str, x: np.ndarray, rows: np.ndarray, m: int) -> np.ndarray:
+    if name == "linear":
+        return linear_fill(x, rows)
+    if name == "spline":
+        return spline_fill(x, rows)
+    return woltring_fill(x, rows, p.lam(m))
+
+
+def _short_method(p: Problem, m: int, length: int, n_tests: int = 4) -> str:
+    """Cubic or Woltring spline for short gaps of marker ``m``: whichever reconstructs
+    ``n_tests`` hidden observed stretches of about this length better (ties: the cubic).
+    Lengths are tested in powers of 2."""
+    length = 1 << max(int(length) - 1, 0).bit_length()
+    key = (m, length)
+    if key not in p.short_choice:
+        ctx = max(2 * length, 12)
+        ok = p.observed[:, m]
+        n = len(ok)
+        span = length + 2 * ctx
+        csum = np.concatenate([[0], np.cumsum(ok)])
+        starts = np.flatnonzero(csum[span:] - csum[:-span] == span) + ctx  # gap starts
+        choice = "spline"
+        if starts.size:
+            picks = starts[np.linspace(0, starts.size - 1, min(n_tests, starts.size))
+                           .astype(np.int64)]
+            err = {"spline": 0.0, "woltring": 0.0}
+            for s in picks:
+                a, b = max(s - ctx, 0), min(s + length + ctx, n)
+                x = p.trial.positions[a:b, m].copy()
+                truth = x[s - a:s - a + length].copy()
+                x[s - a:s - a + length] = np.nan
+                rows = np.arange(s - a, s - a + length)
+                for name in err:
+                    err[name] += float(np.sum((_interpolate(p, name, x, rows, m) - truth) ** 2))
+            choice = "woltring" if err["woltring"] < err["spline"] else "spline"
+        p.short_choice[key] = choice
+    return p.short_choice[key]
+
+
+def _bone_projection(p: Problem, w: Window, est: np.ndarray,
+                     n_std: float = 1.0) -> np.ndarray:
+    """Template links keep their template lengths; without a template, the marker's most
+    rigid partners keep the length measured at the two ends of the gap (blended across
+    it), within ``n_std`` standard deviations of its variation over the trial."""
+    links = [(b if a == w.m else a, lo, hi) for a, b, lo, hi in p.links if w.m in (a, b)]
+    if links:
+        partners = w.x[w.s:w.e][:, [j for j, _, _ in links]]
+        return project_bones(est, partners, [(lo, hi) for _, lo, hi in links])
+    links = learned_links(p.mean, p.std, w.m)
+    if not links:
+        return est
+    cols = [j for j, _, _ in links]
+    ends = w.x[[w.s - 1, w.e]]  # (2, M, 3): both ends are observed for the marker
+    length = np.linalg.norm(ends[:, cols] - ends[:, [w.m]], axis=2)  # (2, K)
+    mean = np.where(np.isfinite(length), length, p.mean[w.m, cols])
+    a = ((np.arange(w.s, w.e) - (w.s - 1)) / float(w.e - w.s + 1))[:, None]
+    centre = (1.0 - a) * mean[0] + a * mean[1]  # (L, K)
+    half = n_std * p.std[w.m, cols]
+    return project_bones(est, w.x[w.s:w.e][:, cols], (centre - half, centre + half))
+
+
+def _lstm_available(trial: Trial) -> bool:
+    try:
+        from mocapkit.fill.lstm import model_matches
+    except ImportError:
+        return False
+    try:
+        return bool(model_matches(trial))
+    except (MocapkitError, OSError, ValueError):  # no usable model installed
+        return False
+
+
+def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
+                  cands: Sequence[str]) -> dict:
+    """Run the LSTM once on the gaps it may fill and once more on the test stretches of
+    model averaging; store the first as a candidate and return the second."""
+    from mocapkit.fill.lstm import fill_lstm
+
+    long = [g for g in todo if method == "lstm" or g.length > short]
+    mask = np.zeros(p.observed.shape, dtype=bool)
+    for g in long:
+        mask[g.start:g.stop, g.marker] = True
+    filled = fill_lstm(p.trial, mask=mask).positions
+    p.external["lstm"] = {(g.marker, g.start, g.stop): filled[g.start:g.stop, g.marker]
+                          for g in long}
+    if method == "lstm" or "lstm" not in cands:
+        return {}
+    hidden = p.trial.copy()
+    tests = {}
+    for g in long:
+        w = p.window(g.marker, g.start, g.stop, _context(p, g.length, "average"))
+        for a, b in _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), g.marker]):
+            tests[(g.marker, w.offset + a, w.offset + b)] = True
+            hidden.positions[w.offset + a:w.offset + b, g.marker] = np.nan
+    if not tests:
+        return {}
+    vmask = np.zeros(p.observed.shape, dtype=bool)
+    for m, a, b in tests:
+        vmask[a:b, m] = True
+    pos = fill_lstm(hidden, mask=vmask).positions
+    return {"lstm": {(m, a, b): pos[a:b, m] for m, a, b in tests}}
+
+
+def _finish(out: Trial, trial: Trial, gaps: list[GapInfo], method: str,
+            max_gap: int | None, t0: float) -> tuple[Trial, dict]:
+    # observed samples are never changed, whatever a method returned
+    observed = ~trial.missing
+    np.copyto(out.positions, trial.positions, where=observed[..., None])
+    np.copyto(out.filled, trial.filled, where=observed)
+    done = [g for g in gaps if g.method]
+    left = [g for g in gaps if not g.method]
+    n_new = int(out.filled.sum() - trial.filled.sum())
+    out.add_log("fill", method=method, max_gap=max_gap, gaps_filled=len(done),
+                gaps_left=len(left), samples_filled=n_new)
+    report = {
+        "method": method,
+        "max_gap": max_gap,
+        "n_gaps": len(gaps),
+        "gaps_filled": len(done),
+        "gaps_left": len(left),
+        "samples_filled": n_new,
+        "seconds": round(time.perf_counter() - t0, 3),
+        "filled": [g.as_dict() for g in done],
+        "left": [g.as_dict() for g in left],
+    }
+    return out, report
