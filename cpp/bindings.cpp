@@ -20,8 +20,11 @@ nb::ndarray<nb::numpy, T, nb::ndim<1>> to_numpy(std::vector<T>&& v) {
     return nb::ndarray<nb::numpy, T, nb::ndim<1>>(heap->data(), {heap->size()}, owner);
 }
 
+void bind_identify(nb::module_& m);  // defined in the identify section below
+
 NB_MODULE(_core, m) {
     m.doc() = "mocapkit C++ core";
+    bind_identify(m);
 
     m.def(
         "sorted_pairs",
@@ -54,4 +57,207 @@ NB_MODULE(_core, m) {
                                   to_numpy(std::move(c.index)));
         },
         "points"_a, "lo"_a, "hi"_a);
+}
+
+// -- identify: template graph matching (mocapkit.identify) ---------------------------------
+#include <nanobind/stl/vector.h>
+
+#include <time.h>
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "mocapkit/identify.hpp"
+
+namespace {
+
+using Flags = nb::ndarray<const uint8_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using Offsets = nb::ndarray<const int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+
+// Flat per-template arrays (concatenated, with offsets) -> TemplateSpecs.
+mocapkit::Matcher make_matcher(const std::vector<int32_t>& n_markers,
+                               const std::vector<int64_t>& link_off,
+                               const std::vector<int32_t>& link_a,
+                               const std::vector<int32_t>& link_b, const std::vector<double>& lo,
+                               const std::vector<double>& hi, const std::vector<double>& center,
+                               const std::vector<double>& weight,
+                               const std::vector<int32_t>& order,
+                               const std::vector<int32_t>& need,
+                               const std::vector<int32_t>& support,
+                               const std::vector<int32_t>& max_missing,
+                               const std::vector<int64_t>& quad_off,
+                               const std::vector<int32_t>& quads,
+                               const std::vector<int32_t>& quad_sign,
+                               const std::vector<int32_t>& mirror_strict,
+                               const std::vector<int32_t>& quotas) {
+    const size_t T = n_markers.size();
+    if (link_off.size() != T + 1 || quad_off.size() != T + 1 || max_missing.size() != T ||
+        mirror_strict.size() != T || link_b.size() != link_a.size() ||
+        lo.size() != link_a.size() || hi.size() != link_a.size() ||
+        center.size() != link_a.size() || weight.size() != link_a.size() ||
+        quads.size() != 4 * quad_sign.size() || link_off.front() != 0 || quad_off.front() != 0 ||
+        link_off.back() != static_cast<int64_t>(link_a.size()) ||
+        quad_off.back() != static_cast<int64_t>(quad_sign.size()))
+        throw nb::value_error("inconsistent template offsets");
+    std::vector<mocapkit::TemplateSpec> specs(T);
+    size_t m0 = 0;
+    for (size_t t = 0; t < T; ++t) {
+        auto& s = specs[t];
+        s.n_markers = n_markers[t];
+        const size_t M = static_cast<size_t>(n_markers[t]);
+        if (m0 + M > order.size() || m0 + M > need.size() || m0 + M > support.size())
+            throw nb::value_error("inconsistent marker arrays");
+        const auto l0 = link_off[t], l1 = link_off[t + 1];
+        s.link_a.assign(link_a.begin() + l0, link_a.begin() + l1);
+        s.link_b.assign(link_b.begin() + l0, link_b.begin() + l1);
+        s.lo.assign(lo.begin() + l0, lo.begin() + l1);
+        s.hi.assign(hi.begin() + l0, hi.begin() + l1);
+        s.center.assign(center.begin() + l0, center.begin() + l1);
+        s.weight.assign(weight.begin() + l0, weight.begin() + l1);
+        s.order.assign(order.begin() + m0, order.begin() + m0 + M);
+        s.need.assign(need.begin() + m0, need.begin() + m0 + M);
+        s.support.assign(support.begin() + m0, support.begin() + m0 + M);
+        s.max_missing = max_missing[t];
+        s.mirror_strict = mirror_strict[t] != 0;
+        const auto q0 = quad_off[t], q1 = quad_off[t + 1];
+        s.quad_sign.assign(quad_sign.begin() + q0, quad_sign.begin() + q1);
+        s.quads.assign(quads.begin() + 4 * q0, quads.begin() + 4 * q1);
+        m0 += M;
+    }
+    return mocapkit::Matcher(std::move(specs), quotas);
+}
+
+// Instances of consecutive frames, flattened; row r of `indices` starts at index_off[r].
+struct Flat {
+    std::vector<int32_t> tmpl, instance, n_found, flags;
+    std::vector<int64_t> indices;
+    std::vector<double> residual;
+    void add(const mocapkit::FrameResult& r) {
+        for (const auto& im : r.instances) {
+            tmpl.push_back(im.tmpl);
+            instance.push_back(im.instance);
+            n_found.push_back(im.n_found);
+            flags.push_back(im.flags);
+            residual.push_back(im.residual);
+            indices.insert(indices.end(), im.indices.begin(), im.indices.end());
+        }
+    }
+    nb::tuple take() {
+        return nb::make_tuple(to_numpy(std::move(tmpl)), to_numpy(std::move(instance)),
+                              to_numpy(std::move(indices)), to_numpy(std::move(residual)),
+                              to_numpy(std::move(n_found)), to_numpy(std::move(flags)));
+    }
+};
+
+// CPU time of this thread: on a shared machine, the time the frame took on one core.
+int64_t thread_cpu_ns() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+}  // namespace
+
+void bind_identify(nb::module_& m) {
+    nb::class_<mocapkit::Matcher>(m, "Matcher")
+        .def("__init__",
+             [](mocapkit::Matcher* self, const std::vector<int32_t>& n_markers,
+                const std::vector<int64_t>& link_off, const std::vector<int32_t>& link_a,
+                const std::vector<int32_t>& link_b, const std::vector<double>& lo,
+                const std::vector<double>& hi, const std::vector<double>& center,
+                const std::vector<double>& weight, const std::vector<int32_t>& order,
+                const std::vector<int32_t>& need,
+                const std::vector<int32_t>& support, const std::vector<int32_t>& max_missing,
+                const std::vector<int64_t>& quad_off, const std::vector<int32_t>& quads,
+                const std::vector<int32_t>& quad_sign, const std::vector<int32_t>& mirror_strict,
+                const std::vector<int32_t>& quotas) {
+                 try {
+                     new (self) mocapkit::Matcher(make_matcher(
+                         n_markers, link_off, link_a, link_b, lo, hi, center, weight, order, need,
+                         support, max_missing, quad_off, quads, quad_sign, mirror_strict,
+                         quotas));
+                 } catch (const std::invalid_argument& e) {
+                     throw nb::value_error(e.what());
+                 }
+             })
+        .def(
+            "identify",
+            [](const mocapkit::Matcher& self, Points points, Flags usable,
+               const std::vector<int32_t>& anchor_tmpl, const std::vector<int64_t>& anchor_idx,
+               int64_t budget, bool mirror_check) {
+                const int64_t n = static_cast<int64_t>(points.shape(0));
+                if (static_cast<int64_t>(usable.shape(0)) != n)
+                    throw nb::value_error("usable must have one flag per point");
+                std::vector<mocapkit::Anchor> anchors;
+                size_t off = 0;
+                for (int32_t t : anchor_tmpl) {
+                    if (t < 0 || t >= static_cast<int32_t>(self.n_templates()))
+                        throw nb::value_error("anchor names an unknown template");
+                    const size_t M = static_cast<size_t>(self.templates()[t].n_markers);
+                    if (off + M > anchor_idx.size())
+                        throw nb::value_error("anchor indices too short");
+                    mocapkit::Anchor a;
+                    a.tmpl = t;
+                    a.fixed.assign(anchor_idx.begin() + off, anchor_idx.begin() + off + M);
+                    for (int64_t p : a.fixed)
+                        if (p >= n) throw nb::value_error("anchor point out of range");
+                    anchors.push_back(std::move(a));
+                    off += M;
+                }
+                mocapkit::FrameResult r;
+                {
+                    nb::gil_scoped_release release;
+                    r = self.identify(points.data(), n, usable.data(), anchors, budget,
+                                      mirror_check);
+                }
+                Flat flat;
+                flat.add(r);
+                return nb::make_tuple(flat.take(), r.flags, r.nodes);
+            },
+            "points"_a, "usable"_a, "anchor_tmpl"_a, "anchor_idx"_a, "budget"_a,
+            "mirror_check"_a)
+        .def(
+            "identify_sequence",
+            [](const mocapkit::Matcher& self, Points points, Offsets offsets, int64_t budget,
+               bool mirror_check) {
+                const size_t F = offsets.shape(0) ? offsets.shape(0) - 1 : 0;
+                const int64_t* off = offsets.data();
+                for (size_t f = 0; f < F; ++f)
+                    if (off[f] < 0 || off[f + 1] < off[f] ||
+                        off[f + 1] > static_cast<int64_t>(points.shape(0)))
+                        throw nb::value_error("offsets must rise within the points");
+                Flat flat;
+                std::vector<int64_t> inst_off{0}, nodes(F), time_ns(F), cpu_ns(F);
+                std::vector<int32_t> flags(F);
+                {
+                    nb::gil_scoped_release release;
+                    const std::vector<mocapkit::Anchor> none;
+                    std::vector<uint8_t> usable;
+                    for (size_t f = 0; f < F; ++f) {
+                        const int64_t n = off[f + 1] - off[f];
+                        const double* p = points.data() + 3 * off[f];
+                        const auto t0 = std::chrono::steady_clock::now();
+                        const int64_t c0 = thread_cpu_ns();
+                        usable.assign(static_cast<size_t>(n), 0);
+                        for (int64_t k = 0; k < n; ++k)
+                            usable[k] = std::isfinite(p[3 * k]) && std::isfinite(p[3 * k + 1]) &&
+                                        std::isfinite(p[3 * k + 2]);
+                        const mocapkit::FrameResult r =
+                            self.identify(p, n, usable.data(), none, budget, mirror_check);
+                        const auto t1 = std::chrono::steady_clock::now();
+                        cpu_ns[f] = thread_cpu_ns() - c0;
+                        time_ns[f] =
+                            std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+                        flat.add(r);
+                        inst_off.push_back(static_cast<int64_t>(flat.tmpl.size()));
+                        flags[f] = r.flags;
+                        nodes[f] = r.nodes;
+                    }
+                }
+                return nb::make_tuple(to_numpy(std::move(inst_off)), flat.take(),
+                                      to_numpy(std::move(flags)), to_numpy(std::move(nodes)),
+                                      to_numpy(std::move(time_ns)), to_numpy(std::move(cpu_ns)));
+            },
+            "points"_a, "offsets"_a, "budget"_a, "mirror_check"_a);
 }

@@ -1,0 +1,599 @@
+#include "mocapkit/identify.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "mocapkit/pairs.hpp"
+
+namespace mocapkit {
+
+namespace {
+
+// Search nodes left in this frame; every point tried and every "missing" is a node.
+struct Budget {
+    int64_t limit = 0, nodes = 0;
+    bool exhausted = false;
+    bool take() {
+        if (nodes >= limit) {
+            exhausted = true;
+            return false;
+        }
+        ++nodes;
+        return true;
+    }
+};
+
+// det[b - a, c - a, d - a], in the reference's order of operations.
+double signed_volume(const double* p, int64_t a, int64_t b, int64_t c, int64_t d) {
+    const double* A = p + 3 * a;
+    const double* B = p + 3 * b;
+    const double* C = p + 3 * c;
+    const double* D = p + 3 * d;
+    const double ux = B[0] - A[0], uy = B[1] - A[1], uz = B[2] - A[2];
+    const double vx = C[0] - A[0], vy = C[1] - A[1], vz = C[2] - A[2];
+    const double wx = D[0] - A[0], wy = D[1] - A[1], wz = D[2] - A[2];
+    return ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx);
+}
+
+// Per template entry and frame: candidate points per marker, and per link the partners
+// of each point along its candidate edges (CSR, in candidate-edge order: by length).
+// Flat arrays: few allocations per frame.
+struct EntryData {
+    std::vector<int64_t> cand_off, cand;  // marker m: cand[cand_off[m] .. cand_off[m+1]]
+    // link l, point q: pidx[pbase[l] + poff[l * (n + 1) + q] .. + poff[l * (n + 1) + q + 1]]
+    std::vector<int64_t> poff, pbase, pidx;
+};
+
+// Best assignment of one template instance on the free points (see _reference._Search).
+class Search {
+public:
+    Search(const TemplateSpec& ct, const std::vector<double>& dist, const double* points,
+           int64_t n, const EntryData& data, const std::vector<int64_t>& fixed,
+           const std::vector<uint8_t>& used, Budget& budget, bool mirror_check)
+        : ct_(ct), dist_(dist), points_(points), n_(n), data_(data), fixed_(fixed),
+          budget_(budget), mirror_check_(mirror_check) {
+        const int32_t m = ct.n_markers;
+        for (int32_t k = 0; k < m; ++k) n_fixed_ += fixed[k] >= 0;
+        for (int32_t k : ct.order)
+            if (fixed[k] >= 0) order_.push_back(k);
+        for (int32_t k : ct.order)
+            if (fixed[k] < 0) order_.push_back(k);
+        cand_off_.assign(static_cast<size_t>(m) + 1, 0);
+        cand_.reserve(data.cand.size());
+        is_cand_.assign(static_cast<size_t>(m) * static_cast<size_t>(n), 0);
+        for (int32_t k = 0; k < m; ++k) {
+            for (int64_t r = data.cand_off[k]; r < data.cand_off[k + 1]; ++r) {
+                const int64_t p = data.cand[r];
+                if (!used[p]) {
+                    cand_.push_back(p);
+                    is_cand_[k * n + p] = 1;
+                }
+            }
+            cand_off_[k + 1] = static_cast<int64_t>(cand_.size());
+        }
+        max_missing_ = n_fixed_ ? m - n_fixed_ : ct.max_missing;
+        assign_.assign(m, -1);
+        support_.assign(m, 0);
+        taken_.assign(static_cast<size_t>(n), 0);
+        // Forward checking: a marker is dead when no free candidate is consistent with its
+        // placed neighbours; dead markers will be missing, which bounds the search.
+        missing_.assign(m, 0);
+        dead_.assign(m, 0);
+        for (int32_t k = 0; k < m; ++k) {
+            dead_[k] = fixed[k] < 0 && cand_off_[k] == cand_off_[k + 1];
+            n_dead_ += dead_[k];
+        }
+        n_links_ = static_cast<int64_t>(ct.link_a.size());
+    }
+
+    // Iterative deepening on the number of missing markers (see the reference).
+    void run() {
+        // The cap on misses by choice only grows when no assignment exists under it.
+        for (cap_ = kMaxChosenMisses; cap_ <= std::max(max_missing_, kMaxChosenMisses);
+             ++cap_) {
+            for (limit_ = 0; limit_ <= max_missing_; ++limit_) {
+                visit(0, 0, 0, 0.0, 0);
+                if (has_best || budget_.exhausted) break;
+            }
+            if (has_best || budget_.exhausted) break;
+        }
+        if (budget_.exhausted) flags_ |= kBudget;
+    }
+
+    bool has_best = false;
+    std::vector<int64_t> best;
+    int32_t best_found = 0, best_misses = 0;
+    double best_rms = 0.0;
+    int32_t flags() const { return flags_; }
+
+private:
+    bool pruned(int32_t misses, double sse) const {
+        const int32_t bound = misses + n_dead_;  // markers that will be missing, at least
+        if (bound > limit_) return true;
+        if (!has_best) return false;
+        if (bound > best_misses) return true;
+        // Every leaf of this level has as many misses as the best, so only a smaller RMS
+        // could win; the leaf keeps at most n_links - lost links.
+        const int64_t nl_most = n_links_ - lost_;
+        return nl_most > 0 && std::sqrt(sse / static_cast<double>(nl_most)) > best_rms;
+    }
+
+    void visit(size_t k, int32_t misses, int32_t chosen, double sse, int64_t nl) {
+        if (budget_.exhausted || pruned(misses, sse)) return;
+        if (k == order_.size()) {
+            leaf(misses, sse, nl);
+            return;
+        }
+        const int32_t m = order_[k];
+        if (fixed_[m] >= 0) {
+            if (budget_.take()) {
+                double s = sse;
+                int64_t c = nl;
+                links(m, fixed_[m], s, c, false);
+                place(k, m, fixed_[m], misses, chosen, s, c);
+            }
+            return;
+        }
+        int32_t placed_any = 0;
+        // a marker that can no longer reach its support is missing, not a choice
+        if (!dead_[m] && potential(m) >= ct_.support[m]) {
+            const auto [first, last] = options(m);
+            for (const int64_t* it = first; it != last; ++it) {
+                const int64_t p = *it;
+                if (!is_cand_[m * n_ + p]) continue;
+                if (!budget_.take()) return;
+                if (taken_[p]) continue;
+                double s = sse;
+                int64_t c = nl;
+                if (links(m, p, s, c, true)) {
+                    placed_any = 1;
+                    place(k, m, p, misses, chosen, s, c);
+                }
+            }
+        }
+        // A miss although a point fits is a choice; at most cap_ of them.
+        if (placed_any && chosen >= cap_) return;
+        if (misses < limit_ && (!has_best || misses < best_misses)) {
+            if (budget_.take()) skip(k, m, misses, chosen + placed_any, sse, nl);
+        }
+    }
+
+    // Candidates of m worth trying: the partners, along the placed link with the fewest,
+    // of its placed neighbour, by edge length (callers skip non-candidates); else cand_.
+    std::pair<const int64_t*, const int64_t*> options(int32_t m) const {
+        int64_t best = -1, lo = 0, hi = 0;
+        int32_t link = -1;
+        for (const auto& [l, other] : ct_.adj[m]) {
+            const int64_t q = assign_[other];
+            if (q < 0) continue;
+            const int64_t* row = data_.poff.data() + l * (n_ + 1) + q;
+            const int64_t a = row[0], b = row[1];
+            if (best < 0 || b - a < best) {
+                best = b - a;
+                lo = a;
+                hi = b;
+                link = l;
+            }
+        }
+        if (link < 0) return {cand_.data() + cand_off_[m], cand_.data() + cand_off_[m + 1]};
+        const int64_t* base = data_.pidx.data() + data_.pbase[link];
+        return {base + lo, base + hi};
+    }
+
+    // Links of m that may still be consistent: to markers neither missing nor dead.
+    int32_t potential(int32_t m) const {
+        int32_t c = 0;
+        for (const auto& e : ct_.adj[m]) c += !missing_[e.second] && !dead_[e.second];
+        return c;
+    }
+
+    // Whether a placed neighbour of one of the markers can no longer reach its support.
+    bool doomed(const int32_t* first, const int32_t* last) const {
+        for (const int32_t* it = first; it != last; ++it)
+            for (const auto& e : ct_.adj[*it]) {
+                const int32_t nb = e.second;
+                if (assign_[nb] >= 0 && fixed_[nb] < 0 && potential(nb) < ct_.support[nb])
+                    return true;
+            }
+        return false;
+    }
+
+    bool consistent(int32_t m, int64_t q) const {
+        const double* row = dist_.data() + q * n_;
+        for (const auto& [l, other] : ct_.adj[m]) {
+            const int64_t q2 = assign_[other];
+            if (q2 >= 0 && (row[q2] < ct_.lo[l] || row[q2] > ct_.hi[l])) return false;
+        }
+        return true;
+    }
+
+    // Marks the unplaced neighbours of m left without a consistent candidate.
+    size_t forward(int32_t m) {
+        const size_t before = newly_.size();
+        for (const auto& e : ct_.adj[m]) {
+            const int32_t nb = e.second;
+            if (assign_[nb] >= 0 || missing_[nb] || dead_[nb] || fixed_[nb] >= 0) continue;
+            bool any = false;
+            const auto [first, last] = options(nb);
+            for (const int64_t* it = first; it != last; ++it)
+                if (is_cand_[nb * n_ + *it] && !taken_[*it] && consistent(nb, *it)) {
+                    any = true;
+                    break;
+                }
+            if (!any) {
+                dead_[nb] = 1;
+                newly_.push_back(nb);
+            }
+        }
+        n_dead_ += static_cast<int32_t>(newly_.size() - before);
+        return before;
+    }
+
+    // Declares m missing (a dead marker moves from the bound into misses).
+    void skip(size_t k, int32_t m, int32_t misses, int32_t chosen, double sse, int64_t nl) {
+        const int32_t was_dead = dead_[m];
+        n_dead_ -= was_dead;
+        int64_t lost = 0;
+        for (const auto& e : ct_.adj[m]) lost += !missing_[e.second];
+        missing_[m] = 1;
+        lost_ += lost;
+        if (!doomed(&m, &m + 1)) visit(k + 1, misses + 1, chosen, sse, nl);
+        missing_[m] = 0;
+        lost_ -= lost;
+        n_dead_ += was_dead;
+    }
+
+    // Checks the links of m to placed markers and accumulates their squared residuals.
+    bool links(int32_t m, int64_t p, double& sse, int64_t& nl, bool check) const {
+        const double* row = dist_.data() + p * n_;
+        for (const auto& [l, other] : ct_.adj[m]) {
+            const int64_t q = assign_[other];
+            if (q < 0) continue;
+            const double d = row[q];
+            if (check && (d < ct_.lo[l] || d > ct_.hi[l])) return false;
+            const double r = (d - ct_.center[l]) * ct_.weight[l];
+            sse += r * r;
+            nl += 1;
+        }
+        return true;
+    }
+
+    void place(size_t k, int32_t m, int64_t p, int32_t misses, int32_t chosen, double sse,
+               int64_t nl) {
+        assign_[m] = p;
+        taken_[p] = 1;
+        for (const auto& e : ct_.adj[m])
+            if (assign_[e.second] >= 0 && e.second != m) {
+                ++support_[m];
+                ++support_[e.second];
+            }
+        const size_t mark = forward(m);
+        if (!doomed(newly_.data() + mark, newly_.data() + newly_.size()))
+            visit(k + 1, misses, chosen, sse, nl);
+        for (size_t i = mark; i < newly_.size(); ++i) dead_[newly_[i]] = 0;
+        n_dead_ -= static_cast<int32_t>(newly_.size() - mark);
+        newly_.resize(mark);
+        for (const auto& e : ct_.adj[m])
+            if (assign_[e.second] >= 0 && e.second != m) {
+                --support_[m];
+                --support_[e.second];
+            }
+        taken_[p] = 0;
+        assign_[m] = -1;
+    }
+
+    void leaf(int32_t misses, double sse, int64_t nl) {
+        const int32_t m_total = ct_.n_markers;
+        for (int32_t m = 0; m < m_total; ++m)
+            if (assign_[m] >= 0 && fixed_[m] < 0 && support_[m] < ct_.support[m]) return;
+        const int32_t n_found = m_total - misses;
+        if (n_fixed_ == 0 && n_found < std::min(3, m_total)) return;
+        const double rms = nl > 0 ? std::sqrt(sse / static_cast<double>(nl)) : 0.0;
+        if (has_best && !(n_found > best_found || (n_found == best_found && rms < best_rms)))
+            return;
+        if (mirror_check_ && mirrored()) {
+            flags_ |= kMirrored;
+            return;
+        }
+        best = assign_;
+        has_best = true;
+        best_found = n_found;
+        best_misses = misses;
+        best_rms = rms;
+    }
+
+    // Most complete quadruples flip sign; with none complete, chirality is undecided and
+    // the leaf is rejected too.
+    bool mirrored() const {
+        if (ct_.quad_sign.empty()) return false;
+        int agree = 0, flip = 0;
+        for (size_t q = 0; q < ct_.quad_sign.size(); ++q) {
+            const int64_t a = assign_[ct_.quads[4 * q]], b = assign_[ct_.quads[4 * q + 1]];
+            const int64_t c = assign_[ct_.quads[4 * q + 2]], d = assign_[ct_.quads[4 * q + 3]];
+            if (a < 0 || b < 0 || c < 0 || d < 0) continue;
+            const double v = signed_volume(points_, a, b, c, d);
+            if (v == 0.0) continue;
+            if ((v > 0.0) == (ct_.quad_sign[q] > 0))
+                ++agree;
+            else
+                ++flip;
+        }
+        return ct_.mirror_strict ? flip >= agree : flip > agree;
+    }
+
+    const TemplateSpec& ct_;
+    const std::vector<double>& dist_;
+    const double* points_;
+    int64_t n_;
+    const EntryData& data_;
+    const std::vector<int64_t>& fixed_;
+    Budget& budget_;
+    bool mirror_check_;
+    int32_t n_fixed_ = 0, max_missing_ = 0, limit_ = 0, cap_ = kMaxChosenMisses, flags_ = 0;
+    std::vector<int32_t> order_;
+    std::vector<int64_t> cand_off_, cand_;
+    std::vector<int64_t> assign_;
+    std::vector<int32_t> support_;
+    std::vector<uint8_t> taken_;
+    std::vector<uint8_t> missing_, dead_, is_cand_;
+    std::vector<int32_t> newly_;  // stack of markers made dead, undone on backtrack
+    int32_t n_dead_ = 0;
+    int64_t n_links_ = 0, lost_ = 0;  // lost: links with a missing end
+};
+
+// sorted_pairs restricted to pairs no longer than max_len (the longest link): the same
+// order and values as the reference's full sorted list, whose longer pairs no link can
+// use, without sorting them. dist gets every pair's length (n x n, NaN on non-finite).
+SortedPairs short_pairs(const double* points, int64_t n, double max_len,
+                        std::vector<double>& dist) {
+    dist.assign(static_cast<size_t>(n * n), std::numeric_limits<double>::quiet_NaN());
+    std::vector<int32_t> valid;
+    for (int64_t k = 0; k < n; ++k) {
+        const double* p = points + 3 * k;
+        if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))
+            valid.push_back(static_cast<int32_t>(k));
+    }
+    struct Pair {
+        double d;
+        int32_t i, j;
+    };
+    std::vector<Pair> kept;
+    for (size_t a = 0; a < valid.size(); ++a) {
+        const double* p = points + 3 * valid[a];
+        for (size_t b = a + 1; b < valid.size(); ++b) {
+            const double* q = points + 3 * valid[b];
+            const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+            const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
+            dist[valid[a] * n + valid[b]] = d;
+            dist[valid[b] * n + valid[a]] = d;
+            if (d <= max_len) kept.push_back({d, valid[a], valid[b]});
+        }
+    }
+    // generated in (i, j) order, so a stable sort breaks ties as sorted_pairs does
+    std::stable_sort(kept.begin(), kept.end(),
+                     [](const Pair& x, const Pair& y) { return x.d < y.d; });
+    SortedPairs out;
+    out.dist.reserve(kept.size());
+    out.i.reserve(kept.size());
+    out.j.reserve(kept.size());
+    for (const Pair& e : kept) {
+        out.dist.push_back(e.d);
+        out.i.push_back(e.i);
+        out.j.push_back(e.j);
+    }
+    return out;
+}
+
+}  // namespace
+
+Matcher::Matcher(std::vector<TemplateSpec> templates, std::vector<int32_t> quotas)
+    : templates_(std::move(templates)), quotas_(std::move(quotas)) {
+    if (quotas_.empty() || templates_.size() % quotas_.size() != 0)
+        throw std::invalid_argument("templates must be passes x quotas entries");
+    first_link_.push_back(0);
+    for (auto& t : templates_) {
+        const size_t L = t.link_a.size();
+        const size_t M = static_cast<size_t>(t.n_markers);
+        if (t.link_b.size() != L || t.lo.size() != L || t.hi.size() != L ||
+            t.center.size() != L || t.weight.size() != L || t.order.size() != M ||
+            t.need.size() != M || t.support.size() != M ||
+            t.quads.size() != 4 * t.quad_sign.size())
+            throw std::invalid_argument("inconsistent template arrays");
+        t.adj.assign(M, {});
+        for (size_t l = 0; l < L; ++l) {
+            const int32_t a = t.link_a[l], b = t.link_b[l];
+            if (a < 0 || b < 0 || a >= t.n_markers || b >= t.n_markers)
+                throw std::invalid_argument("link names a marker out of range");
+            t.adj[a].emplace_back(static_cast<int32_t>(l), b);
+            t.adj[b].emplace_back(static_cast<int32_t>(l), a);
+        }
+        for (int32_t q : t.quads)
+            if (q < 0 || q >= t.n_markers) throw std::invalid_argument("bad quadruple");
+        for (int32_t k : t.order)
+            if (k < 0 || k >= t.n_markers) throw std::invalid_argument("bad marker order");
+        lo_.insert(lo_.end(), t.lo.begin(), t.lo.end());
+        hi_.insert(hi_.end(), t.hi.begin(), t.hi.end());
+        first_link_.push_back(first_link_.back() + static_cast<int64_t>(L));
+    }
+    for (double h : hi_) max_hi_ = std::max(max_hi_, h);
+}
+
+FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* usable,
+                              const std::vector<Anchor>& anchors, int64_t budget,
+                              bool mirror_check) const {
+    const size_t T = quotas_.size();
+    const size_t E = templates_.size();
+    std::vector<double> dist;
+    const SortedPairs pairs = short_pairs(points, n, max_hi_, dist);
+    // Candidate edges of link g: rows edge_lo[g] .. edge_hi[g] - 1 of the sorted pairs,
+    // the range candidate_pairs would list, without copying it.
+    const size_t K = lo_.size();
+    std::vector<int64_t> edge_lo(K), edge_hi(K);
+    for (size_t g = 0; g < K; ++g) {
+        const auto begin = pairs.dist.begin(), end = pairs.dist.end();
+        edge_lo[g] = std::lower_bound(begin, end, lo_[g]) - begin;
+        edge_hi[g] = std::max<int64_t>(edge_lo[g], std::upper_bound(begin, end, hi_[g]) - begin);
+    }
+    // Candidate points per marker: a candidate edge for at least need[m] of its links.
+    // Computed when an entry is first searched (later passes are rarely needed).
+    std::vector<EntryData> data(E);
+    std::vector<uint8_t> have_data(E, 0);
+    std::vector<int64_t> stamp(static_cast<size_t>(n), -1), fill;
+    auto candidates = [&](size_t t) -> const EntryData& {
+        if (have_data[t]) return data[t];
+        have_data[t] = 1;
+        const TemplateSpec& ct = templates_[t];
+        const size_t M = static_cast<size_t>(ct.n_markers);
+        const size_t L = ct.link_a.size();
+        EntryData& d = data[t];
+        d.poff.assign(L * static_cast<size_t>(n + 1), 0);
+        d.pbase.assign(L + 1, 0);
+        std::vector<int32_t> count(M * static_cast<size_t>(n), 0);
+        for (size_t l = 0; l < L; ++l) {
+            const int64_t g = first_link_[t] + static_cast<int64_t>(l);
+            int64_t* off = d.poff.data() + l * static_cast<size_t>(n + 1);
+            for (int64_t e = edge_lo[g]; e < edge_hi[g]; ++e) {
+                ++off[pairs.i[e] + 1];
+                ++off[pairs.j[e] + 1];
+                for (int64_t p : {static_cast<int64_t>(pairs.i[e]),
+                                  static_cast<int64_t>(pairs.j[e])}) {
+                    if (stamp[p] == g) continue;
+                    stamp[p] = g;
+                    ++count[ct.link_a[l] * n + p];
+                    ++count[ct.link_b[l] * n + p];
+                }
+            }
+            for (int64_t p = 0; p < n; ++p) off[p + 1] += off[p];
+            const int64_t base = d.pbase[l];
+            d.pbase[l + 1] = base + off[n];
+            d.pidx.resize(static_cast<size_t>(d.pbase[l + 1]));
+            fill.assign(off, off + n);
+            for (int64_t e = edge_lo[g]; e < edge_hi[g]; ++e) {
+                d.pidx[base + fill[pairs.i[e]]++] = pairs.j[e];
+                d.pidx[base + fill[pairs.j[e]]++] = pairs.i[e];
+            }
+        }
+        d.cand_off.assign(M + 1, 0);
+        for (size_t m = 0; m < M; ++m) {
+            for (int64_t p = 0; p < n; ++p)
+                if (count[m * n + p] >= ct.need[m]) d.cand.push_back(p);
+            d.cand_off[m + 1] = static_cast<int64_t>(d.cand.size());
+        }
+        return d;
+    };
+
+    std::vector<uint8_t> used(static_cast<size_t>(n));
+    for (int64_t p = 0; p < n; ++p) used[p] = !usable[p];
+    Budget state;
+    state.limit = budget;
+    FrameResult out;
+    std::vector<int32_t> count(T, 0);
+
+    auto commit = [&](size_t t, const std::vector<int64_t>& best, const Search& s,
+                      int32_t best_found, double best_rms, int32_t extra) {
+        InstanceMatch im;
+        im.tmpl = static_cast<int32_t>(t);
+        im.instance = count[t]++;
+        im.indices = best;
+        im.residual = best_rms;
+        im.n_found = best_found;
+        im.flags = s.flags() | extra;
+        if (best_found < templates_[t].n_markers) im.flags |= kPartial;
+        out.flags |= s.flags() & (kMirrored | kBudget);
+        for (int64_t p : best)
+            if (p >= 0) used[p] = 1;
+        out.instances.push_back(std::move(im));
+    };
+
+    for (const Anchor& a : anchors)
+        for (int64_t p : a.fixed)
+            if (p >= 0) used[p] = 1;
+    for (const Anchor& a : anchors) {
+        const size_t t = static_cast<size_t>(a.tmpl);
+        for (int64_t p : a.fixed)
+            if (p >= 0) used[p] = 0;
+        Search s(templates_[t], dist, points, n, candidates(t), a.fixed, used, state,
+                 mirror_check);
+        s.run();
+        for (int64_t p : a.fixed)
+            if (p >= 0) used[p] = 1;
+        if (s.has_best) {
+            commit(t, s.best, s, s.best_found, s.best_rms, kAnchored);
+        } else {  // budget ran out before any leaf: keep the anchors alone
+            int32_t found = 0;
+            for (int64_t p : a.fixed) found += p >= 0;
+            commit(t, a.fixed, s, found, s.best_rms, kAnchored);
+        }
+    }
+
+    // Best-first joint assignment; only matches that lost a point are searched again.
+    struct Cached {
+        bool valid = false;
+        std::vector<int64_t> best;
+        int32_t found = 0;
+        double rms = 0.0;
+        int32_t flags = 0;
+    };
+    for (size_t first = 0; first < E; first += T) {
+        const int32_t extra = first ? kRelaxed : 0;
+        std::vector<Cached> cache(T);
+        std::vector<uint8_t> dirty(T, 1), dead(T, 0);
+        while (true) {
+            for (size_t t = 0; t < T; ++t) {
+                if (count[t] < quotas_[t] && !dead[t] && dirty[t]) {
+                    const TemplateSpec& ct = templates_[first + t];
+                    const std::vector<int64_t> none(ct.n_markers, -1);
+                    Search s(ct, dist, points, n, candidates(first + t), none, used, state,
+                             mirror_check);
+                    s.run();
+                    out.flags |= s.flags() & (kMirrored | kBudget);
+                    cache[t] = Cached{s.has_best, s.best, s.best_found, s.best_rms, s.flags()};
+                    dirty[t] = 0;
+                    dead[t] = !s.has_best;
+                }
+            }
+            int64_t pick = -1;
+            for (size_t t = 0; t < T; ++t) {
+                if (count[t] >= quotas_[t] || dead[t]) continue;
+                if (pick < 0) {
+                    pick = static_cast<int64_t>(t);
+                    continue;
+                }
+                const Cached& a = cache[t];
+                const Cached& b = cache[pick];
+                const int32_t ma = templates_[t].n_markers - a.found;
+                const int32_t mb = templates_[pick].n_markers - b.found;
+                if (ma < mb || (ma == mb && a.rms < b.rms)) pick = static_cast<int64_t>(t);
+            }
+            if (pick < 0) break;
+            const size_t t = static_cast<size_t>(pick);
+            const Cached c = cache[t];
+            InstanceMatch im;
+            im.tmpl = static_cast<int32_t>(t);
+            im.instance = count[t]++;
+            im.indices = c.best;
+            im.residual = c.rms;
+            im.n_found = c.found;
+            im.flags = c.flags | extra;
+            if (c.found < templates_[t].n_markers) im.flags |= kPartial;
+            for (int64_t p : c.best)
+                if (p >= 0) used[p] = 1;
+            out.instances.push_back(std::move(im));
+            dirty[t] = 1;
+            for (size_t u = 0; u < T; ++u) {
+                if (u == t || count[u] >= quotas_[u] || dead[u] || dirty[u]) continue;
+                for (int64_t p : cache[u].best)
+                    if (p >= 0 && used[p]) {
+                        dirty[u] = 1;
+                        break;
+                    }
+            }
+        }
+    }
+    out.nodes = state.nodes;
+    return out;
+}
+
+}  // namespace mocapkit

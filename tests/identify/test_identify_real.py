@@ -1,0 +1,92 @@
+"""Identification on real captures (skipped when ../shared/data is absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapkit._backend import core
+from mocapkit.identify import Matcher, estimate_reference, rigid_align
+from mocapkit.io import read, read_pointcloud
+from mocapkit.template import build_template, read_seed_links, template_columns
+from mocapkit.trial import PointCloudSequence
+
+BOARDS = "graph-matching-cortex/input/Cotex/"
+
+
+def _key(res):
+    return ([(m.template, m.instance, m.indices.tolist(), m.residual, sorted(m.flags))
+             for m in res.instances], res.nodes, sorted(res.flags))
+
+
+@pytest.fixture(scope="module")
+def boards():
+    folder = Path(__file__).resolve().parents[2].parent / "shared" / "data" / BOARDS
+    if not (folder / "8Board1.txt").exists():
+        pytest.skip(f"real data not available: {folder / '8Board1.txt'}")
+    seq = read_pointcloud(folder / "8Board1.txt")
+    seed = read_seed_links(folder / "8Board_marker_templates.txt", tolerance=3.0)
+    return seq, seed, estimate_reference(seq, seed, n_frames=200)
+
+
+def test_eight_boards_all_found_without_label_swaps(boards):
+    seq, _, learned = boards
+    frames = PointCloudSequence(seq.points[seq.offsets[200]:seq.offsets[600]],
+                                seq.offsets[200:601] - seq.offsets[200])
+    res = Matcher(learned).identify_sequence(frames)
+    found = np.array([[any(m.template == t for m in r.instances) for t in range(8)]
+                      for r in res.frames])
+    assert found.all(axis=1).mean() >= 0.99
+    # label swaps: a board's markers must follow one rigid motion from frame to frame
+    for t, tpl in enumerate(learned):
+        x = np.full((frames.n_frames, tpl.n_markers, 3), np.nan)
+        for f, r in enumerate(res.frames):
+            for m in r.of(t):
+                ok = m.indices >= 0
+                x[f, ok] = frames.frame(f)[m.indices[ok]]
+        for f in range(frames.n_frames - 1):
+            both = np.isfinite(x[f]).all(axis=1) & np.isfinite(x[f + 1]).all(axis=1)
+            if both.sum() >= 3:
+                R, t_ = rigid_align(x[f, both], x[f + 1, both])
+                assert np.linalg.norm(x[f, both] @ R.T + t_ - x[f + 1, both], axis=1).max() < 20
+
+
+def test_eight_boards_core_matches_reference(boards):
+    if core() is None:
+        pytest.skip("C++ core not built")
+    seq, seed, learned = boards
+    for templates in (seed, learned):
+        m = Matcher(templates)
+        for f in range(0, 2400, 300):
+            assert _key(m.identify(seq.frame(f))) == _key(m.identify(seq.frame(f),
+                                                                      use_core=False))
+
+
+def test_body_trial_relabeled_after_stripping(data):
+    trial = read(data("btkdata/Input/C3DSamples/PiG/PiG_Motion-FlatFoot-Full.c3d"))
+    tpl = build_template(trial)[0]
+    x = trial.positions[:, template_columns(tpl, trial)]
+    rng = np.random.default_rng(0)
+    matcher = Matcher([tpl])
+    correct = wrong = present = 0
+    for f in range(0, trial.n_frames, 16):
+        present_f = np.flatnonzero(np.isfinite(x[f]).all(axis=1))
+        keep = np.sort(rng.choice(present_f, present_f.size - 2, replace=False))
+        lo, hi = x[f, keep].min(axis=0), x[f, keep].max(axis=0)
+        pts = np.concatenate([x[f, keep], rng.uniform(lo, hi, (3, 3))])
+        truth = np.concatenate([keep, [-1, -1, -1]])
+        perm = rng.permutation(len(pts))
+        pts, truth = pts[perm], truth[perm]
+        res = matcher.identify(pts)
+        if core() is not None:
+            assert _key(res) == _key(matcher.identify(pts, use_core=False))
+        present += len(keep)
+        for m in res.instances:
+            got = m.indices >= 0
+            hit = truth[m.indices[got]] == np.flatnonzero(got)
+            correct += hit.sum()
+            wrong += (~hit).sum()
+    assert correct / present >= 0.95
+    assert wrong / (correct + wrong) <= 0.01
