@@ -1,0 +1,159 @@
+"""A bank of Kalman filters, one per tracked marker, all stepped at once.
+
+Each marker moves independently along x, y and z with the same motion model, so the state
+of marker ``i`` is ``x[:, i]`` of shape ``(n, 3)`` (position, velocity[, acceleration] as
+rows, one column per axis) and all three axes share one ``(n, n)`` covariance
+``P[:, :, i]``. The measurement is the position, ``z = H x + v`` with ``H = [1, 0, ...]``
+and ``v ~ N(0, r I)``. Markers are the last axis of ``P`` and the middle one of ``x`` so
+that a step of all filters is a few small matrix products.
+"""
+
+from __future__ import annotations
+
+from math import factorial
+
+import numpy as np
+
+from mocapkit.errors import MocapkitError
+
+# Reachable accelerations of markers on a moving body: sprinting foot strikes, punches and
+# serves reach 10-30 g at the feet and hands; 120 m/s^2 as the 1-sigma of the process noise
+# keeps them in the gate (40 m/s^2 lost the feet of a 250 Hz sprint).
+DEFAULT_ACCELERATION = 120.0  # m/s^2
+DEFAULT_SPEED = 4.0  # m/s, 1-sigma of an unknown initial velocity
+DEFAULT_NOISE = 1.0  # mm, 1-sigma of the reconstruction noise
+_METRES = {"mm": 1e3, "cm": 1e2, "dm": 10.0, "m": 1.0, "in": 1 / 0.0254, "ft": 1 / 0.3048}
+
+
+def unit_scale(units: str) -> float:
+    """How many of ``units`` make one metre (1000 for ``"mm"``)."""
+    try:
+        return _METRES[units.strip().lower()]
+    except KeyError:
+        raise MocapkitError(f"unknown length unit {units!r} (use one of "
+                            f"{', '.join(_METRES)})") from None
+
+
+def transition(order: int, dt: float) -> np.ndarray:
+    """(n, n) state transition of a constant-velocity (``order=1``) or constant-acceleration
+    (``order=2``) model over ``dt`` seconds: ``x' = x + v dt + a dt^2 / 2`` and so on."""
+    n = order + 1
+    F = np.zeros((n, n))
+    for k in range(n):
+        for j in range(k, n):
+            F[k, j] = dt ** (j - k) / factorial(j - k)
+    return F
+
+
+def process_noise(order: int, dt: float, sigma: float) -> np.ndarray:
+    """(n, n) discrete white-noise process covariance ``Q = G G' sigma^2``.
+
+    The highest derivative (acceleration for constant velocity, jerk for constant
+    acceleration) is piecewise constant over a frame with standard deviation ``sigma``;
+    ``G[k] = dt^(n - k) / (n - k)!`` is its effect on each state row (``n = order + 1``).
+    """
+    n = order + 1
+    G = np.array([dt ** (n - k) / factorial(n - k) for k in range(n)])[:, None]
+    return G @ G.T * sigma**2
+
+
+class KalmanBank:
+    """Kalman filters of ``n_tracks`` markers.
+
+    Parameters
+    ----------
+    n_tracks : int
+    rate : float
+        Frames per second; the filters step one frame at a time.
+    model : {"cv", "ca"}
+        Constant velocity or constant acceleration.
+    acceleration : float
+        1-sigma acceleration the body can reach, in data units per s^2. The
+        constant-velocity model takes it as its white-noise acceleration; the
+        constant-acceleration model lets the acceleration change by this much in 0.1 s.
+    noise : float
+        1-sigma measurement noise, in data units.
+    speed : float
+        1-sigma of the unknown velocity of a newly started track, in units per s.
+    """
+
+    def __init__(self, n_tracks: int, rate: float, *, model: str = "cv",
+                 acceleration: float, noise: float, speed: float):
+        if model not in ("cv", "ca"):
+            raise MocapkitError(f"motion model must be 'cv' or 'ca', got {model!r}")
+        order = 1 if model == "cv" else 2
+        dt = 1.0 / rate
+        self.order, self.dt = order, dt
+        self.F = transition(order, dt)
+        # constant acceleration: the acceleration may change by about its own size
+        # within a tenth of a second
+        sigma = acceleration if order == 1 else acceleration * 10.0
+        self.Q = process_noise(order, dt, sigma)
+        self.r = float(noise) ** 2
+        n = order + 1
+        self.P0 = np.zeros((n, n))
+        self.P0[0, 0] = self.r
+        self.P0[1, 1] = float(speed) ** 2
+        if order == 2:
+            self.P0[2, 2] = (float(acceleration) * 3.0) ** 2
+        self.x = np.zeros((n, n_tracks, 3))
+        self.P = np.repeat(self.P0[:, :, None], n_tracks, axis=2)
+
+    @property
+    def position(self) -> np.ndarray:
+        """(T, 3) predicted or filtered position of every track (a view)."""
+        return self.x[0]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(T, 3) velocity estimate of every track (a view)."""
+        return self.x[1]
+
+    @property
+    def position_var(self) -> np.ndarray:
+        """(T,) variance of each track's position per axis."""
+        return self.P[0, 0]
+
+    @property
+    def velocity_var(self) -> np.ndarray:
+        """(T,) variance of each track's velocity per axis."""
+        return self.P[1, 1]
+
+    def start(self, tracks: np.ndarray, z: np.ndarray, v: np.ndarray | None = None,
+              speed_var: np.ndarray | float | None = None) -> None:
+        """Start tracks at measured positions ``z`` (K, 3), with velocity ``v`` (K, 3) if
+        known (e.g. from neighbouring markers), else zero with the initial uncertainty."""
+        self.x[:, tracks] = 0.0
+        self.x[0, tracks] = z
+        self.P[:, :, tracks] = self.P0[:, :, None]
+        if v is not None:
+            self.x[1, tracks] = v
+        if speed_var is not None:
+            self.P[1, 1, tracks] = speed_var
+
+    def predict(self) -> None:
+        """One frame ahead for every track."""
+        n, T = self.F.shape[0], self.x.shape[1]
+        self.x = (self.F @ self.x.reshape(n, -1)).reshape(n, T, 3)  # x = F x
+        FP = (self.F @ self.P.reshape(n, -1)).reshape(n, n, T)
+        # P = F P F' + Q, as F (F P)' transposed back (P is symmetric)
+        FPF = (self.F @ FP.transpose(1, 0, 2).reshape(n, -1)).reshape(n, n, T)
+        self.P = FPF.transpose(1, 0, 2) + self.Q[:, :, None]
+
+    def innovation_var(self, tracks: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """(K,) variance of the measurement residual per axis: ``S = H P H' + R``."""
+        return self.P[0, 0, tracks] + self.r
+
+    def update(self, z: np.ndarray, tracks: np.ndarray | None = None) -> None:
+        """Correct tracks (all by default) with measured positions ``z`` (K, 3)."""
+        P = self.P if tracks is None else self.P[:, :, tracks]
+        x = self.x if tracks is None else self.x[:, tracks]
+        S = P[0, 0] + self.r  # S = H P H' + R
+        K = P[:, 0] / S  # K = P H' / S, (n, K)
+        y = z - x[0]  # y = z - H x
+        x = x + K[:, :, None] * y[None]  # x = x + K y
+        P = P - K[:, None, :] * P[None, 0]  # P = (I - K H) P
+        if tracks is None:
+            self.x, self.P = x, P
+        else:
+            self.x[:, tracks], self.P[:, :, tracks] = x, P

@@ -1,0 +1,366 @@
+"""Batch labeling of a whole trial: the streaming forward pass, a backward pass, swap
+repair, fragment voting and a last link check."""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocapkit.errors import MocapkitError
+from mocapkit.template.model import ABSOLUTE, Template
+from mocapkit.track._fragments import fragment_ids, vote_fragments
+from mocapkit.track._kalman import unit_scale
+from mocapkit.track._stream import Labeler
+from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
+from mocapkit.trial import PointCloudSequence, Trial
+
+# Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
+# swap when it landed where a neighbour was going (and the neighbour where it was going,
+# which motion alone almost never does), a ghost when it comes straight back.
+SWAP_ACCELERATION = 100.0  # m/s^2
+SPIKE_ACCELERATION = 400.0  # m/s^2
+
+
+@dataclass
+class LabelResult:
+    """What :func:`label` found.
+
+    Attributes
+    ----------
+    names : list of str
+        Label of each slot (template marker of one instance).
+    instances : list of (M,) ndarray of int
+        Slots of each instance.
+    sequence : PointCloudSequence
+        The labeled points.
+    labels : (N,) ndarray of int
+        Slot of every point of ``sequence``, -1 where unlabeled.
+    flags : list of list of str
+        What happened in each frame.
+    swaps : list of Swap
+        Label exchanges repaired.
+    """
+
+    names: list[str]
+    instances: list[np.ndarray]
+    sequence: PointCloudSequence
+    labels: np.ndarray
+    flags: list[list[str]]
+    swaps: list[Swap] = field(default_factory=list)
+    spikes: int = 0
+    splits: int = 0
+    seconds: float = 0.0
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def assigned(self) -> np.ndarray:
+        """(F, T) point of ``sequence.points`` labeled with each slot, -1 for none."""
+        return _assigned(self.labels, self.sequence, len(self.names))
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(F, T, 3) labeled trajectories, NaN where unlabeled."""
+        a = self.assigned
+        pos = np.full(a.shape + (3,), np.nan)
+        pos[a >= 0] = self.sequence.points[a[a >= 0]]
+        return pos
+
+    @property
+    def labeled_fraction(self) -> np.ndarray:
+        """(T,) fraction of frames in which each slot is labeled."""
+        return (self.assigned >= 0).mean(axis=0) if self.sequence.n_frames else \
+            np.zeros(len(self.names))
+
+    @property
+    def rf_instances(self) -> np.ndarray:
+        """(I,) the paper's RF per instance: frames in which its whole template is labeled."""
+        a = self.assigned >= 0
+        return np.array([a[:, s].all(axis=1).mean() for s in self.instances])
+
+    @property
+    def rf(self) -> float:
+        """Fraction of frames in which every marker of every instance is labeled."""
+        return float((self.assigned >= 0).all(axis=1).mean())
+
+    @property
+    def fps(self) -> float:
+        return self.sequence.n_frames / self.seconds if self.seconds > 0 else float("inf")
+
+    def report(self) -> dict:
+        """JSON-ready summary: RF, labeled fraction per marker, repairs, speed, flags."""
+        frac = self.labeled_fraction
+        return {
+            "frames": self.sequence.n_frames,
+            "points": int(len(self.sequence.points)),
+            "labeled_points": int(np.count_nonzero(self.labels >= 0)),
+            "rf": self.rf,
+            "rf_instances": self.rf_instances.tolist(),
+            "labeled_fraction": {n: float(f) for n, f in zip(self.names, frac, strict=True)},
+            "swaps_repaired": len(self.swaps),
+            "swaps": [s._asdict() for s in self.swaps],
+            "spikes_dropped": self.spikes,
+            "fragments_split": self.splits,
+            "seconds": self.seconds,
+            "fps": self.fps,
+            "stats": self.stats,
+            "frame_flags": {str(f): fl for f, fl in enumerate(self.flags) if fl},
+        }
+
+    def to_trial(self, like: Trial | None = None) -> Trial:
+        """Labeled trajectories, then every unlabeled point as unlabeled trajectories.
+
+        Parameters
+        ----------
+        like : Trial, optional
+            The input trial: its rate, units, log and source (analog data, parameters)
+            carry over.
+        """
+        seq = self.sequence
+        F = seq.n_frames
+        frame_of = np.repeat(np.arange(F), seq.counts)
+        free = np.flatnonzero(self.labels < 0)
+        channel = seq.source.get("channel")
+        old = seq.source.get("labels")
+        if channel is not None and old is not None:
+            chan = np.asarray(channel)[free]
+            cols, col_of = np.unique(chan, return_inverse=True)
+            extra = [old[c] if _is_star(old[c]) else f"*{c}" for c in cols]
+        else:  # a point cloud: the k-th unlabeled point of a frame goes to column k
+            fr = frame_of[free]
+            start = np.searchsorted(fr, np.arange(F))
+            col_of = np.arange(free.size) - start[fr]
+            extra = [f"*{k}" for k in range(int(col_of.max()) + 1 if free.size else 0)]
+        T = len(self.names)
+        pos = np.full((F, T + len(extra), 3), np.nan)
+        pos[:, :T] = self.positions
+        pos[frame_of[free], T + col_of] = seq.points[free]
+        labels = _unique_names(self.names + extra)
+        if like is not None:
+            out = like.copy()
+            out.positions, out.labels = pos, labels
+            out.residuals = None
+            out.filled = np.zeros(pos.shape[:2], dtype=bool)
+            return out
+        return Trial(pos, labels, rate=seq.rate, units=seq.units,
+                     first_frame=seq.first_frame, log=list(seq.log),
+                     source={k: v for k, v in seq.source.items()
+                             if k not in ("channel", "labels")})
+
+
+def _is_star(name: str) -> bool:
+    from mocapkit.trial import is_unlabeled, split_subject
+
+    return is_unlabeled(split_subject(name)[1])
+
+
+def _unique_names(names: list[str]) -> list[str]:
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        k = seen.get(n, 0)
+        seen[n] = k + 1
+        out.append(n if k == 0 else f"{n}_{k}")
+    return out
+
+
+def _assigned(labels: np.ndarray, seq: PointCloudSequence, n_slots: int) -> np.ndarray:
+    frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
+    a = np.full((seq.n_frames, n_slots), -1, dtype=np.int64)
+    has = np.flatnonzero(labels >= 0)
+    a[frame_of[has], labels[has]] = has
+    return a
+
+
+def _labels_of(assigned: np.ndarray, n_points: int) -> np.ndarray:
+    labels = np.full(n_points, -1, dtype=np.int64)
+    f, s = np.nonzero(assigned >= 0)
+    labels[assigned[f, s]] = s
+    return labels
+
+
+def scaled_template(template: Template, units: str) -> Template:
+    """The template in other length units (link ranges, absolute tolerance, reference)."""
+    if template.units == units:
+        return template
+    k = unit_scale(units) / unit_scale(template.units)
+    out = copy.deepcopy(template)
+    for link in out.links:
+        link.min, link.max = link.min * k, link.max * k
+        if link.tolerance is not None and out.tolerance_mode == ABSOLUTE:
+            link.tolerance *= k
+    if out.tolerance_mode == ABSOLUTE:
+        out.tolerance *= k
+    if out.reference is not None:
+        out.reference = out.reference * k
+    out.units = units
+    return out
+
+
+def check_links(assigned: np.ndarray, points: np.ndarray, link: np.ndarray,
+                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, int]:
+    """Unlabel, frame by frame, the markers in most out-of-range links until none is left.
+
+    Returns the repaired copy of ``assigned`` (F, T) and the number of labels dropped.
+    """
+    out = np.array(assigned, copy=True)
+    F, T = out.shape
+    dropped = 0
+    for _ in range(T):
+        a, b = out[:, link[:, 0]], out[:, link[:, 1]]
+        both = (a >= 0) & (b >= 0)
+        d = np.full(both.shape, np.nan)
+        d[both] = np.linalg.norm(points[a[both]] - points[b[both]], axis=1)
+        bad = both & ((d < lo) | (d > hi))
+        rows = np.flatnonzero(bad.any(axis=1))
+        if rows.size == 0:
+            break
+        count = np.zeros((rows.size, T))
+        r, k = np.nonzero(bad[rows])
+        np.add.at(count, (r, link[k, 0]), 1)
+        np.add.at(count, (r, link[k, 1]), 1)
+        out[rows, count.argmax(axis=1)] = -1
+        dropped += rows.size
+    return out, dropped
+
+
+def drop_short_runs(assigned: np.ndarray, min_run: int) -> tuple[np.ndarray, int]:
+    """Unlabel runs of consecutive labeled frames shorter than ``min_run`` (per slot).
+
+    Returns the copy of ``assigned`` (F, T) and the number of labels dropped.
+    """
+    out = np.array(assigned, copy=True)
+    has = out >= 0
+    pad = np.zeros((1, has.shape[1]), dtype=bool)
+    edges = np.diff(np.concatenate([pad, has, pad]).astype(np.int8), axis=0)
+    starts = np.argwhere(edges == 1)  # (frame, slot), in slot-major order below
+    stops = np.argwhere(edges == -1)
+    starts = starts[np.lexsort((starts[:, 0], starts[:, 1]))]
+    stops = stops[np.lexsort((stops[:, 0], stops[:, 1]))]
+    short = (stops[:, 0] - starts[:, 0]) < min_run
+    dropped = 0
+    for (f0, s), (f1, _) in zip(starts[short], stops[short], strict=True):
+        out[f0:f1, s] = -1
+        dropped += f1 - f0
+    return out, int(dropped)
+
+
+def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, bool]:
+    """The points to label, and whether their channels are trajectory fragments."""
+    if isinstance(data, PointCloudSequence):
+        return data, False
+    if not isinstance(data, Trial):
+        raise MocapkitError(f"cannot label a {type(data).__name__}; give a Trial or a "
+                            "PointCloudSequence")
+    seq = PointCloudSequence.from_trial(data)
+    seq.source["path"] = data.source.get("path")
+    return seq, data.source.get("format") != "pointcloud"
+
+
+def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
+          instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
+          fragments: bool | None = None, progress: bool = False,
+          **options) -> LabelResult:
+    """Label a whole trial.
+
+    Parameters
+    ----------
+    data : Trial or PointCloudSequence
+        Unlabeled (or labeled) trajectories, or raw points per frame. The channels of a
+        trial read from C3D/TRC are trajectory fragments of the capture software; their
+        continuity is used (``fragments``).
+    templates : list of Template
+        Converted to the data's units when theirs differ.
+    instances : int or list of int
+        Copies of each template.
+    backward : bool
+        Run a second, backward pass that carries labels to frames before a marker or
+        subject was first identified.
+    repair : bool
+        Undo label swaps and single-frame excursions, and carry exchanges found by the
+        labeler's periodic identification checks back to the last agreeing check.
+    fragments : bool, optional
+        Label whole input fragments by majority (default: when the input is a trial read
+        from C3D/TRC).
+    progress : bool
+        Show a progress bar on stderr.
+    **options
+        Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
+        ``identify_options``...).
+
+    Returns
+    -------
+    LabelResult
+    """
+    seq, fragmented = _as_sequence(data)
+    if seq.n_frames == 0 or len(seq.points) == 0:
+        raise MocapkitError("nothing to label: the trial holds no points")
+    templates = [scaled_template(t, seq.units) for t in templates]
+    fragments = fragmented if fragments is None else fragments
+    t0 = time.perf_counter()
+    fwd = Labeler(templates, instances, rate=seq.rate, units=seq.units, **options)
+    labels = np.full(len(seq.points), -1, dtype=np.int64)
+    flags: list[list[str]] = []
+    off = seq.offsets
+    for f in _frames(range(seq.n_frames), progress, "forward"):
+        labels[off[f]:off[f + 1]] = fwd.push(seq.frame(f))
+        flags.append(sorted(fwd.flags))
+    stats = dict(fwd.stats)
+    T = fwd.n_slots
+    if repair and fwd.exchanges:
+        # an exchange found by later identifications was wrong since the last check that
+        # agreed with the tracked labels (since the start if none did)
+        assigned = _assigned(labels, seq, T)
+        for f, a, b, since in fwd.exchanges:
+            rows = slice(since + 1, f)
+            assigned[rows, a], assigned[rows, b] = (assigned[rows, b].copy(),
+                                                    assigned[rows, a].copy())
+        labels = _labels_of(assigned, len(seq.points))
+    if backward:
+        # Labels that no track carried for long (a wrong early identification, a ghost
+        # taken for a frame) are dropped; the backward pass gives the frames back to the
+        # long tracks they belong to.
+        min_run = max(3, round(0.03 * seq.rate))
+        assigned, stats["short_runs_dropped"] = drop_short_runs(
+            _assigned(labels, seq, T), min_run)
+        labels = _labels_of(assigned, len(seq.points))
+        back = Labeler(templates, instances, rate=seq.rate, units=seq.units,
+                       **{**options, "identify": False})
+        for f in _frames(range(seq.n_frames - 1, -1, -1), progress, "backward"):
+            rows = slice(off[f], off[f + 1])
+            labels[rows] = back.push(seq.frame(f), known=labels[rows])
+        stats["backward_reacquired"] = back.stats["reacquired"]
+    assigned = _assigned(labels, seq, T)
+    groups = [i.slots for i in fwd.instances]
+    swaps: list[Swap] = []
+    spikes = splits = 0
+    # a move this far off its constant-velocity path is suspect (40 g, or 10 mm)
+    if repair:
+        metre = unit_scale(seq.units)
+        jump = max(SWAP_ACCELERATION / seq.rate**2, 0.01) * metre
+        assigned, swaps = repair_swaps(assigned, seq.points, groups, jump=jump)
+        jump = max(SPIKE_ACCELERATION / seq.rate**2, 0.01) * metre
+        assigned, spikes = drop_spikes(assigned, seq.points, jump=jump)
+    labels = _labels_of(assigned, len(seq.points))
+    if fragments and "channel" in seq.source:
+        frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
+        frag = fragment_ids(seq.source["channel"], frame_of)
+        labels, splits = vote_fragments(labels, frag, frame_of)
+        assigned = _assigned(labels, seq, T)
+    assigned, stats["final_link_drops"] = check_links(assigned, seq.points, fwd.link,
+                                                      fwd.link_lo, fwd.link_hi)
+    labels = _labels_of(assigned, len(seq.points))
+    seconds = time.perf_counter() - t0
+    return LabelResult(fwd.names, groups, seq, labels, flags, swaps, spikes, splits,
+                       seconds, stats)
+
+
+def _frames(frames, progress: bool, desc: str):
+    if not progress:
+        return frames
+    from tqdm import tqdm
+
+    return tqdm(frames, desc=desc, unit="frame", disable=None, leave=False)

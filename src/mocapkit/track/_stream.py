@@ -1,0 +1,443 @@
+"""Frame-by-frame labeling: :class:`Labeler` (live capture, and the batch forward pass).
+
+Each frame: predict every tracked marker with its Kalman filter, make one globally optimal
+gated assignment of markers to points, reject labels whose links leave their ranges, update
+the filters, then try to find lost markers again: first from the links to their labeled
+neighbours, then by identification anchored on the instance's labeled markers, and for an
+instance that vanished, by full identification of the unlabeled points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocapkit.errors import MocapkitError
+from mocapkit.template.model import Template
+from mocapkit.track._assign import assign, gate_threshold, mahalanobis2
+from mocapkit.track._kalman import (
+    DEFAULT_ACCELERATION,
+    DEFAULT_NOISE,
+    DEFAULT_SPEED,
+    KalmanBank,
+    unit_scale,
+)
+from mocapkit.track._recover import Recovery
+
+MAX_POINTS = 2000  # a frame with more points is a reconstruction failure, not a body
+
+
+@dataclass
+class _Instance:
+    """One tracked copy of a template and where its markers live in the slot arrays."""
+
+    template: int
+    number: int
+    slots: np.ndarray  # (M,) slot of each template marker
+    next_reid: int = 0  # first frame at which anchored identification may run again
+    reid_wait: int = 1
+
+
+def instance_names(templates: Sequence[Template], counts: Sequence[int]) -> list[str]:
+    """Label prefix of each instance: none for a single subject, else ``Name`` (or
+    ``Name2``, ``Name3``... for repeated templates)."""
+    if sum(counts) == 1:
+        return [""]
+    names = []
+    for t, n in zip(templates, counts, strict=True):
+        names += [t.name if k == 0 else f"{t.name}{k + 1}" for k in range(n)]
+    return names
+
+
+def _instance_counts(templates: Sequence[Template], instances) -> list[int]:
+    if isinstance(instances, int | np.integer):
+        counts = [int(instances)] * len(templates)
+    else:
+        counts = [int(n) for n in instances]
+    if len(counts) != len(templates):
+        raise MocapkitError(f"{len(counts)} instance counts for {len(templates)} templates")
+    if any(n < 0 for n in counts) or sum(counts) == 0:
+        raise MocapkitError("instance counts must be >= 0 and not all zero")
+    return counts
+
+
+class Labeler(Recovery):
+    """Label the points of a live capture frame by frame.
+
+    Parameters
+    ----------
+    templates : list of Template
+    instances : int or list of int
+        Copies of each template in the volume (subjects wearing the same marker set).
+    rate : float
+        Frames per second.
+    units : str
+        Length unit of the points (``"mm"``, ``"m"``...).
+    model : {"cv", "ca"}
+        Constant-velocity or constant-acceleration Kalman filters.
+    acceleration : float, optional
+        1-sigma reachable acceleration in m/s^2 (default 120).
+    noise : float, optional
+        1-sigma measurement noise in mm (default 1).
+    gate : float
+        Probability that a marker's own point lies inside its Mahalanobis gate.
+    link_slack : float, optional
+        Extra length in mm that links may stretch while tracking, beyond the template's
+        ranges (default 5 noise sigmas): identification needs tight ranges to search, but a
+        tracked marker is known from its filter and the links only guard against swaps.
+    max_coast : int, optional
+        Frames a marker is predicted without a point before it is lost (default 0.05 s).
+    identify : bool
+        Run identification to start and recover instances (off: only tracks started
+        from ``known`` labels are followed).
+    verify_every : float
+        Seconds between checks of the tracked labels by a fresh identification (0: never).
+        Two checks in a row that see two markers exchanged (an identification that
+        started left for right, say) exchange their tracks; :attr:`exchanges` lists them.
+    identify_options : dict, optional
+        Passed to :func:`mocapkit.identify.identify` (``budget``, ``max_missing``...).
+
+    Attributes
+    ----------
+    names : list of str
+        Label of every slot (template marker of one instance), ``Name:Marker`` when there
+        are several instances.
+    frame : int
+        Frames pushed so far.
+    flags : set of str
+        What happened in the last frame (``identify``, ``reid``, ``reacquired``,
+        ``link_rejected``, ``lost``).
+    """
+
+    def __init__(self, templates: Sequence[Template], instances: int | Sequence[int] = 1, *,
+                 rate: float, units: str = "mm", model: str = "cv",
+                 acceleration: float | None = None, noise: float | None = None,
+                 gate: float = 0.9999, link_slack: float | None = None,
+                 max_coast: int | None = None, identify: bool = True,
+                 verify_every: float = 1.0, identify_options: dict | None = None,
+                 max_points: int = MAX_POINTS):
+        templates = list(templates)
+        if not templates:
+            raise MocapkitError("no template given")
+        if not rate > 0:
+            raise MocapkitError(f"frame rate must be positive, got {rate}")
+        self.templates, self.rate = templates, float(rate)
+        self.counts = _instance_counts(templates, instances)
+        scale = unit_scale(units)  # data units per metre
+        self.units = units
+        prefixes = instance_names(templates, self.counts)
+        self.instances: list[_Instance] = []
+        names, links, lo, hi, slot = [], [], [], [], 0
+        for t, (tpl, n) in enumerate(zip(templates, self.counts, strict=True)):
+            if tpl.n_markers == 0:
+                raise MocapkitError(f"template {tpl.name!r} has no markers")
+            tlo, thi = tpl.link_bounds()
+            for k in range(n):
+                slots = np.arange(slot, slot + tpl.n_markers)
+                prefix = prefixes[len(self.instances)]
+                self.instances.append(_Instance(t, k, slots))
+                names += [f"{prefix}:{m}" if prefix else m for m in tpl.marker_names]
+                links.append(slots[tpl.link_index])
+                lo.append(tlo)
+                hi.append(thi)
+                slot += tpl.n_markers
+        self.names = names
+        T = len(names)
+        self.link = np.concatenate(links).reshape(-1, 2)
+        noise_mm = DEFAULT_NOISE if noise is None else noise
+        slack = (5.0 * noise_mm if link_slack is None else link_slack) * scale / 1000.0
+        self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
+        self.link_hi = np.concatenate(hi) + slack
+        self._lo2, self._hi2 = self.link_lo**2, self.link_hi**2
+        # A link's length changes little from one frame to the next (half its range at
+        # most): a marker taking its neighbour's point breaks this even when the new
+        # length is still in range.
+        self.link_step = slack + 0.5 * (np.concatenate(hi) - np.concatenate(lo))
+        # last measured length of each link, kept over short losses (half a second): a
+        # marker found again on its neighbour's point changes a rigid link's length
+        self.prev_len = np.full(len(self.link), np.nan)
+        self._len_frame = np.full(len(self.link), -(10**9), dtype=np.int64)
+        self._len_keep = max(1, round(0.5 * rate))
+        # signed incidence of the links: D @ z gives every link's vector in one product
+        self._incidence = np.zeros((len(self.link), len(names)))
+        self._incidence[np.arange(len(self.link)), self.link[:, 0]] = 1.0
+        self._incidence[np.arange(len(self.link)), self.link[:, 1]] = -1.0
+        self._rows = np.arange(len(names))
+        self.slot_instance = np.concatenate([np.full(i.slots.size, k)
+                                             for k, i in enumerate(self.instances)])
+        # links of each slot, for re-acquisition from labeled neighbours
+        self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
+        acc = (DEFAULT_ACCELERATION if acceleration is None else acceleration) * scale
+        sigma = noise_mm * scale / 1000.0
+        self.kf = KalmanBank(T, rate, model=model, acceleration=acc, noise=sigma,
+                             speed=DEFAULT_SPEED * scale)
+        self.gate = gate_threshold(gate)
+        self.max_coast = max(2, round(0.05 * rate)) if max_coast is None else int(max_coast)
+        self.scale = scale
+        self.reach = 0.25 * scale  # how far a lost marker is looked for around its estimate
+        self.use_identify = bool(identify)
+        self.identify_options = dict(identify_options or {})
+        self.max_points = int(max_points)
+        self.max_wait = max(1, round(0.1 * rate))  # longest wait between identifications
+        self.active = np.zeros(T, dtype=bool)
+        self.miss = np.zeros(T, dtype=np.int64)
+        self.last = np.full((T, 3), np.nan)  # last observed position of each slot
+        self.snapshot = np.full((T, T, 3), np.nan) if T <= 600 else None
+        self.frame = 0
+        self._next_try = np.zeros(T, dtype=np.int64)  # re-acquisition attempts per slot
+        self._try_wait = np.ones(T, dtype=np.int64)
+        self.flags: set[str] = set()
+        self._next_search = np.zeros(len(templates), dtype=np.int64)
+        self._search_wait = np.ones(len(templates), dtype=np.int64)
+        self._verify_period = max(0, round(verify_every * rate))
+        self._next_verify = self._verify_period
+        self._votes: dict[tuple[int, int], int] = {}
+        # (frame, slot a, slot b, last frame a check agreed with either, -1 for never)
+        self.exchanges: list[tuple[int, int, int, int]] = []
+        self._agreed = np.full(T, -1, dtype=np.int64)
+        self.stats = {"identify": 0, "reid": 0, "reacquired": 0, "link_rejected": 0,
+                      "fast_frames": 0}
+
+    @property
+    def n_slots(self) -> int:
+        return len(self.names)
+
+    # -- one frame ------------------------------------------------------------------------
+    def push(self, points: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
+        """Label the points of the next frame.
+
+        Parameters
+        ----------
+        points : (N, 3) array_like
+            The frame's points, in any order.
+        known : (N,) array_like of int, optional
+            Slots already known for some points (-1 elsewhere); they are kept as given
+            (the batch backward pass carries forward labels this way).
+
+        Returns
+        -------
+        (N,) ndarray of int64
+            Slot of every point (index into :attr:`names`), -1 for unlabeled.
+        """
+        pts = self._check(points)
+        N, T = len(pts), self.n_slots
+        self.flags = set()
+        self.kf.predict()
+        due = self.use_identify and self._verify_period > 0 and \
+            self.frame >= self._next_verify
+        if due:
+            pass  # the general path checks the labels by identification
+        elif known is None and self._all_active and N >= T:
+            labels = self._push_tracked(pts)
+            if labels is not None:
+                return labels
+        elif known is None and self.active.any():
+            assigned = self._nearest_tracked(pts)
+            if assigned is not None:
+                return self._finish(assigned, pts)
+        assigned = np.full(T, -1, dtype=np.int64)
+        forced = np.zeros(T, dtype=bool)
+        if known is not None:
+            known = np.asarray(known, dtype=np.int64).reshape(-1)
+            if known.size != N or (known >= T).any():
+                raise MocapkitError(f"frame {self.frame}: known labels must be {N} slot "
+                                    f"numbers below {T}")
+            kp = np.flatnonzero(known >= 0)
+            if np.unique(known[kp]).size != kp.size:
+                raise MocapkitError(f"frame {self.frame}: a slot is known for two points")
+            assigned[known[kp]] = kp
+            forced[known[kp]] = True
+        taken = np.zeros(N, dtype=bool)
+        taken[assigned[assigned >= 0]] = True
+        score = np.zeros(T)
+        tracks = np.flatnonzero(self.active & ~forced)
+        free = np.flatnonzero(~taken)
+        if tracks.size and free.size:
+            cost = mahalanobis2(self.kf.position[tracks], self.kf.innovation_var(tracks),
+                                pts[free])
+            a = assign(cost, self.gate)
+            hit = a >= 0
+            assigned[tracks[hit]] = free[a[hit]]
+            score[tracks[hit]] = cost[hit, a[hit]]
+        self._reject_links(assigned, pts, forced, score)
+        started = (assigned >= 0) & ~self.active
+        upd = np.flatnonzero((assigned >= 0) & self.active)
+        if upd.size:
+            self.kf.update(pts[assigned[upd]], upd)
+        if started.any():
+            self._start(np.flatnonzero(started), assigned, pts)
+        if due:
+            self._verify(assigned, pts)
+        return self._finish(assigned, pts)
+
+    def _finish(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Look for lost markers among the points left, advance the frame, and turn the
+        slot -> point assignment into point labels."""
+        if len(pts) > np.count_nonzero(assigned >= 0):
+            self._recover(assigned, pts)
+        self._advance(assigned, pts)
+        labels = np.full(len(pts), -1, dtype=np.int64)
+        have = np.flatnonzero(assigned >= 0)
+        labels[assigned[have]] = have
+        self.frame += 1
+        return labels
+
+    def _nearest_tracked(self, pts: np.ndarray) -> np.ndarray | None:
+        """:meth:`_push_tracked` for the tracked markers when some are lost: the lost ones
+        are then looked for by :meth:`_finish`. Returns the assignment (filters updated)
+        or ``None`` when the general path is needed."""
+        act = np.flatnonzero(self.active)
+        if len(pts) < act.size:
+            return None
+        cost = mahalanobis2(self.kf.position[act], self.kf.innovation_var(act), pts)
+        if not (cost.min(axis=1) < self.gate).all():
+            return None
+        best = cost.argmin(axis=1)
+        if np.bincount(best, minlength=len(pts)).max() > 1:
+            return None
+        assigned = np.full(self.n_slots, -1, dtype=np.int64)
+        assigned[act] = best
+        if self._bad_links(assigned, pts).any():
+            return None
+        self.kf.update(pts[best], act)
+        self.stats["fast_frames"] += 1
+        return assigned
+
+    def _push_tracked(self, pts: np.ndarray) -> np.ndarray | None:
+        """The common frame: every marker tracked, each nearest to its own point, inside
+        its gate, no two on one point and every link in range. Then the nearest points are
+        the optimal assignment and the general path is not needed (``None`` if it is)."""
+        cost = mahalanobis2(self.kf.position, self.kf.innovation_var(), pts)
+        if not (cost.min(axis=1) < self.gate).all():
+            return None
+        best = cost.argmin(axis=1)
+        if np.bincount(best, minlength=len(pts)).max() > 1:
+            return None
+        z = pts[best]
+        vec = self._incidence @ z
+        d2 = np.einsum("ld,ld->l", vec, vec)
+        d = np.sqrt(d2)
+        with np.errstate(invalid="ignore"):
+            if ((d2 < self._lo2) | (d2 > self._hi2) |
+                    (np.abs(d - self.prev_len) > self.link_step)).any():
+                return None
+        self.kf.update(z)
+        self.last = z
+        self.prev_len = d
+        self._len_frame[:] = self.frame
+        self.stats["fast_frames"] += 1
+        self.miss[:] = 0
+        labels = np.full(len(pts), -1, dtype=np.int64)
+        labels[best] = self._rows
+        self.frame += 1
+        return labels
+
+    @property
+    def _all_active(self) -> bool:
+        return bool(self.active.all())
+
+    def _check(self, points) -> np.ndarray:
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.size == 0:
+            return np.empty((0, 3))
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise MocapkitError(f"frame {self.frame}: points must have shape (N, 3), "
+                                f"got {pts.shape}")
+        if len(pts) > self.max_points:
+            raise MocapkitError(f"frame {self.frame}: {len(pts)} points (limit "
+                                f"{self.max_points}): not a frame of markers")
+        if not np.isfinite(pts).all():
+            raise MocapkitError(f"frame {self.frame}: NaN or infinite coordinates; drop "
+                                "missing points before labeling")
+        return pts
+
+    # -- link validation ----------------------------------------------------------------
+    def _bad_links(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(L,) bool: links whose two ends are labeled and whose length is out of range
+        or changed too much since the last frame."""
+        a, b = assigned[self.link[:, 0]], assigned[self.link[:, 1]]
+        both = np.flatnonzero((a >= 0) & (b >= 0))
+        bad = np.zeros(len(self.link), dtype=bool)
+        if both.size:
+            d2 = ((pts[a[both]] - pts[b[both]]) ** 2).sum(axis=1)
+            with np.errstate(invalid="ignore"):
+                jump = np.abs(np.sqrt(d2) - self.prev_len[both]) > self.link_step[both]
+            bad[both] = (d2 < self._lo2[both]) | (d2 > self._hi2[both]) | jump
+        return bad
+
+    def _link_lengths(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        a, b = assigned[self.link[:, 0]], assigned[self.link[:, 1]]
+        both = (a >= 0) & (b >= 0)
+        d = np.full(len(self.link), np.nan)
+        d[both] = np.linalg.norm(pts[a[both]] - pts[b[both]], axis=1)
+        return d
+
+    def _reject_links(self, assigned: np.ndarray, pts: np.ndarray, forced: np.ndarray,
+                      score: np.ndarray) -> None:
+        """Unlabel markers until no labeled link is out of range: each round drops the
+        marker in most bad links (ties: the least likely under its filter). A missing
+        label is better than a wrong one."""
+        T = self.n_slots
+        for _ in range(T):
+            bad = self._bad_links(assigned, pts)
+            if not bad.any():
+                return
+            ends = self.link[bad].ravel()
+            count = np.bincount(ends, minlength=T).astype(float)
+            count[forced] = 0.0
+            worst = int(np.argmax(count + score / (self.gate + 1.0)))
+            if count[worst] == 0:
+                return
+            assigned[worst] = -1
+            self.flags.add("link_rejected")
+            self.stats["link_rejected"] += 1
+
+    # -- starting, coasting and losing tracks -------------------------------------------
+    def _start(self, slots: np.ndarray, assigned: np.ndarray, pts: np.ndarray) -> None:
+        """Start filters at their new points, with the best velocity at hand: from the
+        marker's own last position when it was seen recently, else the median velocity of
+        its tracked link neighbours (a body part moves with its neighbours), else zero with
+        the wide initial uncertainty (the seed's problem at the first frames)."""
+        z = pts[assigned[slots]]
+        v = np.zeros((slots.size, 3))
+        var = np.full(slots.size, self.kf.P0[1, 1])
+        moving = self.active & (assigned >= 0)
+        for k, s in enumerate(slots):
+            elapsed = self.miss[s] + 1
+            if elapsed <= 4 * self.max_coast and not np.isnan(self.last[s, 0]):
+                v[k] = (z[k] - self.last[s]) * (self.rate / elapsed)
+                var[k] = self.kf.P0[1, 1] / 16.0
+                continue
+            links = self.link[self._slot_links[s]]
+            nb = links[links != s]
+            nb = nb[moving[nb]]
+            if nb.size:
+                v[k] = np.median(self.kf.velocity[nb], axis=0)
+                var[k] = self.kf.P0[1, 1] / 4.0
+        self.kf.start(slots, z, v, var)
+        self.active[slots] = True
+        self.miss[slots] = 0
+
+    def _advance(self, assigned: np.ndarray, pts: np.ndarray) -> None:
+        seen = assigned >= 0
+        newly_missing = np.flatnonzero(~seen & (self.miss == 0) & self.active)
+        if newly_missing.size and self.snapshot is not None:
+            # where every slot was when this one was last seen: lets it be looked for later
+            # where its neighbours' motion since then puts it
+            self.snapshot[newly_missing] = self.last
+        self.last[seen] = pts[assigned[seen]]
+        d = self._link_lengths(assigned, pts)
+        now = ~np.isnan(d)
+        self.prev_len[now] = d[now]
+        self._len_frame[now] = self.frame
+        self.prev_len[self.frame - self._len_frame > self._len_keep] = np.nan
+        self.miss[seen] = 0
+        self.miss[~seen] += 1
+        self._try_wait[seen] = 1
+        self._next_try[seen] = 0
+        lost = self.active & (self.miss > self.max_coast)
+        if lost.any():
+            self.active[lost] = False
+            self.flags.add("lost")
