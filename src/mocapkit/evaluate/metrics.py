@@ -6,18 +6,7 @@ import numpy as np
 
 from mocapkit.errors import MocapkitError
 from mocapkit.trial import Trial
-
-_MM = {"mm": 1.0, "millimeter": 1.0, "millimeters": 1.0, "cm": 10.0, "dm": 100.0,
-       "m": 1000.0, "meter": 1000.0, "meters": 1000.0, "in": 25.4, "inch": 25.4}
-
-
-def mm_per_unit(units: str) -> float:
-    """Millimetres in one unit of a trial (``"m"`` -> 1000)."""
-    try:
-        return _MM[units.strip().lower()]
-    except KeyError:
-        raise MocapkitError(f"unknown length unit {units!r}: cannot express errors in mm") \
-            from None
+from mocapkit.units import mm_per_unit
 
 
 def fill_errors(truth: Trial, estimate: Trial, mask: np.ndarray) -> dict:

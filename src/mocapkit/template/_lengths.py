@@ -10,18 +10,15 @@ import numpy as np
 from mocapkit.errors import MocapkitError
 from mocapkit.template.model import Template
 from mocapkit.trial import Trial, split_subject
+from mocapkit.units import mm_per_unit
 
-MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "dm": 100.0, "in": 25.4}
 _JOINT_CENTRE = re.compile(r"(JC|JointCent(re|er)|CentreOfMass|CenterOfMass)"
                            r"(Floor)?$")
 
 
 def mm_to_units(units: str) -> float:
     """How many trial units make one millimetre."""
-    try:
-        return 1.0 / MM_PER_UNIT[units.strip().lower()]
-    except KeyError:
-        raise MocapkitError(f"unknown length unit {units!r} (use mm, cm or m)") from None
+    return 1.0 / mm_per_unit(units)
 
 
 _AXES = (("O", "A", "L", "P"), ("_X", "_Y", "_Z"))  # segment points of Vicon models

@@ -12,8 +12,7 @@ import numpy as np
 from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.template._xml import local, parse_xml, write_xml
 from mocapkit.template.model import Marker, Template
-
-_TO_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+from mocapkit.units import mm_per_unit
 
 
 def _body(marker: ET.Element) -> str | None:
@@ -60,7 +59,7 @@ def write_opensim(templates: list[Template], path: Path) -> None:
     for k, group in enumerate(t.rigid_groups):
         for m in group:
             body_of.setdefault(m, names[k] if k < len(names) else f"body{k + 1}")
-    scale = _TO_METRES.get(t.units, 1.0)
+    scale = mm_per_unit(t.units) / 1000.0
     location = {}
     if t.reference is not None:
         for body in set(body_of.values()):

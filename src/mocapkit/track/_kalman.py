@@ -15,6 +15,7 @@ from math import factorial
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.units import mm_per_unit
 
 # Reachable accelerations of markers on a moving body: sprinting foot strikes, punches and
 # serves reach 10-30 g at the feet and hands; 120 m/s^2 as the 1-sigma of the process noise
@@ -22,16 +23,11 @@ from mocapkit.errors import MocapkitError
 DEFAULT_ACCELERATION = 120.0  # m/s^2
 DEFAULT_SPEED = 4.0  # m/s, 1-sigma of an unknown initial velocity
 DEFAULT_NOISE = 1.0  # mm, 1-sigma of the reconstruction noise
-_METRES = {"mm": 1e3, "cm": 1e2, "dm": 10.0, "m": 1.0, "in": 1 / 0.0254, "ft": 1 / 0.3048}
 
 
 def unit_scale(units: str) -> float:
     """How many of ``units`` make one metre (1000 for ``"mm"``)."""
-    try:
-        return _METRES[units.strip().lower()]
-    except KeyError:
-        raise MocapkitError(f"unknown length unit {units!r} (use one of "
-                            f"{', '.join(_METRES)})") from None
+    return 1000.0 / mm_per_unit(units)
 
 
 def transition(order: int, dt: float) -> np.ndarray:
