@@ -7,9 +7,12 @@ import ezc3d
 import numpy as np
 import pytest
 
-from conftest import DATA
 from mocapkit.errors import InputFileError
 from mocapkit.io import read, write
+
+# The same folder the `data` fixture reads; importing it from conftest would pick whichever
+# conftest.py module pytest loaded last.
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 UNREADABLE = {  # ezc3d cannot read these; they are bad-input cases
     "btkdata/Input/C3DSamples/c3d.org/sample06/MACsample.c3d",
