@@ -60,6 +60,20 @@ DEFAULT_METHODS = ("linear", "spline", "woltring", "pattern", "rigid", "pca", "a
                    "auto")
 
 
+def learned_methods(trial: Trial) -> list[str]:
+    """The shipped LSTM models whose marker set the trial carries; none without torch.
+
+    Importing :mod:`mocapkit.fill.lstm` registers them in :data:`METHODS`.
+    """
+    try:
+        from mocapkit.fill.lstm import model_matches
+        from mocapkit.fill.lstm._evaluate import MODEL_DIRS
+    except ImportError:
+        return []
+    return [name for name, path in MODEL_DIRS.items()
+            if name in METHODS and model_matches(trial, path)]
+
+
 def register_method(name: str, fn: Callable[[Trial], Trial]) -> None:
     """Add (or replace) a method in :data:`METHODS`; ``fn`` returns a filled copy."""
     METHODS[name] = fn
