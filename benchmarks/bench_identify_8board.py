@@ -6,7 +6,7 @@ label flips (frames where a labeled marker jumps > 20 mm from the previous frame
 boards really move up to ~20 mm per frame, so label swaps, which remove the rigid motion
 of each board first, are counted too) and the time per frame on one core (measured inside
 the C++ core; the Python reference is timed on a subset in the same process for the
-speed ratio).
+speed ratio). ``learned_reference_no_ambiguity_check`` is the first version's setting.
 
     python benchmarks/bench_identify_8board.py [--data ../shared/data] [--tolerance 3]
 """
@@ -22,6 +22,7 @@ import numpy as np
 
 from mocapkit._backend import has_core
 from mocapkit.identify import Matcher, estimate_reference, rigid_align
+from mocapkit.identify._compile import AMBIGUITY_MARGIN
 from mocapkit.io import read_pointcloud
 from mocapkit.template import read_seed_links
 
@@ -69,7 +70,8 @@ def label_swaps(tracks: list[np.ndarray]) -> int:
 
 def evaluate(seq, templates, **kwargs) -> dict:
     matcher = Matcher(templates, max_missing=kwargs.pop("max_missing", None),
-                      relax=kwargs.pop("relax", 2.0))
+                      relax=kwargs.pop("relax", 2.0),
+                      ambiguity=kwargs.pop("ambiguity", AMBIGUITY_MARGIN))
     res = matcher.identify_sequence(seq, **kwargs)
     found = np.zeros((seq.n_frames, len(templates)), dtype=bool)
     complete = np.zeros_like(found)
@@ -120,7 +122,9 @@ def main(argv=None) -> int:
            "tolerance_mm": args.tolerance, "core": has_core(),
            "seed_links_only": evaluate(seq, seed),
            "learned_reference_first_pass_only": evaluate(seq, learned, relax=None),
-           "learned_reference": evaluate(seq, learned)}
+           "learned_reference": evaluate(seq, learned),
+           # the first version, without the ambiguity check, in the same process
+           "learned_reference_no_ambiguity_check": evaluate(seq, learned, ambiguity=None)}
     sub = seq.__class__(seq.points[:seq.offsets[args.python_frames]],
                         seq.offsets[:args.python_frames + 1])
     m = Matcher(learned)

@@ -1,11 +1,13 @@
 """Identification of real labeled trials with the labels stripped.
 
-For each trial a template is learned from its labels (``build_template``; with
-``--split`` from the first half only, identifying the second half); frames are
+For each trial a template is learned from its labels (``build_template`` with ``degree``
+low-variability links per marker, default 8; with ``--split`` from the first half only,
+identifying the second half); frames are
 identified one by one after shuffling the points, dropping 0-5 markers and adding ghost
 points. Prints JSON: identified-frame share, marker accuracy (correct labels / markers
 present), wrong-label rate (wrong / labels given), and the time per frame against the
-number of points (two subjects plus ghosts).
+number of points (two subjects plus ghosts). ``baseline`` repeats the 3-ghost scene with
+the first version's setting (3 links per marker, no ambiguity check) in the same process.
 
     python benchmarks/bench_identify_trials.py [--data ../shared/data] [--frames 150]
 """
@@ -34,13 +36,13 @@ TRIALS = [
 ]
 
 
-def learn(path: Path, split: bool, n_markers: int | None = None):
+def learn(path: Path, split: bool, n_markers: int | None = None, degree: int = 8):
     """Template learned from the trial's labels (its first half with ``split``; only its
     first ``n_markers`` markers if given); the (F, M, 3) positions of the frames to
     identify (the second half with ``split``)."""
     trial = read(path)
     if n_markers is not None:
-        tpl = build_template(trial)[0]
+        tpl = build_template(trial, degree=degree)[0]
         trial = trial.select([trial.labels[k] for k in template_columns(tpl, trial)
                               [:n_markers]])
     half = trial.n_frames // 2 if split else trial.n_frames
@@ -49,7 +51,7 @@ def learn(path: Path, split: bool, n_markers: int | None = None):
     first.filled = trial.filled[:half].copy()
     if first.residuals is not None:
         first.residuals = first.residuals[:half].copy()
-    tpl = build_template(first)[0]
+    tpl = build_template(first, degree=degree)[0]
     cols = template_columns(tpl, trial)
     test = trial.positions[half:, cols] if split else trial.positions[:, cols]
     return tpl, test, 1000.0 if trial.units == "m" else 1.0
@@ -91,12 +93,13 @@ def score(matcher: Matcher, frames: np.ndarray, rng, drops, ghosts, scale: float
             "budget_exhausted_frames": budget, "nodes_median": float(np.median(nodes))}
 
 
-def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40) -> dict:
+def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40,
+           degree: int = 8) -> dict:
     """Median ms per frame with two subjects (1.5 m apart, each wearing the trial's first
     markers, as many as fit) plus ghosts up to ``n_points``."""
     ghosts = max(4, n_points // 10)
     k = min(n_markers, (n_points - ghosts) // 2)
-    tpl, frames, scale = learn(path, False, k if k < n_markers else None)
+    tpl, frames, scale = learn(path, False, k if k < n_markers else None, degree)
     matcher = Matcher([tpl], instances=2)
     ms, both = [], 0
     for r in range(repeats):
@@ -121,6 +124,7 @@ def main(argv=None) -> int:
                                          / "shared" / "data"))
     p.add_argument("--frames", type=int, default=150, help="test frames per trial")
     p.add_argument("--trials", nargs="*", default=TRIALS)
+    p.add_argument("--degree", type=int, default=8, help="template links per marker")
     p.add_argument("--split", action="store_true",
                    help="learn the template on the first half, test on the second")
     args = p.parse_args(argv)
@@ -131,15 +135,21 @@ def main(argv=None) -> int:
         if not path.exists():
             out["trials"][rel] = {"skipped": "not found"}
             continue
-        tpl, test, scale = learn(path, args.split)
+        tpl, test, scale = learn(path, args.split, degree=args.degree)
         step = max(1, len(test) // args.frames)
         frames = test[::step][:args.frames]
         matcher = Matcher([tpl])
         row = {"markers": tpl.n_markers, "links": len(tpl.links),
-               "drop0-5_ghosts3": score(matcher, frames, rng, (0, 5), (3, 3), scale),
+               "drop0-5_ghosts3": score(matcher, frames, np.random.default_rng(1), (0, 5),
+                                        (3, 3), scale),
                "drop0-5_ghosts0-10": score(matcher, frames, rng, (0, 5), (0, 10), scale),
-               "ms_vs_points": {str(n): timing(path, tpl.n_markers, rng, n)
+               "ms_vs_points": {str(n): timing(path, tpl.n_markers, rng, n,
+                                               degree=args.degree)
                                 for n in (40, 60, 100, 200)}}
+        old, old_test, _ = learn(path, args.split, degree=3)
+        row["baseline"] = {"links": len(old.links), "drop0-5_ghosts3": score(
+            Matcher([old], ambiguity=None), old_test[::step][:args.frames],
+            np.random.default_rng(1), (0, 5), (3, 3), scale)}
         out["trials"][rel] = row
         print(rel, json.dumps(row), file=sys.stderr)
     json.dump(out, sys.stdout, indent=2)

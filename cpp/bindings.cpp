@@ -90,10 +90,11 @@ mocapkit::Matcher make_matcher(const std::vector<int32_t>& n_markers,
                                const std::vector<int32_t>& quads,
                                const std::vector<int32_t>& quad_sign,
                                const std::vector<int32_t>& mirror_strict,
+                               const std::vector<double>& ambiguity,
                                const std::vector<int32_t>& quotas) {
     const size_t T = n_markers.size();
     if (link_off.size() != T + 1 || quad_off.size() != T + 1 || max_missing.size() != T ||
-        mirror_strict.size() != T || link_b.size() != link_a.size() ||
+        mirror_strict.size() != T || ambiguity.size() != T || link_b.size() != link_a.size() ||
         lo.size() != link_a.size() || hi.size() != link_a.size() ||
         center.size() != link_a.size() || weight.size() != link_a.size() ||
         quads.size() != 4 * quad_sign.size() || link_off.front() != 0 || quad_off.front() != 0 ||
@@ -120,6 +121,7 @@ mocapkit::Matcher make_matcher(const std::vector<int32_t>& n_markers,
         s.support.assign(support.begin() + m0, support.begin() + m0 + M);
         s.max_missing = max_missing[t];
         s.mirror_strict = mirror_strict[t] != 0;
+        s.ambiguity = ambiguity[t];
         const auto q0 = quad_off[t], q1 = quad_off[t + 1];
         s.quad_sign.assign(quad_sign.begin() + q0, quad_sign.begin() + q1);
         s.quads.assign(quads.begin() + 4 * q0, quads.begin() + 4 * q1);
@@ -171,12 +173,12 @@ void bind_identify(nb::module_& m) {
                 const std::vector<int32_t>& support, const std::vector<int32_t>& max_missing,
                 const std::vector<int64_t>& quad_off, const std::vector<int32_t>& quads,
                 const std::vector<int32_t>& quad_sign, const std::vector<int32_t>& mirror_strict,
-                const std::vector<int32_t>& quotas) {
+                const std::vector<double>& ambiguity, const std::vector<int32_t>& quotas) {
                  try {
                      new (self) mocapkit::Matcher(make_matcher(
                          n_markers, link_off, link_a, link_b, lo, hi, center, weight, order, need,
                          support, max_missing, quad_off, quads, quad_sign, mirror_strict,
-                         quotas));
+                         ambiguity, quotas));
                  } catch (const std::invalid_argument& e) {
                      throw nb::value_error(e.what());
                  }

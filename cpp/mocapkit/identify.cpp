@@ -343,6 +343,202 @@ private:
     int64_t n_links_ = 0, lost_ = 0;  // lost: links with a missing end
 };
 
+// Links of marker m placed at point p to the found markers of idx other than skip
+// (_reference._local).
+struct Local {
+    bool ok = true;
+    int32_t count = 0;
+    double sse = 0.0;
+};
+
+Local local_links(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                  const std::vector<int64_t>& idx, int32_t m, int64_t p, int32_t skip) {
+    Local out;
+    const double* row = dist.data() + p * n;
+    for (const auto& [l, o] : ct.adj[m]) {
+        const int64_t q = idx[o];
+        if (q < 0 || o == skip) continue;
+        const double d = row[q];
+        if (d < ct.lo[l] || d > ct.hi[l]) return Local{false, 0, 0.0};
+        const double r = (d - ct.center[l]) * ct.weight[l];
+        out.sse += r * r;
+        ++out.count;
+    }
+    return out;
+}
+
+// Append the found markers (other than skip) whose link to m placed at p is out of range,
+// stopping once out holds 3 (_reference._broken).
+void broken(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+            const std::vector<int64_t>& idx, int32_t m, int64_t p, int32_t skip,
+            std::vector<int32_t>& out) {
+    const double* row = dist.data() + p * n;
+    for (const auto& [l, o] : ct.adj[m]) {
+        const int64_t q = idx[o];
+        if (q < 0 || o == skip || std::find(out.begin(), out.end(), o) != out.end()) continue;
+        if (row[q] < ct.lo[l] || row[q] > ct.hi[l]) {
+            out.push_back(o);
+            if (out.size() > 2) return;
+        }
+    }
+}
+
+// Moving markers to new points keeps their links in range and support: the links changed
+// and the growth of their weighted squared residual (_reference._moved).
+Local moved_links(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                  const std::vector<int64_t>& idx,
+                  const std::vector<std::pair<int32_t, int64_t>>& moves) {
+    std::vector<int64_t> now(idx);
+    for (const auto& [m, p] : moves) now[m] = p;
+    auto is_moved = [&](int32_t o) {
+        for (const auto& mv : moves)
+            if (mv.first == o) return true;
+        return false;
+    };
+    Local out;
+    double sse_new = 0.0, sse_old = 0.0;
+    for (const auto& mv : moves) {
+        const int32_t m = mv.first;
+        int32_t count = 0;
+        for (const auto& [l, o] : ct.adj[m]) {
+            if (now[o] < 0) continue;
+            const double d = dist[now[m] * n + now[o]];
+            if (d < ct.lo[l] || d > ct.hi[l]) return Local{false, 0, 0.0};
+            ++count;
+            if (is_moved(o) && o < m) continue;  // a link between moved markers counts once
+            const double r = (d - ct.center[l]) * ct.weight[l];
+            const double r0 = (dist[idx[m] * n + idx[o]] - ct.center[l]) * ct.weight[l];
+            sse_new += r * r;
+            sse_old += r0 * r0;
+            ++out.count;
+        }
+        if (count < ct.support[m]) return Local{false, 0, 0.0};
+    }
+    out.sse = sse_new - sse_old;
+    return out;
+}
+
+// Two pairs swapped together, each swap alone breaking exactly the links to the other
+// pair (_reference._double_swaps). Returns whether any marker was marked.
+bool double_swaps(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                  const std::vector<int64_t>& idx, const std::vector<int32_t>& found,
+                  std::vector<uint8_t>& amb, double margin) {
+    const size_t M = idx.size();
+    std::vector<int64_t> fails(M * M, -1);  // (a, b) -> c * M + d
+    std::vector<std::pair<int32_t, int32_t>> pairs;
+    std::vector<int32_t> f;
+    for (size_t ia = 0; ia < found.size(); ++ia) {
+        const int32_t a = found[ia];
+        for (size_t ib = ia + 1; ib < found.size(); ++ib) {
+            const int32_t b = found[ib];
+            if (amb[a] || amb[b]) continue;
+            f.clear();
+            broken(ct, dist, n, idx, a, idx[b], b, f);
+            if (f.size() <= 2) broken(ct, dist, n, idx, b, idx[a], a, f);
+            if (f.size() == 2) {
+                const int64_t c = std::min(f[0], f[1]), d = std::max(f[0], f[1]);
+                fails[a * M + b] = c * static_cast<int64_t>(M) + d;
+                pairs.emplace_back(a, b);
+            }
+        }
+    }
+    bool any = false;
+    for (const auto& [a, b] : pairs) {
+        const int64_t cd = fails[a * M + b];
+        const int32_t c = static_cast<int32_t>(cd / static_cast<int64_t>(M));
+        const int32_t d = static_cast<int32_t>(cd % static_cast<int64_t>(M));
+        if (a > c || fails[cd] != static_cast<int64_t>(a) * static_cast<int64_t>(M) + b)
+            continue;
+        const Local x = moved_links(ct, dist, n, idx,
+                                    {{a, idx[b]}, {b, idx[a]}, {c, idx[d]}, {d, idx[c]}});
+        if (x.ok && x.sse <= margin * x.count) {
+            amb[a] = amb[b] = amb[c] = amb[d] = 1;
+            any = true;
+        }
+    }
+    return any;
+}
+
+// Markers of idx that an alternative explains (nearly) as well (_reference.disambiguate).
+std::vector<int32_t> disambiguate(const TemplateSpec& ct, const std::vector<double>& dist,
+                                  int64_t n, const std::vector<int64_t>& idx,
+                                  const std::vector<int64_t>& fixed,
+                                  const std::vector<uint8_t>& free) {
+    const int32_t M = static_cast<int32_t>(idx.size());
+    std::vector<int32_t> out;
+    if (ct.ambiguity < 0.0) return out;
+    const double margin = ct.ambiguity;
+    std::vector<int32_t> found;
+    for (int32_t m = 0; m < M; ++m)
+        if (idx[m] >= 0 && fixed[m] < 0) found.push_back(m);
+    std::vector<uint8_t> amb(static_cast<size_t>(M), 0);
+    bool any = false;
+    for (size_t ia = 0; ia < found.size(); ++ia) {
+        const int32_t a = found[ia];
+        const int64_t pa = idx[a];
+        for (size_t ib = ia + 1; ib < found.size(); ++ib) {
+            const int32_t b = found[ib];
+            if (amb[a] && amb[b]) continue;
+            const int64_t pb = idx[b];
+            const Local x = local_links(ct, dist, n, idx, a, pb, b);
+            if (!x.ok || x.count < ct.support[a]) continue;
+            const Local y = local_links(ct, dist, n, idx, b, pa, a);
+            if (!y.ok || y.count < ct.support[b]) continue;
+            const double s0 = local_links(ct, dist, n, idx, a, pa, b).sse +
+                              local_links(ct, dist, n, idx, b, pb, a).sse;
+            if ((x.sse + y.sse) - s0 <= margin * (x.count + y.count)) {
+                amb[a] = amb[b] = 1;
+                any = true;
+            }
+        }
+        if (amb[a]) continue;
+        const Local own = local_links(ct, dist, n, idx, a, pa, -1);
+        const double s0 = own.sse;
+        for (int64_t q = 0; q < n; ++q) {
+            if (!free[q]) continue;
+            const Local x = local_links(ct, dist, n, idx, a, q, -1);
+            if (x.ok && x.count >= ct.support[a] && x.sse - s0 <= margin * x.count) {
+                amb[a] = 1;
+                any = true;
+                break;
+            }
+        }
+        if (amb[a] || own.count == 0) continue;
+        for (int32_t b = 0; b < M; ++b) {  // the point of a read as a marker not found
+            if (idx[b] >= 0) continue;
+            const Local x = local_links(ct, dist, n, idx, b, pa, a);
+            if (x.ok && x.count >= ct.support[b] &&
+                x.sse / x.count - s0 / own.count <= margin) {
+                amb[a] = 1;
+                any = true;
+                break;
+            }
+        }
+    }
+    // rigid: all pairs are links, and (ab)(cd) of a flat board is a rotation that the
+    // residual judges
+    if (!ct.mirror_strict && double_swaps(ct, dist, n, idx, found, amb, margin)) any = true;
+    if (!any) return out;
+    std::vector<int64_t> keep(idx);
+    for (int32_t m = 0; m < M; ++m)
+        if (amb[m]) keep[m] = -1;
+    for (bool changed = true; changed;) {  // a marker that lost its support goes too
+        changed = false;
+        for (int32_t m = 0; m < M; ++m) {
+            if (keep[m] < 0 || fixed[m] >= 0) continue;
+            int32_t n_ok = 0;
+            for (const auto& lo : ct.adj[m]) n_ok += keep[lo.second] >= 0;
+            if (n_ok < ct.support[m]) {
+                keep[m] = -1;
+                changed = true;
+            }
+        }
+    }
+    for (int32_t m = 0; m < M; ++m)
+        if (keep[m] < 0 && idx[m] >= 0) out.push_back(m);
+    return out;
+}
+
 // sorted_pairs restricted to pairs no longer than max_len (the longest link): the same
 // order and values as the reference's full sorted list, whose longer pairs no link can
 // use, without sorting them. dist gets every pair's length (n x n, NaN on non-finite).
@@ -491,20 +687,36 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
     FrameResult out;
     std::vector<int32_t> count(T, 0);
 
-    auto commit = [&](size_t t, const std::vector<int64_t>& best, const Search& s,
-                      int32_t best_found, double best_rms, int32_t extra) {
+    // Entry e's match becomes instance e % T: its ambiguous markers are unlabeled (their
+    // points stay taken), then its points are marked used.
+    std::vector<uint8_t> free(static_cast<size_t>(n));
+    auto push = [&](size_t e, const std::vector<int64_t>& best, int32_t found, double rms,
+                    int32_t flags, const std::vector<int64_t>& fixed) {
+        const size_t t = e % T;
+        for (int64_t q = 0; q < n; ++q) free[q] = !used[q];
+        for (int64_t p : best)
+            if (p >= 0) free[p] = 0;
         InstanceMatch im;
         im.tmpl = static_cast<int32_t>(t);
         im.instance = count[t]++;
         im.indices = best;
-        im.residual = best_rms;
-        im.n_found = best_found;
-        im.flags = s.flags() | extra;
-        if (best_found < templates_[t].n_markers) im.flags |= kPartial;
-        out.flags |= s.flags() & (kMirrored | kBudget);
+        im.residual = rms;
+        im.flags = flags;
+        const std::vector<int32_t> amb =
+            disambiguate(templates_[e], dist, n, best, fixed, free);
+        for (int32_t m : amb) im.indices[m] = -1;
+        im.n_found = found - static_cast<int32_t>(amb.size());
+        if (!amb.empty()) im.flags |= kAmbiguous;
+        if (im.n_found < templates_[t].n_markers) im.flags |= kPartial;
         for (int64_t p : best)
             if (p >= 0) used[p] = 1;
         out.instances.push_back(std::move(im));
+    };
+    auto commit = [&](size_t t, const std::vector<int64_t>& best, const Search& s,
+                      int32_t best_found, double best_rms, int32_t extra,
+                      const std::vector<int64_t>& fixed) {
+        out.flags |= s.flags() & (kMirrored | kBudget);
+        push(t, best, best_found, best_rms, s.flags() | extra, fixed);
     };
 
     for (const Anchor& a : anchors)
@@ -520,11 +732,11 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
         for (int64_t p : a.fixed)
             if (p >= 0) used[p] = 1;
         if (s.has_best) {
-            commit(t, s.best, s, s.best_found, s.best_rms, kAnchored);
+            commit(t, s.best, s, s.best_found, s.best_rms, kAnchored, a.fixed);
         } else {  // budget ran out before any leaf: keep the anchors alone
             int32_t found = 0;
             for (int64_t p : a.fixed) found += p >= 0;
-            commit(t, a.fixed, s, found, s.best_rms, kAnchored);
+            commit(t, a.fixed, s, found, s.best_rms, kAnchored, a.fixed);
         }
     }
 
@@ -570,17 +782,8 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
             if (pick < 0) break;
             const size_t t = static_cast<size_t>(pick);
             const Cached c = cache[t];
-            InstanceMatch im;
-            im.tmpl = static_cast<int32_t>(t);
-            im.instance = count[t]++;
-            im.indices = c.best;
-            im.residual = c.rms;
-            im.n_found = c.found;
-            im.flags = c.flags | extra;
-            if (c.found < templates_[t].n_markers) im.flags |= kPartial;
-            for (int64_t p : c.best)
-                if (p >= 0) used[p] = 1;
-            out.instances.push_back(std::move(im));
+            push(first + t, c.best, c.found, c.rms, c.flags | extra,
+                 std::vector<int64_t>(c.best.size(), -1));
             dirty[t] = 1;
             for (size_t u = 0; u < T; ++u) {
                 if (u == t || count[u] >= quotas_[u] || dead[u] || dirty[u]) continue;

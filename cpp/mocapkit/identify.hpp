@@ -11,12 +11,25 @@
 namespace mocapkit {
 
 // Instance and frame flag bits, shared with the Python side.
-enum : int32_t { kPartial = 1, kMirrored = 2, kAnchored = 4, kBudget = 8, kRelaxed = 16 };
+enum : int32_t {
+    kPartial = 1,
+    kMirrored = 2,
+    kAnchored = 4,
+    kBudget = 8,
+    kRelaxed = 16,
+    kAmbiguous = 32
+};
 
 // Markers an instance may declare missing although a point fits them (forced misses,
 // with no consistent point, are not counted) in the first round of the search; the cap
 // grows by one only while no assignment is found.
 constexpr int32_t kMaxChosenMisses = 1;
+
+// An alternative assignment (a swap of two found markers, a found marker moved onto a free
+// point) that keeps its links in range and raises their weighted squared residual by at
+// most this much per link leaves its markers unlabeled (_reference.AMBIGUITY_MARGIN;
+// the default of TemplateSpec::ambiguity).
+constexpr double kAmbiguityMargin = 0.5;
 
 // One compiled template (mocapkit.identify._compile.CompiledTemplate).
 struct TemplateSpec {
@@ -28,6 +41,7 @@ struct TemplateSpec {
     std::vector<int32_t> quads;  // 4 marker indices per quadruple
     std::vector<int32_t> quad_sign;
     bool mirror_strict = false;  // rigid: no complete quadruple also rejects
+    double ambiguity = kAmbiguityMargin;  // negative: no ambiguity check
     // Per marker, (link, other marker) in increasing link order; filled by the Matcher.
     std::vector<std::vector<std::pair<int32_t, int32_t>>> adj;
 };

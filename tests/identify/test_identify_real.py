@@ -90,3 +90,35 @@ def test_body_trial_relabeled_after_stripping(data):
             wrong += (~hit).sum()
     assert correct / present >= 0.95
     assert wrong / (correct + wrong) <= 0.01
+
+
+def test_body_ambiguity_unlabels_instead_of_swapping(data):
+    # tennis serve: the wrist bar markers (RWRA/RWRB) and hands articulate widely, so the
+    # learned link ranges alone cannot always tell neighbours apart
+    trial = read(data("kineticstoolkit/data/kinematics_tennis_serve.c3d"))
+    tpl = build_template(trial, degree=8)[0]
+    x = trial.positions[:, template_columns(tpl, trial)]
+    rng = np.random.default_rng(3)
+    matcher, guesser = Matcher([tpl]), Matcher([tpl], ambiguity=None)
+    counts = {"ambiguous": 0, "wrong": 0, "wrong_guess": 0, "labels": 0}
+    for f in range(0, trial.n_frames, max(1, trial.n_frames // 16)):
+        present_f = np.flatnonzero(np.isfinite(x[f]).all(axis=1))
+        keep = np.sort(rng.choice(present_f, present_f.size - 5, replace=False))
+        lo, hi = x[f, keep].min(axis=0) - 200, x[f, keep].max(axis=0) + 200
+        pts = np.concatenate([x[f, keep], rng.uniform(lo, hi, (3, 3))])
+        truth = np.concatenate([keep, [-1, -1, -1]])
+        res = matcher.identify(pts)
+        if core() is not None:
+            assert _key(res) == _key(matcher.identify(pts, use_core=False))
+        for m in res.instances:
+            got = m.indices >= 0
+            counts["wrong"] += int((truth[m.indices[got]] != np.flatnonzero(got)).sum())
+            counts["labels"] += int(got.sum())
+            counts["ambiguous"] += "ambiguous" in m.flags
+            assert m.n_found == int(got.sum())
+        for m in guesser.identify(pts).instances:
+            got = m.indices >= 0
+            counts["wrong_guess"] += int((truth[m.indices[got]] != np.flatnonzero(got)).sum())
+    assert counts["ambiguous"] > 0  # the check really ran on these frames
+    assert counts["wrong"] <= counts["wrong_guess"]
+    assert counts["wrong"] / counts["labels"] <= 0.005

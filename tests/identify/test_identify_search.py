@@ -91,9 +91,10 @@ def test_best_residual_wins_and_ties_are_deterministic():
     x = place(tpl, rng, noise=0.0)
     ghost = x[2] + np.array([2.5, 0.0, 0.0])  # within tolerance, but worse than the truth
     pts = np.concatenate([[ghost], x])
-    res = _both(Matcher([tpl]), pts)
+    res = _both(Matcher([tpl], ambiguity=None), pts)
     assert res.instances[0].indices.tolist() == [1, 2, 3, 4, 5]
     assert res.unassigned.tolist() == [0]
+    assert "ambiguous" not in res.instances[0].flags
     # a square: four equally good rotations; the first in search order wins, every time
     square = np.array([[0, 0, 0], [50, 0, 0], [50, 50, 0], [0, 50, 0]], dtype=float)
     sq = _links_template("S", square, ALL_PAIRS)
@@ -224,3 +225,51 @@ def test_sequence_matches_frame_by_frame():
         assert out.seconds.shape == (12,) and (out.seconds >= 0).all()
         for f, res in enumerate(out.frames):
             assert _key(res) == _key(matcher.identify(seq.frame(f), use_core=False))
+
+
+def test_ambiguous_markers_are_left_unlabeled_not_guessed():
+    tpl = rigid_template(5, seed=2, tolerance=4.0)
+    rng = np.random.default_rng(0)
+    x = place(tpl, rng, noise=0.0)
+    # a ghost 2.5 mm from marker 2 fits its links about as well as the truth: unlabeled
+    near = np.concatenate([[x[2] + np.array([2.5, 0.0, 0.0])], x])
+    res = _both(Matcher([tpl]), near)
+    m = res.instances[0]
+    assert m.indices.tolist() == [1, 2, -1, 4, 5] and m.n_found == 4
+    assert {"ambiguous", "partial"} <= m.flags
+    assert res.unassigned.tolist() == [0, 3]
+    # a ghost far outside the noise (15 mm) does not make it ambiguous
+    far = np.concatenate([[x[2] + np.array([0.0, 0.0, 60.0])], x])
+    res = _both(Matcher([tpl]), far)
+    assert res.instances[0].indices.tolist() == [1, 2, 3, 4, 5]
+    assert "ambiguous" not in res.instances[0].flags
+    # two markers whose links cannot tell them apart (mirror images across the plane of
+    # the others): both unlabeled, the rest kept; without the check one is guessed
+    pos = np.array([[0, 0, 0], [100, 0, 0], [30, 80, 0], [40, 30, 60], [40, 30, -60]],
+                   dtype=float)
+    sym = _links_template("Y", pos, [(0, 1), (0, 2), (1, 2), (0, 3), (1, 3), (2, 3),
+                                     (0, 4), (1, 4), (2, 4)])
+    res = _both(Matcher([sym]), pos)
+    assert res.instances[0].indices.tolist() == [0, 1, 2, -1, -1]
+    assert "ambiguous" in res.instances[0].flags
+    guess = _both(Matcher([sym], ambiguity=None), pos).instances[0]
+    assert sorted(guess.indices.tolist()[3:]) == [3, 4] and "ambiguous" not in guess.flags
+
+
+def test_two_pairs_swapped_together_are_ambiguous():
+    # a head: four markers symmetric left/right of the plane x = 0 holding three more
+    pos = np.array([[-50, 80, 0], [50, 80, 0], [-45, -60, 0], [45, -60, 0],
+                    [0, -150, -100], [0, 0, 80], [0, 100, -60]], dtype=float)
+    pairs = [*ALL_PAIRS, *[(k, m) for k in range(4) for m in (4, 5)], (4, 5), (4, 6), (5, 6)]
+    tpl = _links_template("H", pos, pairs)
+    rng = np.random.default_rng(2)
+    pts = pos @ np.linalg.qr(rng.normal(size=(3, 3)))[0].T
+    res = _both(Matcher([tpl]), pts)
+    assert res.instances[0].indices.tolist() == [-1, -1, -1, -1, 4, 5, 6]
+    assert "ambiguous" in res.instances[0].flags
+    assert res.unassigned.tolist() == [0, 1, 2, 3]
+    # one pair moved off the symmetry: nothing is ambiguous any more
+    pos2 = pos.copy()
+    pos2[1] = [60, 95, 0]
+    res = _both(Matcher([_links_template("H", pos2, pairs)]), pos2)
+    assert res.instances[0].indices.tolist() == list(range(7))

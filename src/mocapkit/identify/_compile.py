@@ -18,6 +18,11 @@ from mocapkit.errors import MocapkitError
 from mocapkit.template.model import ABSOLUTE, Template
 
 MIN_SUPPORT = 2  # a marker is never labeled from a single link
+# An alternative assignment that keeps its links in range and raises the weighted squared
+# residual of the links it changes by at most this much per link is as good as the best,
+# within noise: its markers are left unlabeled (see _reference.disambiguate; kAmbiguityMargin
+# in the core). Weighted residuals lie in [-1, 1] inside the accepted range.
+AMBIGUITY_MARGIN = 0.5
 MAX_QUADS = 96
 # |V| of a quadruple relative to a regular tetrahedron of the same mean edge; flatter ones
 # flip sign under noise and would make the mirror vote random.
@@ -45,6 +50,8 @@ class CompiledTemplate:
     # unknown). Bodies vote over quadruples of the whole reference pose, which articulation
     # flips now and then, so there only a majority of flips rejects.
     mirror_strict: bool = False
+    # Margin of the ambiguity check (see _reference.disambiguate); negative disables it.
+    ambiguity: float = AMBIGUITY_MARGIN
 
 
 def default_max_missing(n_markers: int) -> int:

@@ -80,7 +80,9 @@ def estimate_reference(frames, template: Template | Sequence[Template], *,
         frame_list = [frames.frame(f) for f in range(min(n_frames, frames.n_frames))]
     else:
         frame_list = [np.asarray(f, dtype=np.float64) for f in list(frames)[:n_frames]]
-    matcher = Matcher(templates, max_missing=0, min_support=1, relax=None)
+    # no ambiguity check: symmetric markers of a sparse seed table are what the reference
+    # pose resolves (alignment and the median absorb the odd swapped sample)
+    matcher = Matcher(templates, max_missing=0, min_support=1, relax=None, ambiguity=None)
     samples: list[list[np.ndarray]] = [[] for _ in templates]
     for pts in frame_list:
         res = matcher.identify(pts, mirror_check=False)

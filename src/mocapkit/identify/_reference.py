@@ -24,7 +24,12 @@ Beyond the seed:
   marker that can no longer reach it is missing at once);
 * a leaf whose signed quadruple volumes mostly disagree with the reference pose is a
   mirror image and is rejected;
-* a node budget per frame (each point tried and each "missing" is a node).
+* a node budget per frame (each point tried and each "missing" is a node);
+* ambiguity: when a committed match has an alternative nearly as good (two found markers
+  swapped, a marker moved onto a free point or read as a marker not found, two pairs
+  swapped together on a non-rigid template), those markers are left unlabeled and the
+  instance is flagged, since a wrong label is worse than a missing one
+  (:func:`disambiguate`).
 
 Templates and instances are assigned jointly, best first: each template's best match on
 the free points is computed, the overall best (fewest missing markers, then residual,
@@ -47,7 +52,7 @@ from mocapkit.identify._compile import CompiledTemplate
 from mocapkit.pairs import candidate_pairs_reference
 
 # flag bits shared with the C++ core
-PARTIAL, MIRRORED, ANCHORED, BUDGET, RELAXED = 1, 2, 4, 8, 16
+PARTIAL, MIRRORED, ANCHORED, BUDGET, RELAXED, AMBIGUOUS = 1, 2, 4, 8, 16, 32
 MAX_CHOSEN_MISSES = 1  # shared with the core (kMaxChosenMisses)
 
 
@@ -342,6 +347,187 @@ class _Search:
         return flip >= agree if self.ct.mirror_strict else flip > agree
 
 
+@dataclass
+class _Limits:
+    """Per-link lists of one compiled template (plain floats: the reference's speed)."""
+
+    lo: list[float]
+    hi: list[float]
+    center: list[float]
+    weight: list[float]
+    support: list[int]
+    ambiguity: float
+    rigid: bool
+
+    @classmethod
+    def of(cls, ct: CompiledTemplate) -> _Limits:
+        return cls(ct.lo.tolist(), ct.hi.tolist(), ct.center.tolist(), ct.weight.tolist(),
+                   ct.support.tolist(), float(ct.ambiguity), bool(ct.mirror_strict))
+
+
+def _local(ct: _Limits, adj, dist, idx, m: int, p: int, skip: int):
+    """Links of marker ``m`` placed at ``p`` to the found markers of ``idx`` other than
+    ``skip``: (all in range, count, sum of weighted squared residuals)."""
+    row = dist[p]
+    count, sse = 0, 0.0
+    for l, n in adj[m]:
+        q = idx[n]
+        if q < 0 or n == skip:
+            continue
+        d = row[q]
+        if d < ct.lo[l] or d > ct.hi[l]:
+            return False, 0, 0.0
+        r = (d - ct.center[l]) * ct.weight[l]
+        sse += r * r
+        count += 1
+    return True, count, sse
+
+
+def disambiguate(ct: _Limits, adj, dist, idx: list[int], fixed: list[int],
+                 free: list[bool]) -> list[int]:
+    """Markers of the assignment ``idx`` that an alternative explains (nearly) as well.
+
+    Tried: swapping two found markers ``a`` and ``b``, moving a found marker onto a free
+    point, reading the point of a found marker as a marker not found, and two pairs
+    swapped together (:func:`_double_swaps`). An alternative counts when every changed
+    link stays in range, each moved marker keeps its support, and the changed links'
+    weighted squared residual grows by at most ``ct.ambiguity`` per link (compared as
+    means for a relabeling, whose links differ; negative: no check). Anchored markers
+    (``fixed``) are never ambiguous. Markers then left with fewer than their support of
+    links to the others are dropped too. Returns the markers to unlabel, in order.
+    """
+    m_total, margin = len(idx), ct.ambiguity
+    if margin < 0:
+        return []
+    sup = ct.support
+    found = [m for m in range(m_total) if idx[m] >= 0 and fixed[m] < 0]
+    amb = [False] * m_total
+    for ia, a in enumerate(found):
+        pa = idx[a]
+        for b in found[ia + 1:]:
+            if amb[a] and amb[b]:
+                continue
+            pb = idx[b]
+            ok1, n1, s1 = _local(ct, adj, dist, idx, a, pb, b)
+            if not ok1 or n1 < sup[a]:
+                continue
+            ok2, n2, s2 = _local(ct, adj, dist, idx, b, pa, a)
+            if not ok2 or n2 < sup[b]:
+                continue
+            # the a-b link keeps its length under the swap: it is left out of both sides
+            s0 = _local(ct, adj, dist, idx, a, pa, b)[2] + _local(ct, adj, dist, idx, b, pb, a)[2]
+            if (s1 + s2) - s0 <= margin * (n1 + n2):
+                amb[a] = amb[b] = True
+        if amb[a]:
+            continue
+        _, n0, s0 = _local(ct, adj, dist, idx, a, pa, -1)
+        for q in range(len(free)):
+            if not free[q]:
+                continue
+            ok1, n1, s1 = _local(ct, adj, dist, idx, a, q, -1)
+            if ok1 and n1 >= sup[a] and s1 - s0 <= margin * n1:
+                amb[a] = True
+                break
+        if amb[a] or n0 == 0:
+            continue
+        for b in range(m_total):  # the point of a read as a marker not found
+            if idx[b] >= 0:
+                continue
+            ok1, n1, s1 = _local(ct, adj, dist, idx, b, pa, a)
+            if ok1 and n1 >= sup[b] and s1 / n1 - s0 / n0 <= margin:
+                amb[a] = True
+                break
+    # Not on a rigid template: all its pairs are links, and (ab)(cd) of a flat board is a
+    # near-rotation that the residual of the best match does tell apart.
+    if not ct.rigid:
+        _double_swaps(ct, adj, dist, idx, found, amb, margin)
+    if not any(amb):
+        return []
+    keep = [-1 if amb[m] else idx[m] for m in range(m_total)]
+    changed = True
+    while changed:  # a marker that lost its support is no longer identified either
+        changed = False
+        for m in range(m_total):
+            if keep[m] < 0 or fixed[m] >= 0:
+                continue
+            if sum(1 for _, n in adj[m] if keep[n] >= 0) < sup[m]:
+                keep[m] = -1
+                changed = True
+    return [m for m in range(m_total) if keep[m] < 0 and idx[m] >= 0]
+
+
+def _broken(ct: _Limits, adj, dist, idx, m: int, p: int, skip: int, out: list[int]) -> None:
+    """Append to ``out`` the found markers (other than ``skip``) whose link to ``m`` placed
+    at ``p`` is out of range, stopping once ``out`` holds 3."""
+    row = dist[p]
+    for l, n in adj[m]:
+        q = idx[n]
+        if q < 0 or n == skip or n in out:
+            continue
+        if row[q] < ct.lo[l] or row[q] > ct.hi[l]:
+            out.append(n)
+            if len(out) > 2:
+                return
+
+
+def _moved(ct: _Limits, adj, dist, idx, moves) -> tuple[bool, int, float]:
+    """Whether moving markers to new points (``moves``: (marker, point)) keeps all their
+    links to found markers in range and their support; the links changed and the growth
+    of their weighted squared residual."""
+    new = list(idx)
+    for m, p in moves:
+        new[m] = p
+    moved = [m for m, _ in moves]
+    n_links, sse_new, sse_old = 0, 0.0, 0.0
+    for m, _ in moves:
+        count = 0
+        for l, o in adj[m]:
+            if new[o] < 0:
+                continue
+            d = dist[new[m]][new[o]]
+            if d < ct.lo[l] or d > ct.hi[l]:
+                return False, 0, 0.0
+            count += 1
+            if o in moved and o < m:  # a link between two moved markers counts once
+                continue
+            r = (d - ct.center[l]) * ct.weight[l]
+            r0 = (dist[idx[m]][idx[o]] - ct.center[l]) * ct.weight[l]
+            sse_new += r * r
+            sse_old += r0 * r0
+            n_links += 1
+        if count < ct.support[m]:
+            return False, 0, 0.0
+    return True, n_links, sse_new - sse_old
+
+
+def _double_swaps(ct: _Limits, adj, dist, idx, found: list[int], amb: list[bool],
+                  margin: float) -> None:
+    """Two pairs swapped together (a head's four markers, left for right): each swap alone
+    breaks exactly the links to the other pair. Marks the four as ambiguous when the
+    double swap fits within ``margin``."""
+    fails: dict[tuple[int, int], tuple[int, int]] = {}
+    pairs = []
+    for ia, a in enumerate(found):
+        for b in found[ia + 1:]:
+            if amb[a] or amb[b]:
+                continue
+            f: list[int] = []
+            _broken(ct, adj, dist, idx, a, idx[b], b, f)
+            if len(f) <= 2:
+                _broken(ct, adj, dist, idx, b, idx[a], a, f)
+            if len(f) == 2:
+                fails[(a, b)] = (min(f), max(f))
+                pairs.append((a, b))
+    for a, b in pairs:
+        c, d = fails[(a, b)]
+        if a > c or fails.get((c, d)) != (a, b):
+            continue
+        ok, n_links, grow = _moved(ct, adj, dist, idx,
+                                   [(a, idx[b]), (b, idx[a]), (c, idx[d]), (d, idx[c])])
+        if ok and grow <= margin * n_links:
+            amb[a] = amb[b] = amb[c] = amb[d] = True
+
+
 def _candidates(ct: CompiledTemplate, cp, first_link: int, n: int):
     """Points with a candidate edge for at least ``need[m]`` links of marker ``m``, and per
     link the partners of each point along its candidate edges (in edge order: by length,
@@ -410,16 +596,30 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
         s = _Search(cts[e], adjs[e], dist, pts, *cand[e], fixed, used, state, mirror_check)
         return s.run(), s
 
-    def commit(t: int, best: list[int], s: _Search, extra_flags: int) -> set[int]:
+    limits: list = [None] * len(cts)
+
+    def commit(e: int, best: list[int], s: _Search, extra_flags: int,
+               fixed: list[int]) -> set[int]:
         nonlocal frame_flags
+        t = e % max(n_templates, 1)
         flags = s.flags | extra_flags
-        if s.best_found < cts[t].n_markers:
+        taken = {p for p in best if p >= 0}
+        if limits[e] is None:
+            limits[e] = _Limits.of(cts[e])
+        free = [not used[q] and q not in taken for q in range(n)]
+        amb = disambiguate(limits[e], adjs[e], dist, best, fixed, free)
+        labels = list(best)
+        for m in amb:
+            labels[m] = -1
+        n_found = s.best_found - len(amb)
+        if amb:
+            flags |= AMBIGUOUS
+        if n_found < cts[t].n_markers:
             flags |= PARTIAL
         frame_flags |= s.flags & (MIRRORED | BUDGET)
-        out.append(RawInstance(t, count[t], np.array(best, dtype=np.int64), s.best_rms,
-                               s.best_found, flags))
+        out.append(RawInstance(t, count[t], np.array(labels, dtype=np.int64), s.best_rms,
+                               n_found, flags))
         count[t] += 1
-        taken = {p for p in best if p >= 0}
         for p in taken:
             used[p] = True
         return taken
@@ -439,7 +639,7 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
                 used[p] = True
         if best is None:  # budget ran out before any leaf: keep the anchors alone
             best, s.best_found = fixed_list, sum(1 for p in fixed_list if p >= 0)
-        commit(t, best, s, ANCHORED)
+        commit(t, best, s, ANCHORED, fixed_list)
 
     for first_entry in range(0, len(cts), max(n_templates, 1)):
         cache: list = [None] * n_templates
@@ -459,7 +659,7 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
             t = min(live, key=lambda t: (cts[t].n_markers - cache[t][1].best_found,
                                          cache[t][1].best_rms, t))
             best, s = cache[t]
-            taken = commit(t, best, s, extra)
+            taken = commit(first_entry + t, best, s, extra, [-1] * cts[t].n_markers)
             dirty[t] = True
             for u in live:
                 if u != t and any(p in taken for p in cache[u][0]):

@@ -4,6 +4,7 @@ Python reference, and the result objects."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -12,8 +13,14 @@ import numpy as np
 
 from mocapkit._backend import core
 from mocapkit.errors import MocapkitError
-from mocapkit.identify._compile import MIN_SUPPORT, CompiledTemplate, compile_template
+from mocapkit.identify._compile import (
+    AMBIGUITY_MARGIN,
+    MIN_SUPPORT,
+    CompiledTemplate,
+    compile_template,
+)
 from mocapkit.identify._reference import (
+    AMBIGUOUS,
     ANCHORED,
     BUDGET,
     MIRRORED,
@@ -27,6 +34,7 @@ from mocapkit.template.model import Template
 from mocapkit.trial import PointCloudSequence
 
 FLAG_NAMES = {PARTIAL: "partial", MIRRORED: "mirrored_rejected", ANCHORED: "anchored",
+              AMBIGUOUS: "ambiguous",
               BUDGET: "budget_exhausted", RELAXED: "relaxed"}
 DEFAULT_BUDGET = 200_000
 DEFAULT_RELAX = 2.0
@@ -64,7 +72,8 @@ class InstanceMatch:
     flags : set of str
         ``"partial"``, ``"mirrored_rejected"`` (a mirror image was seen and rejected),
         ``"anchored"``, ``"budget_exhausted"``, ``"relaxed"`` (found by the tolerant
-        second pass).
+        second pass), ``"ambiguous"`` (some markers left unlabeled because an alternative
+        assignment fits as well).
     """
 
     template: int
@@ -168,11 +177,18 @@ class Matcher:
         A second pass with every tolerance times ``relax`` (and one more marker allowed
         missing, keeping at least 3) looks for the instances the first pass did not find,
         among the points it left; ``None`` or 1 disables it.
+    ambiguity : float or None
+        Markers that a swap with another found marker, or a move onto a free point,
+        explains as well (every changed link in range, weighted squared residual of the
+        changed links up by at most ``ambiguity`` per link; 1 is the whole accepted
+        half-width) are left unlabeled (-1) and the instance is flagged ``"ambiguous"``:
+        a wrong label is worse than a missing one. ``None`` disables the check.
     """
 
     def __init__(self, templates: Sequence[Template], instances: int | Sequence[int] = 1,
                  max_missing: int | Sequence[int | None] | None = None,
-                 min_support: int = MIN_SUPPORT, relax: float | None = DEFAULT_RELAX):
+                 min_support: int = MIN_SUPPORT, relax: float | None = DEFAULT_RELAX,
+                 ambiguity: float | None = AMBIGUITY_MARGIN):
         self.templates = list(templates)
         if not self.templates:
             raise MocapkitError("identify needs at least one template")
@@ -195,7 +211,11 @@ class Matcher:
                                  min(ct.max_missing + 1, max(ct.n_markers - 3, ct.max_missing)),
                                  min_support)
                 for t, ct in zip(self.templates, self.compiled, strict=True)]
-        self.relax = relax
+        if ambiguity is not None and not float(ambiguity) >= 0.0:
+            raise MocapkitError(f"ambiguity must be >= 0 or None, got {ambiguity}")
+        margin = -1.0 if ambiguity is None else float(ambiguity)
+        self.compiled = [dataclasses.replace(ct, ambiguity=margin) for ct in self.compiled]
+        self.relax, self.ambiguity = relax, ambiguity
         self.sizes = [ct.n_markers for ct in self.compiled[:n]]
         self._core = None
 
@@ -218,7 +238,8 @@ class Matcher:
                 np.cumsum([0] + [ct.quad_sign.size for ct in cts]).tolist(),
                 cat([ct.quads.reshape(-1) for ct in cts]).tolist(),
                 cat([ct.quad_sign for ct in cts]).tolist(),
-                [int(ct.mirror_strict) for ct in cts], list(self.quotas))
+                [int(ct.mirror_strict) for ct in cts], [ct.ambiguity for ct in cts],
+                list(self.quotas))
         return self._core
 
     def _engine(self, use_core: bool | None):
@@ -353,7 +374,8 @@ def _fingerprint(t: Template) -> tuple:
             t.tolerance_mode, tuple(map(tuple, t.rigid_groups)), ref)
 
 
-def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX) -> Matcher:
+def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX,
+                ambiguity=AMBIGUITY_MARGIN) -> Matcher:
     """A :class:`Matcher`, reused while the templates and options are unchanged."""
     if isinstance(templates, Matcher):
         return templates
@@ -363,10 +385,10 @@ def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX) -
     key = (tuple(_fingerprint(t) if isinstance(t, Template) else id(t) for t in templates),
            instances if isinstance(instances, int) else tuple(instances),
            max_missing if max_missing is None or isinstance(max_missing, int)
-           else tuple(max_missing), relax)
+           else tuple(max_missing), relax, ambiguity)
     hit = _CACHE.get(key)
     if hit is None:
-        hit = Matcher(templates, instances, max_missing, relax=relax)
+        hit = Matcher(templates, instances, max_missing, relax=relax, ambiguity=ambiguity)
         _CACHE[key] = hit
         while len(_CACHE) > 16:
             _CACHE.popitem(last=False)
@@ -379,7 +401,8 @@ def identify(points, templates, *, instances: int | Sequence[int] = 1,
              max_missing: int | Sequence[int] | None = None, anchors=None, candidates=None,
              mirror_check: bool = True, budget: int = DEFAULT_BUDGET,
              use_core: bool | None = None,
-             relax: float | None = DEFAULT_RELAX) -> Identification:
+             relax: float | None = DEFAULT_RELAX,
+             ambiguity: float | None = AMBIGUITY_MARGIN) -> Identification:
     """Label one frame's points by matching templates (seed Algorithm 1, extended).
 
     Parameters
@@ -405,11 +428,14 @@ def identify(points, templates, *, instances: int | Sequence[int] = 1,
         ``False`` forces the Python reference, ``True`` requires the C++ core.
     relax : float or None
         Tolerance factor of the second pass for instances not found (see :class:`Matcher`).
+    ambiguity : float or None
+        Margin of the ambiguity check: markers an alternative assignment explains as well
+        are left unlabeled and the instance flagged ``"ambiguous"`` (see :class:`Matcher`).
 
     Returns
     -------
     Identification
     """
-    return matcher_for(templates, instances, max_missing, relax).identify(
+    return matcher_for(templates, instances, max_missing, relax, ambiguity).identify(
         points, anchors=anchors, candidates=candidates, mirror_check=mirror_check,
         budget=budget, use_core=use_core)
