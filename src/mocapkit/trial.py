@@ -47,10 +47,16 @@ def log_entry(step: str, **params) -> dict:
     }
 
 
+MIN_RATE, MAX_RATE = 1e-3, 1e6  # Hz
+MAX_FRAME_NUMBER = 2**31 - 1
+
+
 def _check_rate(rate: float) -> float:
     rate = float(rate)
-    if not np.isfinite(rate) or rate <= 0:
-        raise MocapkitError(f"frame rate must be a positive number, got {rate}")
+    # C3D stores the rate as float32; beyond these bounds it is no capture rate.
+    if not np.isfinite(rate) or not MIN_RATE <= rate <= MAX_RATE:
+        raise MocapkitError(f"frame rate must be between {MIN_RATE:g} and {MAX_RATE:g} Hz, "
+                            f"got {rate:g}")
     return rate
 
 
@@ -105,6 +111,8 @@ class Trial:
             raise MocapkitError(f"{len(self.labels)} labels for {pos.shape[1]} markers")
         self.rate = _check_rate(self.rate)
         self.units = str(self.units).strip()
+        if not np.isfinite(self.first_frame) or abs(self.first_frame) > MAX_FRAME_NUMBER:
+            raise MocapkitError(f"first frame number {self.first_frame:g} is absurd")
         self.first_frame = int(self.first_frame)
         shape2 = pos.shape[:2]
         if self.residuals is not None:

@@ -14,14 +14,15 @@ import os
 from pathlib import Path
 
 from mocapkit.errors import InputFileError, MocapkitError
-from mocapkit.io._atomic import atomic_path, check_not_input
+from mocapkit.io._atomic import atomic_path, check_not_input, check_output_path
 from mocapkit.io._c3d import read_c3d, write_c3d
 from mocapkit.io._pointcloud import read_pointcloud, write_pointcloud
 from mocapkit.io._trc import read_trc, write_trc
 from mocapkit.trial import PointCloudSequence, Trial
 
-__all__ = ["atomic_path", "read", "read_c3d", "read_pointcloud", "read_trc", "write",
-           "write_c3d", "write_pointcloud", "write_trc", "POINTCLOUD_SUFFIXES"]
+__all__ = ["POINTCLOUD_SUFFIXES", "atomic_path", "check_output_path", "read", "read_c3d",
+           "read_frames", "read_pointcloud", "read_trc", "write", "write_c3d",
+           "write_pointcloud", "write_trc"]
 
 POINTCLOUD_SUFFIXES = (".txt", ".csv")
 
@@ -37,6 +38,20 @@ def read(path: str | os.PathLike, *, rate: float = 100.0, units: str = "mm") -> 
     apply to it alone, since the text stores neither.
     """
     path = Path(path)
+    try:
+        trial = _read(path, rate, units)
+    except InputFileError:
+        raise
+    except MocapkitError as exc:  # a check of the data model: say which file broke it
+        raise InputFileError(exc.reason, path) from None
+    except OSError as exc:
+        raise InputFileError(f"cannot read ({exc.strerror or exc})", path) from None
+    if trial.n_markers == 0:
+        raise InputFileError("holds no marker points", path)
+    return trial
+
+
+def _read(path: Path, rate: float, units: str) -> Trial:
     suffix = _suffix(path)
     if path.is_dir():
         raise InputFileError("is a folder, not a file", path)
@@ -68,6 +83,7 @@ def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
     path = Path(path)
     suffix = _suffix(path)
     check_not_input(path, data.source)
+    check_output_path(path)
     if suffix in POINTCLOUD_SUFFIXES:
         seq = data if isinstance(data, PointCloudSequence) else \
             PointCloudSequence.from_trial(data)

@@ -19,16 +19,27 @@ def check_not_input(path: Path, source: dict) -> None:
                             path)
 
 
+def check_output_path(path: Path) -> None:
+    """An output must go to an existing folder and must not be a folder itself."""
+    if not path.parent.exists():
+        raise MocapkitError(f"output folder {str(path.parent)!r} does not exist", path)
+    if path.is_dir():
+        raise MocapkitError("is an existing folder, not a file name for the output", path)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path; on success it replaces ``path``, on failure it vanishes."""
     path = Path(path)
-    if not path.parent.exists():
-        raise MocapkitError(f"output folder {str(path.parent)!r} does not exist", path)
-    # The temporary name keeps the suffix: some writers (ezc3d) append one otherwise.
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}",
+    check_output_path(path)
+    # The temporary name keeps the suffix, in lower case: ezc3d appends ".c3d" otherwise.
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix.lower()}",
                                dir=path.parent)
     os.close(fd)
+    # mkstemp makes the file private (0600); an output should get the user's usual mode.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield Path(tmp)
         os.replace(tmp, path)

@@ -16,6 +16,7 @@ from mocapkit.trial import Trial
 
 _CHUNK = 255  # a C3D string parameter holds at most 255 characters per entry
 _MAX_LABELS = 255  # per LABELS/LABELSn parameter
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 def _load(path: Path) -> ezc3d.c3d:
@@ -187,6 +188,8 @@ def _trim_analog_lists(c: ezc3d.c3d) -> None:
 def write_c3d(trial: Trial, path: str | Path) -> None:
     """Write a trial as C3D, keeping everything of its source file it did not change."""
     path = Path(path)
+    if np.nanmax(np.abs(trial.positions), initial=0.0) > _FLOAT32_MAX:
+        raise MocapkitError("coordinates beyond the float32 range of C3D", path)
     base = _base_file(trial)
     c = base if base is not None else ezc3d.c3d()
     old_labels = None

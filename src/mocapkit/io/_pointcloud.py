@@ -51,8 +51,8 @@ def read_pointcloud(path: str | Path, rate: float = 100.0,
             if np.isinf(pts).any():
                 raise InputFileError(f"line {k}: infinite coordinate", path)
             frames.append(pts)
-    if not frames:
-        raise InputFileError("the file holds no frames", path)
+    if not any(len(f) for f in frames):
+        raise InputFileError("the file holds no points", path)
     seq = PointCloudSequence.from_frames(frames, rate=rate, units=units)
     seq.source = {"path": str(path.resolve()), "format": "pointcloud"}
     return seq

@@ -34,7 +34,8 @@ def read_trc(path: str | Path) -> Trial:
     if not path.exists():
         raise InputFileError("no such file", path)
     try:
-        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+        text = path.read_text(encoding="utf-8", errors="replace")
+        lines = text.splitlines()
     except OSError as exc:
         raise InputFileError(f"cannot read ({exc.strerror})", path) from None
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
@@ -62,6 +63,9 @@ def read_trc(path: str | Path) -> Trial:
     rows = [_split(s, sep) for s in body if s.strip()]
     if not rows:
         raise InputFileError("the file holds no frames", path)
+    if len(rows) > 1 and not text.endswith("\n") and len(rows[-1]) < len(rows[-2]):
+        raise InputFileError(f"truncated TRC: the last row ends after {len(rows[-1])} of "
+                             f"{len(rows[-2])} cells", path)
     width = max(len(r) for r in rows)
     if width > _MAX_CELLS:
         raise InputFileError(f"absurd row of {width} cells", path)
