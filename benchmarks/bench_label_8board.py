@@ -1,6 +1,10 @@
 """8Board1.txt (Cortex point clouds of 8 rigid boards, 2486 frames, 35-39 points per
 frame) labeled with the seed's link tables (``read_seed_links``, 3 mm tolerance).
 
+The seed tables list a single link for some markers (Board5_4's marker 2): ``label``
+learns each rigid board's reference pose from the first identified frames
+(``stats.reference_learned``), so identification and tracking use all pairwise distances.
+
 Prints JSON per board: fraction of frames with the whole board labeled, with all but one
 marker, and with at least 3 markers (a rigid pose); flips (label exchanges repaired, and
 exchanges still detected in the final labels); frames per second.

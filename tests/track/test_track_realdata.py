@@ -17,9 +17,12 @@ def test_eight_rigid_boards(data):
     templates = read_seed_links(data(COTEX + "8Board_marker_templates.txt"))
     res = label(seq, templates)
     a = res.assigned >= 0
-    for slots in res.instances:  # every board keeps a rigid pose (3+ markers)
-        assert (a[:, slots].sum(axis=1) >= 3).mean() >= 0.98
-    assert np.mean(res.labels >= 0) >= 0.9
+    # reference poses learned for all 8 boards make single-link markers findable: every
+    # board whole in all frames but the first (39 points that are not the boards)
+    assert len(res.stats["reference_learned"]) == 8
+    for slots in res.instances:
+        assert a[:, slots].all(axis=1).mean() >= 0.995
+    assert np.mean(res.labels >= 0) >= 0.99
     assert detect_swaps(res.assigned, seq.points, res.instances, jump=40.0) == []
 
 

@@ -129,6 +129,9 @@ class KalmanBank:
 
     def predict(self) -> None:
         """One frame ahead for every track."""
+        if self.order == 1:
+            self._predict_cv()
+            return
         n, T = self.F.shape[0], self.x.shape[1]
         self.x = (self.F @ self.x.reshape(n, -1)).reshape(n, T, 3)  # x = F x
         FP = (self.F @ self.P.reshape(n, -1)).reshape(n, n, T)
@@ -136,12 +139,26 @@ class KalmanBank:
         FPF = (self.F @ FP.transpose(1, 0, 2).reshape(n, -1)).reshape(n, n, T)
         self.P = FPF.transpose(1, 0, 2) + self.Q[:, :, None]
 
+    def _predict_cv(self) -> None:
+        """:meth:`predict` for constant velocity, written out (the per-frame hot path:
+        a few (T,) operations instead of (2, 2, T) matrix products)."""
+        dt, P, Q = self.dt, self.P, self.Q
+        self.x[0] += dt * self.x[1]  # p = p + dt v
+        # P = F P F' + Q with F = [[1, dt], [0, 1]]
+        P[0, 0] += dt * (P[0, 1] + P[1, 0]) + dt * dt * P[1, 1] + Q[0, 0]
+        P[0, 1] += dt * P[1, 1] + Q[0, 1]
+        P[1, 0] = P[0, 1]
+        P[1, 1] += Q[1, 1]
+
     def innovation_var(self, tracks: np.ndarray | slice = slice(None)) -> np.ndarray:
         """(K,) variance of the measurement residual per axis: ``S = H P H' + R``."""
         return self.P[0, 0, tracks] + self.r
 
     def update(self, z: np.ndarray, tracks: np.ndarray | None = None) -> None:
         """Correct tracks (all by default) with measured positions ``z`` (K, 3)."""
+        if tracks is None and self.order == 1:
+            self._update_cv_all(z)
+            return
         P = self.P if tracks is None else self.P[:, :, tracks]
         x = self.x if tracks is None else self.x[:, tracks]
         S = P[0, 0] + self.r  # S = H P H' + R
@@ -153,3 +170,12 @@ class KalmanBank:
             self.x, self.P = x, P
         else:
             self.x[:, tracks], self.P[:, :, tracks] = x, P
+
+    def _update_cv_all(self, z: np.ndarray) -> None:
+        """:meth:`update` of every constant-velocity track, written out (hot path)."""
+        P, x = self.P, self.x
+        K = P[:, 0] / (P[0, 0] + self.r)  # K = P H' / S, S = H P H' + R
+        y = z - x[0]  # y = z - H x
+        x += K[:, :, None] * y[None]  # x = x + K y
+        # P = (I - K H) P
+        P -= K[:, None, :] * P[None, 0]

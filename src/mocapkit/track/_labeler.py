@@ -14,6 +14,7 @@ from mocapkit.errors import MocapkitError
 from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
+from mocapkit.track._rigid import learn_references
 from mocapkit.track._stream import Labeler
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
 from mocapkit.trial import PointCloudSequence, Trial
@@ -43,6 +44,8 @@ class LabelResult:
         What happened in each frame.
     swaps : list of Swap
         Label exchanges repaired.
+    templates : list of Template
+        The templates used (in the data's units, with learned reference poses).
     """
 
     names: list[str]
@@ -55,6 +58,7 @@ class LabelResult:
     splits: int = 0
     seconds: float = 0.0
     stats: dict = field(default_factory=dict)
+    templates: list[Template] = field(default_factory=list)
 
     @property
     def assigned(self) -> np.ndarray:
@@ -263,7 +267,7 @@ def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, 
 def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
           instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
           fragments: bool | None = None, progress: bool = False,
-          **options) -> LabelResult:
+          learn_reference: bool = True, **options) -> LabelResult:
     """Label a whole trial.
 
     Parameters
@@ -287,6 +291,14 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         from C3D/TRC).
     progress : bool
         Show a progress bar on stderr.
+    learn_reference : bool
+        Give rigid templates without a reference pose (:func:`~mocapkit.track.is_rigid`,
+        e.g. a seed link table) one learned from the first frames
+        (:func:`mocapkit.identify.estimate_reference`), so that identification and
+        tracking use all their pairwise distances; a marker with a single link is then
+        found too. The learned templates are in ``result.templates`` and
+        ``result.stats["reference_learned"]`` (name -> frames used); a :class:`Labeler`
+        given them labels as the forward pass did.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -301,6 +313,9 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     templates = [scaled_template(t, seq.units) for t in templates]
     fragments = fragmented if fragments is None else fragments
     t0 = time.perf_counter()
+    learned: dict[str, int] = {}
+    if learn_reference:
+        templates, learned = learn_references(seq, templates)
     fwd = Labeler(templates, instances, rate=seq.rate, units=seq.units, **options)
     labels = np.full(len(seq.points), -1, dtype=np.int64)
     flags: list[list[str]] = []
@@ -309,6 +324,8 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         labels[off[f]:off[f + 1]] = fwd.push(seq.frame(f))
         flags.append(sorted(fwd.flags))
     stats = dict(fwd.stats)
+    if learned:
+        stats["reference_learned"] = learned
     T = fwd.n_slots
     if repair and fwd.exchanges:
         # an exchange found by later identifications was wrong since the last check that
@@ -318,6 +335,16 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
             rows = slice(since + 1, f)
             assigned[rows, a], assigned[rows, b] = (assigned[rows, b].copy(),
                                                     assigned[rows, a].copy())
+        labels = _labels_of(assigned, len(seq.points))
+    groups = [i.slots for i in fwd.instances]
+    metre = unit_scale(seq.units)
+    swap_jump = max(SWAP_ACCELERATION / seq.rate**2, 0.01) * metre
+    swaps: list[Swap] = []
+    if backward and repair:
+        # undo exchanges first: the backward pass keeps the forward labels as given, and
+        # an exchanged pair would reject the labels it carries back next to them
+        assigned, swaps = repair_swaps(_assigned(labels, seq, T), seq.points, groups,
+                                       jump=swap_jump)
         labels = _labels_of(assigned, len(seq.points))
     if backward:
         # Labels that no track carried for long (a wrong early identification, a ghost
@@ -334,14 +361,11 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
             labels[rows] = back.push(seq.frame(f), known=labels[rows])
         stats["backward_reacquired"] = back.stats["reacquired"]
     assigned = _assigned(labels, seq, T)
-    groups = [i.slots for i in fwd.instances]
-    swaps: list[Swap] = []
     spikes = splits = 0
     # a move this far off its constant-velocity path is suspect (40 g, or 10 mm)
     if repair:
-        metre = unit_scale(seq.units)
-        jump = max(SWAP_ACCELERATION / seq.rate**2, 0.01) * metre
-        assigned, swaps = repair_swaps(assigned, seq.points, groups, jump=jump)
+        assigned, late = repair_swaps(assigned, seq.points, groups, jump=swap_jump)
+        swaps += late
         jump = max(SPIKE_ACCELERATION / seq.rate**2, 0.01) * metre
         assigned, spikes = drop_spikes(assigned, seq.points, jump=jump)
     labels = _labels_of(assigned, len(seq.points))
@@ -355,7 +379,7 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     labels = _labels_of(assigned, len(seq.points))
     seconds = time.perf_counter() - t0
     return LabelResult(fwd.names, groups, seq, labels, flags, swaps, spikes, splits,
-                       seconds, stats)
+                       seconds, stats, templates)
 
 
 def _frames(frames, progress: bool, desc: str):

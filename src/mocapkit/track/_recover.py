@@ -13,6 +13,11 @@ def _identify(points: np.ndarray, templates: list[Template], **kwargs):
     """Single-frame identification (graph matching, :mod:`mocapkit.identify`)."""
     from mocapkit.identify import identify
 
+    counts = kwargs.get("instances")
+    if isinstance(counts, list) and len(counts) == 1:
+        # one count as an int: identification reuses one compiled matcher per template
+        # and options, and ``[1]`` and ``1`` would compile it twice
+        kwargs["instances"] = int(counts[0])
     return identify(points, templates, **kwargs)
 
 
@@ -34,6 +39,23 @@ def _clear_pairs(slots: np.ndarray, points: np.ndarray, dist: np.ndarray,
     return out
 
 
+def _cycles(nxt: dict[int, int]) -> list[tuple[int, ...]]:
+    """Closed cycles of a partial permutation ``k -> nxt[k]``, each starting at its
+    smallest member."""
+    out, seen = [], set()
+    for start in sorted(nxt):
+        if start in seen:
+            continue
+        cycle, k = [start], nxt[start]
+        while k != start and k in nxt and k not in cycle and len(cycle) <= len(nxt):
+            cycle.append(k)
+            k = nxt[k]
+        seen.update(cycle)
+        if k == start and len(cycle) >= 2:
+            out.append(tuple(cycle))
+    return out
+
+
 class Recovery:
     """Re-acquisition, re-identification and verification of a :class:`Labeler`."""
 
@@ -41,7 +63,7 @@ class Recovery:
     def _verify(self, assigned: np.ndarray, pts: np.ndarray) -> None:
         """Identify every tracked instance afresh on its points and the free ones; a pair of
         markers seen exchanged by two checks in a row has its tracks exchanged."""
-        self._next_verify = self.frame + self._verify_period
+        doubts = len(self._votes)
         free = self._free_mask(assigned, len(pts))
         for inst in self.instances:
             mine = assigned[inst.slots]
@@ -58,19 +80,31 @@ class Recovery:
             if idx.shape != mine.shape:
                 continue
             where = {int(p): k for k, p in enumerate(idx) if p >= 0}
+            nxt = {}  # slot k's point belongs to slot nxt[k], says the identification
             for k, p in enumerate(mine):
                 j = where.get(int(p), -1) if p >= 0 else -1
-                if j <= k or mine[j] != idx[k]:
-                    if j == k:  # agrees: forget doubts about this marker
-                        self._agreed[inst.slots[k]] = self.frame
-                        for pair in [q for q in self._votes if inst.slots[k] in q]:
-                            del self._votes[pair]
-                    continue
-                pair = (int(inst.slots[k]), int(inst.slots[j]))
-                self._votes[pair] = self._votes.get(pair, 0) + 1
-                if self._votes[pair] >= 2:
-                    del self._votes[pair]
-                    self._exchange(*pair, assigned)
+                if j == k:  # agrees: forget doubts about this marker
+                    self._agreed[inst.slots[k]] = self.frame
+                    for pair in [q for q in self._votes if inst.slots[k] in q]:
+                        del self._votes[pair]
+                elif j >= 0:
+                    nxt[k] = j
+            for cycle in _cycles(nxt):
+                # markers exchanged in a closed cycle (two: a left/right exchange; three:
+                # wrist and finger markers of a hand) by two checks in a row
+                key = tuple(int(inst.slots[k]) for k in cycle)
+                self._votes[key] = self._votes.get(key, 0) + 1
+                if self._votes[key] >= 2:
+                    del self._votes[key]
+                    for k in key[1:]:  # the cycle as exchanges with its first slot
+                        self._exchange(key[0], k, assigned)
+                    doubts += 1
+        # checks that keep agreeing are spaced out (up to 4 periods: they cost an
+        # identification each); a doubt brings them back to one period
+        agreed = doubts == 0 and not self._votes
+        self._verify_wait = min(2 * self._verify_wait, 4 * self._verify_period) if agreed \
+            else self._verify_period
+        self._next_verify = self.frame + self._verify_wait
 
     def _exchange(self, a: int, b: int, assigned: np.ndarray) -> None:
         """Exchange the labels and filters of two slots from this frame on."""

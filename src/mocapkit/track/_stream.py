@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from mocapkit.errors import MocapkitError
 from mocapkit.template.model import Template
@@ -25,8 +26,10 @@ from mocapkit.track._kalman import (
     unit_scale,
 )
 from mocapkit.track._recover import Recovery
+from mocapkit.track._rigid import is_rigid, tracking_links
 
 MAX_POINTS = 2000  # a frame with more points is a reconstruction failure, not a body
+RIGID_SLACK = 15.0  # mm, see Labeler's rigid_slack
 
 
 @dataclass
@@ -87,13 +90,20 @@ class Labeler(Recovery):
         Extra length in mm that links may stretch while tracking, beyond the template's
         ranges (default 5 noise sigmas): identification needs tight ranges to search, but a
         tracked marker is known from its filter and the links only guard against swaps.
+    rigid_slack : float, optional
+        The same for the links of a rigid template (:func:`~mocapkit.track.is_rigid`)
+        with a reference pose (default 15 mm): every pair of its markers is checked, so a
+        swap still breaks several links by far more, while reconstructed markers of a
+        moving board stray 5-15 mm from its rigid shape (measured on 8Board1.txt), which
+        5 mm would reject.
     max_coast : int, optional
         Frames a marker is predicted without a point before it is lost (default 0.05 s).
     identify : bool
         Run identification to start and recover instances (off: only tracks started
         from ``known`` labels are followed).
     verify_every : float
-        Seconds between checks of the tracked labels by a fresh identification (0: never).
+        Seconds between checks of the tracked labels by a fresh identification (0: never);
+        while the checks agree with the tracks the interval doubles, up to 4 times this.
         Two checks in a row that see two markers exchanged (an identification that
         started left for right, say) exchange their tracks; :attr:`exchanges` lists them.
     identify_options : dict, optional
@@ -115,6 +125,7 @@ class Labeler(Recovery):
                  rate: float, units: str = "mm", model: str = "cv",
                  acceleration: float | None = None, noise: float | None = None,
                  gate: float = 0.9999, link_slack: float | None = None,
+                 rigid_slack: float | None = None,
                  max_coast: int | None = None, identify: bool = True,
                  verify_every: float = 1.0, identify_options: dict | None = None,
                  max_points: int = MAX_POINTS):
@@ -129,28 +140,36 @@ class Labeler(Recovery):
         self.units = units
         prefixes = instance_names(templates, self.counts)
         self.instances: list[_Instance] = []
-        names, links, lo, hi, slot = [], [], [], [], 0
+        noise_mm = DEFAULT_NOISE if noise is None else noise
+        slack_mm = 5.0 * noise_mm if link_slack is None else float(link_slack)
+        rigid_mm = max(slack_mm, RIGID_SLACK if rigid_slack is None else float(rigid_slack))
+        names, links, lo, hi, slacks, slot = [], [], [], [], [], 0
         for t, (tpl, n) in enumerate(zip(templates, self.counts, strict=True)):
             if tpl.n_markers == 0:
                 raise MocapkitError(f"template {tpl.name!r} has no markers")
-            tlo, thi = tpl.link_bounds()
+            # a rigid template with a reference pose checks all its pairwise distances
+            tlink, tlo, thi = tracking_links(tpl)
+            rigid = tpl.reference is not None and is_rigid(tpl)
+            tslack = np.full(len(tlink), (rigid_mm if rigid else slack_mm) * scale / 1000.0)
             for k in range(n):
                 slots = np.arange(slot, slot + tpl.n_markers)
                 prefix = prefixes[len(self.instances)]
                 self.instances.append(_Instance(t, k, slots))
                 names += [f"{prefix}:{m}" if prefix else m for m in tpl.marker_names]
-                links.append(slots[tpl.link_index])
+                links.append(slots[tlink])
                 lo.append(tlo)
                 hi.append(thi)
+                slacks.append(tslack)
                 slot += tpl.n_markers
         self.names = names
         T = len(names)
         self.link = np.concatenate(links).reshape(-1, 2)
-        noise_mm = DEFAULT_NOISE if noise is None else noise
-        slack = (5.0 * noise_mm if link_slack is None else link_slack) * scale / 1000.0
+        slack = np.concatenate(slacks)
         self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
         self.link_hi = np.concatenate(hi) + slack
         self._lo2, self._hi2 = self.link_lo**2, self.link_hi**2
+        self._link_mid = 0.5 * (self.link_lo + self.link_hi)
+        self._link_half = 0.5 * (self.link_hi - self.link_lo)
         # A link's length changes little from one frame to the next (half its range at
         # most): a marker taking its neighbour's point breaks this even when the new
         # length is still in range.
@@ -193,6 +212,7 @@ class Labeler(Recovery):
         self._search_wait = np.ones(len(templates), dtype=np.int64)
         self._verify_period = max(0, round(verify_every * rate))
         self._next_verify = self._verify_period
+        self._verify_wait = self._verify_period
         self._votes: dict[tuple[int, int], int] = {}
         # (frame, slot a, slot b, last frame a check agreed with either, -1 for never)
         self.exchanges: list[tuple[int, int, int, int]] = []
@@ -309,20 +329,23 @@ class Labeler(Recovery):
         """The common frame: every marker tracked, each nearest to its own point, inside
         its gate, no two on one point and every link in range. Then the nearest points are
         the optimal assignment and the general path is not needed (``None`` if it is)."""
-        cost = mahalanobis2(self.kf.position, self.kf.innovation_var(), pts)
-        if not (cost.min(axis=1) < self.gate).all():
+        # squared distances: scaling a marker's row by 1/S (Mahalanobis) moves no row
+        # minimum, so the gate is applied to the nearest point only, as d^2 < gate S
+        d2 = cdist(self.kf.position, pts, "sqeuclidean")
+        best = d2.argmin(axis=1)
+        if not (d2[self._rows, best] < self.gate * self.kf.innovation_var()).all():
             return None
-        best = cost.argmin(axis=1)
-        if np.bincount(best, minlength=len(pts)).max() > 1:
+        seen = np.zeros(len(pts), dtype=bool)
+        seen[best] = True
+        if np.count_nonzero(seen) < best.size:  # two markers on one point
             return None
         z = pts[best]
         vec = self._incidence @ z
-        d2 = np.einsum("ld,ld->l", vec, vec)
-        d = np.sqrt(d2)
-        with np.errstate(invalid="ignore"):
-            if ((d2 < self._lo2) | (d2 > self._hi2) |
-                    (np.abs(d - self.prev_len) > self.link_step)).any():
-                return None
+        d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
+        # lo <= d <= hi as |d - mid| <= half; a NaN previous length compares False
+        if (np.abs(d - self._link_mid) > self._link_half).any() or \
+                (np.abs(d - self.prev_len) > self.link_step).any():
+            return None
         self.kf.update(z)
         self.last = z
         self.prev_len = d
