@@ -43,12 +43,17 @@ CMU = ("mocaprecovery/data/85_12.c3d", "mocaprecovery/data/135_02.c3d",
 METHODS = ("linear", "spline", "woltring", "pattern", "rigid", "pca", "average", "auto")
 
 
+def _r(value: float | None, digits: int) -> float | None:
+    """Rounded; ``None`` (a method that filled nothing) stays ``None``."""
+    return None if value is None else round(value, digits)
+
+
 def _summary(result: dict) -> dict:
     out = {}
     for sc in result["scenarios"]:
-        out[sc["name"]] = {m: {"rmse_cm": round(r["rmse_cm"], 3),
-                               "rmse_coord_cm": round(r["rmse_coord_cm"], 3),
-                               "mean_error_mm": round(r["mean_error_mm"], 2),
+        out[sc["name"]] = {m: {"rmse_cm": _r(r["rmse_cm"], 3),
+                               "rmse_coord_cm": _r(r["rmse_coord_cm"], 3),
+                               "mean_error_mm": _r(r["mean_error_mm"], 2),
                                "unfilled": r["n_unfilled"], "seconds": r["seconds"]}
                            for m, r in sc["results"].items()}
     return out
@@ -108,8 +113,8 @@ def tennis(data: Path) -> dict:
         t0 = time.perf_counter()
         filled, _ = fill(holes, method=m)
         e = fill_errors(truth, filled, mask)
-        out[m] = {"rmse_cm": round(e["rmse_cm"], 3), "rmse_coord_cm": round(e["rmse_coord_cm"], 3),
-                  "mean_error_mm": round(e["mean_error_mm"], 2), "unfilled": e["n_unfilled"],
+        out[m] = {"rmse_cm": _r(e["rmse_cm"], 3), "rmse_coord_cm": _r(e["rmse_coord_cm"], 3),
+                  "mean_error_mm": _r(e["mean_error_mm"], 2), "unfilled": e["n_unfilled"],
                   "seconds": round(time.perf_counter() - t0, 2)}
     return out
 

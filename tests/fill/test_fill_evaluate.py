@@ -24,6 +24,9 @@ def test_metrics_of_a_known_offset(body_trial):
     assert e["mean_error_mm"] == pytest.approx(10.0) and e["n_samples"] == 10
     est.positions[12, 3] = np.nan
     assert metrics.fill_errors(body_trial, est, mask)["n_unfilled"] == 1
+    est.positions[mask] = np.nan  # nothing filled: null scores and a reason, never NaN
+    e = metrics.fill_errors(body_trial, est, mask)
+    assert e["rmse_cm"] is None and e["rmse_xyz_cm"] == [None] * 3 and e["error"]
     assert metrics.mm_per_unit("m") == 1000.0
     with pytest.raises(MocapkitError, match="unit"):
         metrics.mm_per_unit("furlong")

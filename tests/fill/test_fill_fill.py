@@ -128,3 +128,16 @@ def test_template_groups_and_links_guide_the_fill(body_trial):
     out, _ = fill(trial, method="rigid", template=tpl, bones=True)
     d = np.linalg.norm(out.positions[mask] - out.positions[120:180, 4], axis=1)
     assert d.max() < 1.0 + 1e-6
+
+
+def test_nothing_to_fill_and_absurd_coordinates_are_refused(body_trial):
+    empty = body_trial.copy()
+    empty.positions[:] = np.nan
+    with pytest.raises(MocapkitError, match="nothing to fill"):
+        fill(empty)
+    huge, _ = with_gaps(body_trial, [(1, 50, 10)])
+    huge.positions[5, 0, 0] = 1e308
+    with pytest.raises(MocapkitError, match="not a physical"):
+        fill(huge)
+    with pytest.raises(MocapkitError, match="smoothing"):
+        fill(body_trial, method="woltring", smoothing=float("nan"))

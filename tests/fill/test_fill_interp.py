@@ -69,3 +69,24 @@ def test_too_few_samples_is_an_error():
     y[4] = 1.0
     with pytest.raises(MocapkitError, match="2 observed"):
         spline_fill(y, np.array([5]))
+
+
+def test_woltring_ignores_a_long_unobserved_tail():
+    # the full-length system over 1000 unobserved rows is singular to rounding
+    n, seen = 1200, 200
+    t = np.arange(n, dtype=float)
+    x = np.stack([100 * np.sin(t / 20), 50 * np.cos(t / 15), 1000 + t], 1)
+    truth = x[100:105].copy()
+    x[seen:] = np.nan
+    x[100:105] = np.nan
+    est = woltring_fill(x, np.arange(100, 105), smoothing=100.0)
+    assert np.isfinite(est).all()
+    assert np.abs(est - truth).max() < 5.0
+
+
+@pytest.mark.parametrize("lam", [0.0, -1.0, np.nan, np.inf])
+def test_woltring_refuses_bad_smoothing(lam):
+    x = np.tile(np.arange(20.0)[:, None], (1, 3))
+    x[8:10] = np.nan
+    with pytest.raises(MocapkitError, match="smoothing"):
+        woltring_fill(x, np.arange(8, 10), smoothing=lam)

@@ -28,6 +28,8 @@ def fill_errors(truth: Trial, estimate: Trial, mask: np.ndarray) -> dict:
         ``rmse_cm / sqrt(3)``); ``rmse_xyz_cm``: per coordinate axis; ``mean_error_mm`` and
         ``max_error_mm``: Euclidean error per sample; ``per_marker_mm``: mean error of each
         marker; ``n_samples`` scored and ``n_unfilled`` (left missing, not scored).
+        When no hidden sample was filled the scores are ``None`` and ``error`` says why
+        (else ``error`` is ``None``).
     """
     mask = np.asarray(mask, dtype=bool)
     if truth.positions.shape != estimate.positions.shape or mask.shape != truth.missing.shape:
@@ -43,13 +45,14 @@ def fill_errors(truth: Trial, estimate: Trial, mask: np.ndarray) -> dict:
     n = int(ok.sum())
     cols = np.nonzero(mask)[1][ok]
     per_marker = {truth.labels[c]: float(dist[cols == c].mean()) for c in np.unique(cols)}
-    nan = float("nan")
+    # nothing filled (a method that cannot apply): null scores, which JSON can hold
     return {
-        "rmse_cm": float(np.sqrt(np.mean(dist**2)) / 10) if n else nan,
-        "rmse_coord_cm": float(np.sqrt(np.mean(diff**2)) / 10) if n else nan,
-        "rmse_xyz_cm": (np.sqrt(np.mean(diff**2, axis=0)) / 10).tolist() if n else [nan] * 3,
-        "mean_error_mm": float(dist.mean()) if n else nan,
-        "max_error_mm": float(dist.max()) if n else nan,
+        "rmse_cm": float(np.sqrt(np.mean(dist**2)) / 10) if n else None,
+        "rmse_coord_cm": float(np.sqrt(np.mean(diff**2)) / 10) if n else None,
+        "rmse_xyz_cm": (np.sqrt(np.mean(diff**2, axis=0)) / 10).tolist() if n else [None] * 3,
+        "mean_error_mm": float(dist.mean()) if n else None,
+        "max_error_mm": float(dist.max()) if n else None,
+        "error": None if n else "no hidden sample was filled",
         "per_marker_mm": per_marker,
         "n_samples": n,
         "n_unfilled": int((~ok).sum()),

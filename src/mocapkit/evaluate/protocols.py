@@ -109,7 +109,7 @@ def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
         cols = _find(trial, names)
         if cols is None:
             raise MocapkitError(f"the seed protocol removes {', '.join(names)}: the trial "
-                                f"lacks some of them")
+                                f"lacks some of them", trial.source.get("path"))
         rng = np.random.default_rng([seed, n, short])
         starts = spaced_starts(trial.n_frames, short, repeats, rng)
         out.append(Scenario(f"{n} markers, {short} frames", "short",
@@ -134,7 +134,7 @@ def pelvis_markers(trial: Trial) -> list[str]:
         if _find(trial, names) is not None:
             return list(names)
     raise MocapkitError("no pelvis markers (LFWT RFWT LBWT RBWT or LASI RASI LPSI RPSI) "
-                        "to centre on")
+                        "to centre on", trial.source.get("path"))
 
 
 def kucherenko_scenarios(trial: Trial, seed: int = 0,
@@ -232,7 +232,10 @@ def prepare_truth(truth: Trial, protocol: str, markers: Sequence[str] | None = N
     """The trial the methods see: restricted to ``markers``, pelvis-centred for
     ``kucherenko``."""
     if markers:
-        truth = truth.select(markers)
+        try:
+            truth = truth.select(markers)
+        except MocapkitError as exc:  # name the file the markers were looked for in
+            raise MocapkitError(exc.reason, exc.path or truth.source.get("path")) from None
     if protocol == "kucherenko":
         truth = centre_on(truth, pelvis_markers(truth))
     return truth

@@ -328,6 +328,9 @@ def _context(p: Problem, length: int, method: str) -> int:
     return 2 * length + 30
 
 
+ABSURD = 1e12  # coordinates beyond this (any unit) are corrupt data, not a capture
+
+
 def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
          template=None, *, smoothing: float | None = None, bones: bool | None = None,
          short_gap: float = SHORT_GAP_SECONDS, candidates: Sequence[str] | None = None,
@@ -378,6 +381,15 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
                             f"{', '.join(METHOD_NAMES)}")
     if max_gap is not None and int(max_gap) < 1:
         raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
+    if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
+        raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
+    if trial.n_markers == 0 or not np.isfinite(trial.positions).any():
+        raise MocapkitError("nothing to fill: the trial has no observed marker sample",
+                            trial.source.get("path"))
+    big = float(np.nanmax(np.abs(trial.positions)))
+    if big > ABSURD:  # differences and squares would overflow: not a position
+        raise MocapkitError(f"coordinates reach {big:.3g} {trial.units}: not a physical "
+                            "position", trial.source.get("path"))
     templates = [] if template is None else (
         list(template) if isinstance(template, list | tuple) else [template])
     short = int(round(short_gap * trial.rate))
@@ -449,10 +461,16 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
     # interpolations: one curve per marker through all its samples fills all its gaps
     for (m, name), group in batched.items():
         rows = np.concatenate([np.arange(g.start, g.stop) for g in group])
-        out.positions[rows, m] = _interpolate(p, name, trial.positions[:, m], rows, m)
-        out.filled[rows, m] = True
-        for g in group:
-            g.method = name
+        est = _interpolate(p, name, trial.positions[:, m], rows, m)
+        k = 0
+        for g in group:  # a non-finite estimate (overflow) leaves its gap empty, reported
+            e, k = est[k:k + g.length], k + g.length
+            if np.isfinite(e).all():
+                out.positions[g.start:g.stop, m] = e
+                out.filled[g.start:g.stop, m] = True
+                g.method = name
+            else:
+                g.method, g.note = None, f"{name}: non-finite estimate"
         if progress is not None:
             progress(len(group))
     for g in todo:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.linalg import eigh, solveh_banded
+from scipy.linalg import LinAlgError, eigh, solveh_banded
 
 from mocapkit.errors import MocapkitError
 
@@ -143,15 +143,24 @@ def woltring_fill(x: np.ndarray, rows: np.ndarray, smoothing: float | None = Non
     -------
     (k, 3) ndarray
     """
-    n = x.shape[0]
-    ok = np.isfinite(x).all(axis=1)
-    if ok.sum() < 4 or n < 6:  # fewer than 4 samples leave the quadratics undetermined
+    if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
+        raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
+    rows = np.asarray(rows, dtype=np.int64)
+    t = _observed(x)
+    if t.size < 4 or x.shape[0] < 6:  # fewer than 4 samples leave the quadratics undetermined
         return spline_fill(x, rows)
     lam = woltring_gcv(x) if smoothing is None else float(smoothing)
+    # Solve only from the first to the last row that matters: a long unobserved lead or tail
+    # adds nothing to the fill but makes the system numerically singular (Cholesky fails).
+    a = int(min(t[0], rows.min(initial=t[0])))
+    b = int(max(t[-1], rows.max(initial=t[-1]))) + 1
+    y, ok = x[a:b], np.isfinite(x[a:b]).all(axis=1)
     # (W + lam D3'D3) z = W y, banded symmetric positive definite once 3 rows are observed
-    ab = lam * _penalty_banded(n)
-    w = ok.astype(np.float64)
-    ab[3] += w  # positive definite: D3 vanishes only on quadratics, fixed by >= 3 samples
-    rhs = np.where(ok[:, None], x, 0.0)
-    z = solveh_banded(ab, rhs, check_finite=False)
-    return z[rows]
+    ab = lam * _penalty_banded(b - a)
+    ab[3] += ok  # positive definite: D3 vanishes only on quadratics, fixed by >= 3 samples
+    rhs = np.where(ok[:, None], y, 0.0)
+    try:
+        z = solveh_banded(ab, rhs, check_finite=False)[rows - a]
+    except LinAlgError:  # ill-conditioned (huge lam or far extrapolation): the C2 spline
+        return spline_fill(x, rows)
+    return z if np.isfinite(z).all() else spline_fill(x, rows)
