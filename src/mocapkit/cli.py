@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -18,8 +19,26 @@ from mocapkit.errors import MocapkitError
 EXIT_BAD_INPUT = 2
 
 
+def _json_ready(obj):
+    """NaN and infinity have no JSON form: they become null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    if hasattr(obj, "tolist"):  # NumPy scalars and arrays
+        return _json_ready(obj.tolist())
+    return obj
+
+
+def to_json(obj) -> str:
+    """Strict JSON text of a result (no NaN, no Infinity)."""
+    return json.dumps(_json_ready(obj), indent=2, allow_nan=False, default=str)
+
+
 def _print_json(obj) -> None:
-    print(json.dumps(obj, indent=2, default=float))
+    print(to_json(obj))
 
 
 def write_report(report: dict, path: str | None) -> None:
@@ -29,7 +48,7 @@ def write_report(report: dict, path: str | None) -> None:
     from mocapkit.io import atomic_path
 
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(report, indent=2, default=float))
+        tmp.write_text(to_json(report))
 
 
 # -- info ---------------------------------------------------------------------------------
@@ -101,9 +120,17 @@ def _template_build(args) -> int:
 
 
 def _template_show(args) -> int:
+    from pathlib import Path
+
     from mocapkit.template import read_template
+    from mocapkit.template._plot import image_format
     from mocapkit.template._show import format_template, template_summary
 
+    if args.plot:  # a bad image path fails before any output
+        image_format(args.plot)
+        if Path(args.plot).resolve() == Path(args.template).resolve():
+            raise MocapkitError("refusing to overwrite the input file; choose another "
+                                "output", args.plot)
     templates = read_template(args.template)
     if args.json:
         _print_json({"file": str(args.template),
@@ -121,8 +148,8 @@ def _template_plot(templates, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mocapkit.io import atomic_path
     from mocapkit.template import plot_template
+    from mocapkit.template._plot import save_figure
 
     drawn = [t for t in templates if t.reference is not None]
     if not drawn:
@@ -130,10 +157,10 @@ def _template_plot(templates, path) -> None:
     fig = plt.figure(figsize=(6 * len(drawn), 6))
     for k, t in enumerate(drawn, start=1):
         plot_template(t, fig.add_subplot(1, len(drawn), k, projection="3d"))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=str(path).rsplit(".", 1)[-1] if "." in str(path) else "png",
-                    dpi=120)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def _template_convert(args) -> int:
@@ -242,12 +269,17 @@ def _fill(args) -> int:
     from mocapkit.gaps import find_gaps
     from mocapkit.io import read, write
 
+    _check_fill_arguments(args)
     trial = read(args.input, rate=args.rate, units=args.units)
     template = None
     if args.template:
         from mocapkit.template import read_template
 
         template = read_template(args.template)
+        names = {n for t in template for n in t.marker_names}
+        if not names & (set(trial.labels) | set(trial.stripped_labels)):
+            raise MocapkitError(f"none of the template's markers are in {args.input}",
+                                args.template)
     n_gaps = len(find_gaps(trial.missing, interior=True))
     with tqdm(total=n_gaps, desc="fill", unit="gap", file=sys.stderr, disable=None) as bar:
         filled, report = fill(trial, method=args.method, max_gap=args.max_gap,
@@ -259,6 +291,22 @@ def _fill(args) -> int:
     print(f"filled {report['gaps_filled']} gaps ({report['samples_filled']} samples), "
           f"left {report['gaps_left']}", file=sys.stderr)
     return 0
+
+
+def _check_fill_arguments(args) -> None:
+    """Before any work: a finite positive smoothing and an output type that can be written."""
+    import math
+    from pathlib import Path
+
+    from mocapkit.io import POINTCLOUD_SUFFIXES
+
+    if args.smoothing is not None and not (math.isfinite(args.smoothing)
+                                           and args.smoothing > 0):
+        raise MocapkitError(f"--smoothing must be a finite number > 0, got {args.smoothing}")
+    out = Path(args.output)
+    if out.suffix.lower() not in (".c3d", ".trc", *POINTCLOUD_SUFFIXES):
+        raise MocapkitError(f"unknown output type {out.suffix!r} (use .c3d, .trc, .txt or "
+                            ".csv)", out)
 
 
 def _add_fill(sub) -> None:
@@ -294,6 +342,7 @@ def _eval_fill(args) -> int:
     )
     from mocapkit.io import read
 
+    _check_eval_fill_arguments(args)
     truth = read(args.truth)
     if args.gap_seconds is not None:
         args.gap_frames = max(int(round(args.gap_seconds * truth.rate)), 1)
@@ -310,14 +359,42 @@ def _eval_fill(args) -> int:
         import matplotlib
 
         matplotlib.use("Agg")
+        from mocapkit.io import atomic_path
         from mocapkit.plot import plot_fill_errors
 
         fig, _ = plot_fill_errors(result)
-        fig.savefig(args.plot, dpi=120, bbox_inches="tight")
+        with atomic_path(args.plot) as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight",
+                        format=os.path.splitext(args.plot)[1][1:].lower())
     for sc in result["scenarios"]:
-        scores = ", ".join(f"{m} {r['rmse_cm']:.2f}" for m, r in sc["results"].items())
+        scores = ", ".join(f"{m} {'-' if r['rmse_cm'] is None else format(r['rmse_cm'], '.2f')}"
+                           for m, r in sc["results"].items())
         print(f"{sc['name']}: RMSE cm {scores}")
     return 0
+
+
+def _check_eval_fill_arguments(args) -> None:
+    """Before any work: gap lengths and repeats that make sense, a plot type that exists."""
+    import math
+
+    if args.gap_seconds is not None and not (math.isfinite(args.gap_seconds)
+                                             and args.gap_seconds > 0):
+        raise MocapkitError(f"--gap-seconds must be a finite number > 0, got "
+                            f"{args.gap_seconds}")
+    if args.gap_frames is not None and args.gap_frames < 1:
+        raise MocapkitError(f"--gap-frames must be at least 1, got {args.gap_frames}")
+    if args.repeats < 1:
+        raise MocapkitError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from matplotlib.figure import Figure
+
+        kinds = Figure().canvas.get_supported_filetypes()
+        if os.path.splitext(args.plot)[1][1:].lower() not in kinds:
+            raise MocapkitError(f"unknown image type; use one of {', '.join(sorted(kinds))}",
+                                args.plot)
 
 
 def _add_eval_fill(evsub) -> None:
@@ -378,7 +455,9 @@ def _label(args) -> int:
                 progress=True, **_label_options(args))
     out = res.to_trial(like=trial)
     out.add_log("label", input=str(args.input), templates=[t.name for t in templates],
-                instances=args.subjects, rf=res.rf, swaps_repaired=len(res.swaps))
+                instances=args.subjects, rf=res.rf, swaps_repaired=len(res.swaps),
+                # rigid templates given a reference pose learned from this trial
+                reference_learned=res.stats.get("reference_learned", {}))
     write(out, args.output)
     report = res.report()
     report.update(input=str(args.input), output=str(args.output))
@@ -517,15 +596,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_OUTPUT_ARGS = ("output", "report", "json", "plot")
+
+
+def check_paths(args: argparse.Namespace) -> None:
+    """Before any work: outputs go to existing folders, never onto an input file, and no
+    two outputs share a name (a report written over the result would lose it)."""
+    from pathlib import Path
+
+    from mocapkit.io import check_output_path
+
+    inputs = set()
+    for key, value in vars(args).items():
+        if key in _OUTPUT_ARGS:
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and os.path.isfile(v):
+                inputs.add(Path(v).resolve())
+    seen: dict = {}
+    for key in _OUTPUT_ARGS:
+        value = getattr(args, key, None)
+        if not isinstance(value, str):
+            continue
+        out = Path(value)
+        if out.resolve() in inputs:
+            raise MocapkitError("refusing to overwrite an input file; choose another output",
+                                out)
+        if out.resolve() in seen:
+            raise MocapkitError(f"--{key} and --{seen[out.resolve()]} name the same file", out)
+        seen[out.resolve()] = key
+        if key != "output" or out.suffix:  # `train -o DIR` writes a folder
+            check_output_path(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        check_paths(args)
         return int(args.func(args) or 0)
     except MocapkitError as exc:
         if os.environ.get("MOCAPKIT_DEBUG"):
             raise
         print(f"mocapkit {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file system refusal: permissions, full disk, a folder...
+        if os.environ.get("MOCAPKIT_DEBUG"):
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"mocapkit {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("mocapkit: interrupted", file=sys.stderr)

@@ -49,6 +49,7 @@ def log_entry(step: str, **params) -> dict:
 
 MIN_RATE, MAX_RATE = 1e-3, 1e6  # Hz
 MAX_FRAME_NUMBER = 2**31 - 1
+MAX_COORDINATE = 1e12  # a million km in mm: anything larger is no position
 
 
 def _check_rate(rate: float) -> float:
@@ -102,17 +103,20 @@ class Trial:
         if pos.ndim != 3 or pos.shape[2] != 3:
             raise MocapkitError(f"positions must have shape (n_frames, n_markers, 3), "
                                 f"got {pos.shape}")
-        if np.isinf(pos).any():
-            f, m, _ = np.argwhere(np.isinf(pos))[0]
-            raise MocapkitError(f"infinite coordinate at frame {f}, marker {m}")
+        absurd = np.abs(pos) > MAX_COORDINATE  # NaN compares False: missing is fine
+        if absurd.any():
+            f, m, _ = np.argwhere(absurd)[0]
+            raise MocapkitError(f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
+                                f"coordinate at frame {f}, marker {m}")
         self.positions = pos
         self.labels = [str(s) for s in self.labels]
         if len(self.labels) != pos.shape[1]:
             raise MocapkitError(f"{len(self.labels)} labels for {pos.shape[1]} markers")
         self.rate = _check_rate(self.rate)
         self.units = str(self.units).strip()
-        if not np.isfinite(self.first_frame) or abs(self.first_frame) > MAX_FRAME_NUMBER:
-            raise MocapkitError(f"first frame number {self.first_frame:g} is absurd")
+        first = float(self.first_frame)
+        if not np.isfinite(first) or abs(first) > MAX_FRAME_NUMBER:
+            raise MocapkitError(f"first frame number {first:g} is absurd")
         self.first_frame = int(self.first_frame)
         shape2 = pos.shape[:2]
         if self.residuals is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mocapkit.template import Link, Marker, Template, build_template, find_symmetries
 
@@ -119,3 +120,17 @@ def test_mirror_or_rotation_from_the_reference_pose():
     syms = find_symmetries(flat)  # a flat rectangle: every symmetry is a rigid turn
     assert syms and all(s.motion == "rotation" for s in syms)
     assert find_symmetries(square(100, 60))[0].motion == "unknown"  # no reference pose
+
+
+def test_a_ring_of_1000_markers_is_searched_without_recursion_limits():
+    # 1000 markers in a ring with equal links: every rotation and reflection is a symmetry;
+    # the search recurses once per marker, past Python's default limit of 1000 frames
+    m = 1000
+    names = [f"m{k}" for k in range(m)]
+    links = [Link(names[k], names[(k + 1) % m], 100.0, 101.0) for k in range(m)]
+    links += [Link(names[k], names[(k + 2) % m], 190.0, 191.0) for k in range(m)]
+    with pytest.warns(RuntimeWarning, match="stopped after"):  # 2000 of them: capped
+        syms = find_symmetries(Template("ring", [Marker(n) for n in names], links,
+                                        tolerance=1.0))
+    # the smallest relabeling is a reflection through two opposite markers
+    assert syms and len(syms[0].mapping) == m - 2

@@ -94,3 +94,17 @@ def test_missing_file_and_folder(tmp_path):
         read_template(tmp_path / "none.toml")
     with pytest.raises(InputFileError, match="is a folder"):
         read_template(tmp_path)
+
+
+def test_absurd_sizes_and_tolerances_are_errors(tmp_path):
+    from mocapkit.template.model import MAX_MARKERS
+
+    big = Template("big", [Marker(f"m{k}") for k in range(MAX_MARKERS + 1)])
+    assert [i.where for i in validate_template(big)] == ["markers"]
+    box = Template("box", [Marker("a"), Marker("b")], [Link("a", "b", 10.0, 11.0)],
+                   tolerance=float("inf"))
+    assert any(i.where == "tolerance" for i in validate_template(box))
+    path = tmp_path / "huge.txt"
+    path.write_text("b 1 2 10 20\nb 2 5000 10 20\n")
+    with pytest.raises(MocapkitError, match="line 2: marker number 5000"):
+        read_template(path)

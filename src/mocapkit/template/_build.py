@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ from mocapkit.template._lengths import (
     robust_range,
 )
 from mocapkit.template._ranges import fit_ranges
-from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
+from mocapkit.template.model import ABSOLUTE, MAX_MARKERS, Link, Marker, Template
 from mocapkit.trial import Trial, log_entry, split_subject
 
 MAX_CHOICE_FRAMES = 2000  # frames sampled to choose links; ranges use every frame
@@ -123,6 +124,11 @@ def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
     if m < 2:
         raise MocapkitError(f"template {name!r}: a template needs at least 2 markers, "
                             f"got {m}")
+    if m > MAX_MARKERS:
+        raise MocapkitError(f"template {name!r}: {m} markers is more than a template may "
+                            f"have ({MAX_MARKERS})")
+    if stretch is not None and not (np.isfinite(stretch) and stretch >= 0):
+        raise MocapkitError(f"stretch must be a finite number of mm >= 0, got {stretch}")
     if not 0 <= percentile < 50:
         raise MocapkitError(f"percentile must be in [0, 50), got {percentile}")
     if not 0 < target <= 1:
@@ -210,6 +216,11 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
     out = []
     for subject, ks in subjects.items():
         names = [split_subject(trial.labels[k])[1] for k in ks]
+        twice = next((n for n, c in Counter(names).items() if c > 1), None)
+        if twice is not None:  # a template needs one trajectory per marker
+            raise MocapkitError(f"marker {(subject + ':') if subject else ''}{twice} is "
+                                "labeled in more than one trajectory; relabel the trial",
+                                trial.source.get("path"))
         source, pairs, absent = None, None, []
         if templates is not None:
             source = _match(subject, names, templates)

@@ -55,6 +55,8 @@ def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Tem
         raise InputFileError("no such file", path)
     if path.is_dir():
         raise InputFileError("is a folder, not a template file", path)
+    if path.stat().st_size == 0:
+        raise InputFileError("empty file, not a template", path)
     suffix = path.suffix.lower()
     if suffix == ".toml":
         templates = read_toml(path)
@@ -62,7 +64,7 @@ def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Tem
         templates = read_mars(path)
     elif suffix == ".vsk":
         templates = read_vsk(path)
-    elif suffix in (".xml", ".txt") and _looks_like_xml(path):
+    elif suffix == ".xml" or (suffix == ".txt" and _looks_like_xml(path)):
         tag = root_tag(path)
         templates = read_qtm_labels(path) if tag.startswith("QTM_Label_List") else \
             read_opensim(path)

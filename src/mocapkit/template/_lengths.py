@@ -142,8 +142,9 @@ def robust_range(lengths: np.ndarray,
 def acceptance(template: Template, trial: Trial) -> dict:
     """How many of the trial's fully visible frames have every link within its range.
 
-    Returns ``{"frames": n fully visible, "accepted": n, "rate": accepted / frames,
-    "worst_link": the link most often out of range, or None}``.
+    Returns ``{"frames": n fully visible, "accepted": n, "rate": accepted / frames (None
+    when no frame is fully visible), "worst_link": the link most often out of range, or
+    None}``.
     """
     x = observed_positions(trial, template_columns(template, trial))
     full = ~np.isnan(x).any(axis=(1, 2))
@@ -157,4 +158,4 @@ def acceptance(template: Template, trial: Trial) -> dict:
         worst = f"{template.links[k].a}-{template.links[k].b}"
     frames = int(full.sum())
     return {"frames": frames, "accepted": accepted,
-            "rate": accepted / frames if frames else float("nan"), "worst_link": worst}
+            "rate": accepted / frames if frames else None, "worst_link": worst}

@@ -60,3 +60,31 @@ def plot_template(template: Template, ax=None, *, labels: bool = True, cmap: str
     ax.set_box_aspect(np.maximum(span, span.max() * 0.05))
     ax.set_title(f"{template.name}: {template.n_markers} markers, {len(template.links)} links")
     return fig, ax
+
+
+def image_format(path) -> str:
+    """The image format of an output path by its suffix (``png`` without one), after
+    checking that matplotlib writes it and that the folder exists."""
+    from pathlib import Path
+
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from mocapkit.io import check_output_path
+
+    path = Path(path)
+    fmt = path.suffix[1:].lower() or "png"
+    known = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in known:
+        raise MocapkitError(f"cannot write a {path.suffix!r} image (use "
+                            f"{', '.join('.' + k for k in sorted(known))})", path)
+    check_output_path(path)
+    return fmt
+
+
+def save_figure(fig, path, dpi: int = 120) -> None:
+    """Save a figure atomically, in the format its suffix names."""
+    from mocapkit.io import atomic_path
+
+    fmt = image_format(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=dpi)

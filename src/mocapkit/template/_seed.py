@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from mocapkit.errors import InputFileError
-from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
+from mocapkit.template.model import ABSOLUTE, MAX_MARKERS, Link, Marker, Template
 
 
 def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
@@ -14,8 +14,13 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
     path = Path(path)
     if not path.exists():
         raise InputFileError("no such file", path)
-    rows: dict[str, list[tuple[int, int, float, float]]] = {}
-    for k, line in enumerate(path.read_text().splitlines(), start=1):
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        raise InputFileError(f"line {line}: not UTF-8 text ({exc.reason})", path) from None
+    rows: dict[str, list[tuple[int, int, float, float, int]]] = {}
+    for k, line in enumerate(text.splitlines(), start=1):
         text = line.split("#", 1)[0].strip()
         if not text:
             continue
@@ -31,6 +36,9 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
                                  path) from None
         if min(i, j) < 1:
             raise InputFileError(f"line {k}: markers are numbered from 1, got {i} {j}", path)
+        if max(i, j) > MAX_MARKERS:
+            raise InputFileError(f"line {k}: marker number {max(i, j)} is absurd (a template "
+                                 f"has at most {MAX_MARKERS} markers)", path)
         rows.setdefault(cells[0], []).append((i, j, lo, hi, k))
     if not rows:
         raise InputFileError("no links in the file", path)

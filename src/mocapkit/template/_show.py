@@ -16,8 +16,9 @@ def tolerance_text(t: Template) -> str:
             f"max x (1 + {t.tolerance:g})]")
 
 
-def template_summary(t: Template) -> dict:
-    """A JSON-ready description of one template."""
+def template_summary(t: Template, symmetries: list | None = None) -> dict:
+    """A JSON-ready description of one template (``symmetries``: those already found)."""
+    symmetries = find_symmetries(t) if symmetries is None else symmetries
     lo, hi = t.link_bounds()
     return {
         "name": t.name, "units": t.units, "n_markers": t.n_markers, "n_links": len(t.links),
@@ -32,13 +33,14 @@ def template_summary(t: Template) -> dict:
         "reference_pose": t.reference is not None,
         "issues": [{"severity": i.severity, "where": i.where, "message": i.message,
                     "line": i.line} for i in validate_template(t)],
-        "symmetries": [s.to_dict() for s in find_symmetries(t)],
+        "symmetries": [s.to_dict() for s in symmetries],
     }
 
 
 def format_template(t: Template) -> str:
     """A readable description of one template."""
-    s = template_summary(t)
+    syms = find_symmetries(t)
+    s = template_summary(t, syms)
     out = [f"template {t.name!r}: {t.n_markers} markers, {len(t.links)} links, "
            f"units {t.units}",
            f"  tolerance {tolerance_text(t)}"]
@@ -58,7 +60,6 @@ def format_template(t: Template) -> str:
         out.append("  reference pose: yes")
     for issue in validate_template(t):
         out.append(f"  {issue}")
-    syms = find_symmetries(t)
     if syms:
         out.append(f"  near-symmetries ({len(syms)}): labels these links cannot tell apart")
         out += [f"    {sym.describe()}" for sym in syms]

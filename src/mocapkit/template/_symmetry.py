@@ -10,6 +10,7 @@ reported with a link (or a marker) that would break it.
 
 from __future__ import annotations
 
+import sys
 import warnings
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ from mocapkit.template.model import Template
 
 MAX_NODES = 200_000  # search steps; templates of a few hundred links finish far below
 MAX_FOUND = 256
+MAX_BREAK_TRIES = 8  # moved markers tried as one end of a breaking link
 
 
 @dataclass
@@ -109,9 +111,8 @@ def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
     link_of[idx[:, 0], idx[:, 1]] = link_of[idx[:, 1], idx[:, 0]] = np.arange(len(idx))
     mins = np.array([l.min for l in template.links])
     maxs = np.array([l.max for l in template.links])
-    # fits[u, v]: link v's lengths lie within link u's accepted range
-    fits = (mins[None, :] >= lo[:, None]) & (maxs[None, :] <= hi[:, None])
     degree = (link_of >= 0).sum(axis=1)
+    nbrs = [np.flatnonzero(row >= 0) for row in link_of]
     order = _order(link_of, degree)
     perm = -np.ones(m, dtype=np.int64)
     used = np.zeros(m, dtype=bool)
@@ -119,14 +120,14 @@ def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
     nodes = 0
 
     def ok(i: int, j: int) -> bool:
-        for k in order:
-            pk = perm[k]
-            if pk < 0:
-                continue
-            u, v = link_of[i, k], link_of[j, pk]
-            if (u >= 0) != (v >= 0) or (u >= 0 and not fits[u, v]):
-                return False
-        return True
+        # every placed neighbour k of i must map to a neighbour of j through a link v whose
+        # lengths lie within link u = (i, k)'s accepted range; equal counts then rule out a
+        # placed neighbour of j whose preimage is not linked to i
+        ks = nbrs[i][perm[nbrs[i]] >= 0]
+        u, v = link_of[i, ks], link_of[j, perm[ks]]
+        if (v < 0).any() or not ((mins[v] >= lo[u]) & (maxs[v] <= hi[u])).all():
+            return False
+        return len(ks) == int(used[nbrs[j]].sum())
 
     def extend(depth: int) -> bool:
         nonlocal nodes
@@ -136,7 +137,14 @@ def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
             return len(found) < MAX_FOUND
         i = order[depth]
         # an unlinked marker is tested by no link: moving it would be a vacuous symmetry
-        cands = np.flatnonzero(~used & (degree == degree[i])) if degree[i] else [i]
+        placed = nbrs[i][perm[nbrs[i]] >= 0]
+        if not degree[i]:
+            cands = [i]
+        elif len(placed):  # i must go next to the image of a placed neighbour
+            cands = nbrs[perm[placed[0]]]
+            cands = cands[~used[cands] & (degree[cands] == degree[i])]
+        else:
+            cands = np.flatnonzero(~used & (degree == degree[i]))
         for j in cands:
             nodes += 1
             if nodes > MAX_NODES:
@@ -149,35 +157,46 @@ def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
                     return False
         return True
 
-    complete = extend(0)
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(limit, m + 200))  # extend() recurses once per marker
+    try:
+        complete = extend(0)
+    finally:
+        sys.setrecursionlimit(limit)
     return found, complete
 
 
 def _order(link_of: np.ndarray, degree: np.ndarray) -> list[int]:
     """Markers breadth-first from the best-linked one, so constraints bite early."""
-    m = len(degree)
+    rank = np.argsort(-degree, kind="stable")
+    placed = np.zeros(len(degree), dtype=bool)
     order: list[int] = []
-    for start in np.argsort(-degree, kind="stable"):
-        if start in order:
+    for start in rank:
+        if placed[start]:
             continue
-        queue = [int(start)]
+        placed[start] = True
         order.append(int(start))
-        while queue:
-            n = queue.pop(0)
-            for nb in np.argsort(-degree, kind="stable"):
-                if link_of[n, nb] >= 0 and int(nb) not in order:
-                    order.append(int(nb))
-                    queue.append(int(nb))
-    return order + [k for k in range(m) if k not in order]
+        head = len(order) - 1
+        while head < len(order):  # breadth-first: the order list is the queue
+            n = order[head]
+            head += 1
+            for nb in rank[(link_of[n, rank] >= 0) & ~placed[rank]]:
+                placed[nb] = True
+                order.append(int(nb))
+    return order
 
 
-def _hops(template: Template, start: int) -> np.ndarray:
-    """(M,) links between ``start`` and every marker (-1 where unreachable)."""
-    m = template.n_markers
-    adj = [[] for _ in range(m)]
+def _adjacency(template: Template) -> list[list[int]]:
+    adj: list[list[int]] = [[] for _ in range(template.n_markers)]
     for a, b in template.link_index.tolist():
         adj[a].append(b)
         adj[b].append(a)
+    return adj
+
+
+def _hops(adj: list[list[int]], start: int) -> np.ndarray:
+    """(M,) links between ``start`` and every marker (-1 where unreachable)."""
+    m = len(adj)
     hops = -np.ones(m, dtype=np.int64)
     hops[start] = 0
     frontier = [start]
@@ -200,9 +219,10 @@ def _breaker(template: Template, perm: tuple[int, ...]) -> tuple[tuple[str, str]
     m = template.n_markers
     names = template.marker_names
     linked = {frozenset(p) for p in template.link_index.tolist()}
+    adj = _adjacency(template)
     cands = []
-    for a in (k for k in range(m) if perm[k] != k):
-        hops = _hops(template, a)
+    for a in [k for k in range(m) if perm[k] != k][:MAX_BREAK_TRIES]:  # bounded work
+        hops = _hops(adj, a)
         cands += [(int(hops[b]), perm[b] != b, a, b) for b in range(m)
                   if hops[b] > 1 and frozenset((a, b)) not in linked
                   and frozenset((perm[a], perm[b])) != frozenset((a, b))]

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from mocapkit.errors import InputFileError
+from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
 
 FORMAT = "mocapkit-template"
@@ -75,8 +75,9 @@ def _get(table: dict, key: str, kind, where: str, path: Path, default=None):
     value = table.get(key, default)
     if value is None:
         raise InputFileError(f"{where}: missing {key!r}", path)
-    if not isinstance(value, kind):
-        raise InputFileError(f"{where}: {key!r} must be {getattr(kind, '__name__', kind)}, "
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+        what = {bool: "true or false", str: "text", list: "a list"}.get(kind, "a number")
+        raise InputFileError(f"{where}: {key!r} must be {what}, "
                              f"got {value!r}", path)
     return value
 
@@ -93,14 +94,17 @@ def _template(table: dict, k: int, path: Path) -> Template:
             m = {"name": m}
         if not isinstance(m, dict):
             raise InputFileError(f"{where}, marker {j + 1}: expected a table or a name", path)
-        markers.append(Marker(_get(m, "name", str, f"{where}, marker {j + 1}", path),
-                              bool(m.get("required", True))))
+        at = f"{where}, marker {j + 1}"
+        markers.append(Marker(_get(m, "name", str, at, path),
+                              _get(m, "required", bool, at, path, True)))
     links = []
     for j, l in enumerate(_get(table, "links", list, where, path, [])):
         at = f"{where}, link {j + 1}"
         if not isinstance(l, dict):
             raise InputFileError(f"{at}: expected a table", path)
         tol = l.get("tolerance")
+        if tol is not None:
+            tol = _get(l, "tolerance", int | float, at, path)
         links.append(Link(_get(l, "a", str, at, path), _get(l, "b", str, at, path),
                           float(_get(l, "min", int | float, at, path)),
                           float(_get(l, "max", int | float, at, path)),
@@ -108,13 +112,16 @@ def _template(table: dict, k: int, path: Path) -> Template:
     ref = table.get("reference")
     try:
         return Template(name, markers, links,
-                        tolerance=float(table.get("tolerance", 0.0)),
+                        tolerance=float(_get(table, "tolerance", int | float, where, path,
+                                             0.0)),
                         tolerance_mode=table.get("tolerance_mode", ABSOLUTE),
                         chains=[list(c) for c in table.get("chains", [])],
                         rigid_groups=[list(g) for g in table.get("rigid_groups", [])],
                         reference=None if ref is None else np.array(ref, dtype=np.float64),
                         units=str(table.get("units", "mm")), extra=table.get("extra", {}),
                         origin=str(path))
+    except MocapkitError as exc:  # the model's own message already names the template
+        raise InputFileError(exc.reason, path) from None
     except (TypeError, ValueError) as exc:
         raise InputFileError(f"{where}: {exc}", path) from None
 
@@ -128,7 +135,10 @@ def read_toml(path: Path) -> list[Template]:
         raise InputFileError("not a text file", path) from None
     if doc.get("format", FORMAT) != FORMAT:
         raise InputFileError(f"not a mocapkit template (format = {doc.get('format')!r})", path)
-    if int(doc.get("version", VERSION)) > VERSION:
+    version = doc.get("version", VERSION)
+    if not isinstance(version, int) or isinstance(version, bool):
+        raise InputFileError(f"'version' must be an integer, got {version!r}", path)
+    if version > VERSION:
         raise InputFileError(f"template format version {doc['version']} is newer than this "
                              f"mocapkit reads ({VERSION})", path)
     tables = doc.get("template")

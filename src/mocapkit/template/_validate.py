@@ -14,7 +14,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from mocapkit.errors import MocapkitError
-from mocapkit.template.model import Link, Template
+from mocapkit.template.model import MAX_MARKERS, Link, Template
 
 ERROR = "error"
 WARNING = "warning"
@@ -36,6 +36,11 @@ class Issue:
     def __str__(self) -> str:
         at = f"line {self.line}: " if self.line is not None else ""
         return f"{at}{self.severity}: template {self.template!r}, {self.where}: {self.message}"
+
+
+def _finite_tolerance(tol: float) -> bool:
+    # an infinite tolerance would make every link accept any length
+    return math.isfinite(tol) and tol >= 0
 
 
 def _link_name(link: Link) -> str:
@@ -60,15 +65,20 @@ def components(template: Template) -> list[list[str]]:
 def validate_template(template: Template) -> list[Issue]:
     """Every error and warning of one template.
 
-    Errors: duplicate marker names, duplicate links, a link to an unknown marker or to itself,
-    min > max, a zero or negative length, a negative tolerance, an unknown marker in a chain
-    or rigid group. Warnings: a disconnected link graph, a marker with fewer than 2 links.
+    Errors: more than ``MAX_MARKERS`` markers, duplicate marker names, duplicate links, a
+    link to an unknown marker or to itself, min > max, a zero or negative length, a negative
+    or non-finite tolerance, an unknown marker in a chain or rigid group.
+    Warnings: a disconnected link graph, a marker with fewer than 2 links.
     """
     out: list[Issue] = []
 
     def add(severity, where, message, line=None):
         out.append(Issue(severity, template.name, where, message, line))
 
+    if template.n_markers > MAX_MARKERS:  # the checks and matching below would take forever
+        add(ERROR, "markers", f"{template.n_markers} markers is absurd (at most "
+            f"{MAX_MARKERS})")
+        return out
     counts = Counter(m.name for m in template.markers)
     seen: set[str] = set()
     for m in template.markers:
@@ -96,10 +106,11 @@ def validate_template(template: Template) -> list[Issue]:
             add(ERROR, where, f"min {link.min:g} is greater than max {link.max:g}", link.line)
         elif link.min <= 0:
             add(ERROR, where, f"zero or negative length {link.min:g}", link.line)
-        if link.tolerance is not None and not link.tolerance >= 0:
-            add(ERROR, where, f"negative tolerance {link.tolerance:g}", link.line)
-    if not template.tolerance >= 0:
-        add(ERROR, "tolerance", f"negative tolerance {template.tolerance:g}")
+        if link.tolerance is not None and not _finite_tolerance(link.tolerance):
+            add(ERROR, where, f"tolerance must be a finite number >= 0, got "
+                f"{link.tolerance:g}", link.line)
+    if not _finite_tolerance(template.tolerance):
+        add(ERROR, "tolerance", f"must be a finite number >= 0, got {template.tolerance:g}")
     for kind, groups in (("chain", template.chains), ("rigid group", template.rigid_groups)):
         for k, group in enumerate(groups):
             for name in group:
