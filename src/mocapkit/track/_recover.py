@@ -18,6 +18,10 @@ def _identify(points: np.ndarray, templates: list[Template], **kwargs):
         # one count as an int: identification reuses one compiled matcher per template
         # and options, and ``[1]`` and ``1`` would compile it twice
         kwargs["instances"] = int(counts[0])
+    # The tracker settles near-symmetric markers by continuity and its periodic checks;
+    # single-frame identification leaving them unlabeled (its ambiguity check) only starves
+    # it: on HDM05 and the tennis serve that check tripled the wrong labels.
+    kwargs.setdefault("ambiguity", None)
     return identify(points, templates, **kwargs)
 
 
