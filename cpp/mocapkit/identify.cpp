@@ -126,7 +126,7 @@ private:
             leaf(misses, sse, nl);
             return;
         }
-        const int32_t m = order_[k];
+        const int32_t m = next(k);
         if (fixed_[m] >= 0) {
             if (budget_.take()) {
                 double s = sse;
@@ -158,6 +158,40 @@ private:
         if (misses < limit_ && (!has_best || misses < best_misses)) {
             if (budget_.take()) skip(k, m, misses, chosen + placed_any, sse, nl);
         }
+    }
+
+    // The marker to decide at depth k (_reference._Search._next): anchored markers first;
+    // then, most constrained first, the undecided marker with the fewest free candidates
+    // consistent with its placed neighbours (a dead one has none; ties: more placed
+    // neighbours, then lower index); when none has a placed neighbour, the first undecided
+    // one in the template order.
+    int32_t next(size_t k) const {
+        if (k < static_cast<size_t>(n_fixed_)) return order_[k];
+        int32_t pick = -1, most = 0;
+        int64_t fewest = 0;
+        for (int32_t m = 0; m < ct_.n_markers; ++m) {
+            if (assign_[m] >= 0 || missing_[m]) continue;
+            if (dead_[m]) return m;  // nothing fits: the lowest index with no candidate
+            int32_t linked = 0;
+            for (const auto& e : ct_.adj[m]) linked += assign_[e.second] >= 0;
+            if (!linked) continue;
+            int64_t count = 0;
+            const auto [first, last] = options(m);
+            for (const int64_t* it = first; it != last; ++it) {
+                if (!is_cand_[m * n_ + *it] || taken_[*it] || !consistent(m, *it)) continue;
+                if (++count > fewest && pick >= 0) break;  // cannot beat the earlier pick
+            }
+            if (pick < 0 || count < fewest || (count == fewest && linked > most)) {
+                pick = m;
+                fewest = count;
+                most = linked;
+                if (count == 0) return m;
+            }
+        }
+        if (pick >= 0) return pick;
+        for (int32_t m : order_)
+            if (assign_[m] < 0 && !missing_[m]) return m;
+        return order_.back();  // unreachable: visit stops at depth n_markers
     }
 
     // Candidates of m worth trying: the partners, along the placed link with the fewest,
@@ -539,47 +573,10 @@ std::vector<int32_t> disambiguate(const TemplateSpec& ct, const std::vector<doub
     return out;
 }
 
-// sorted_pairs restricted to pairs no longer than max_len (the longest link): the same
-// order and values as the reference's full sorted list, whose longer pairs no link can
-// use, without sorting them. dist gets every pair's length (n x n, NaN on non-finite).
+// Only pairs up to the longest link matter; dist gets every pair's length (n x n).
 SortedPairs short_pairs(const double* points, int64_t n, double max_len,
                         std::vector<double>& dist) {
-    dist.assign(static_cast<size_t>(n * n), std::numeric_limits<double>::quiet_NaN());
-    std::vector<int32_t> valid;
-    for (int64_t k = 0; k < n; ++k) {
-        const double* p = points + 3 * k;
-        if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))
-            valid.push_back(static_cast<int32_t>(k));
-    }
-    struct Pair {
-        double d;
-        int32_t i, j;
-    };
-    std::vector<Pair> kept;
-    for (size_t a = 0; a < valid.size(); ++a) {
-        const double* p = points + 3 * valid[a];
-        for (size_t b = a + 1; b < valid.size(); ++b) {
-            const double* q = points + 3 * valid[b];
-            const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-            const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
-            dist[valid[a] * n + valid[b]] = d;
-            dist[valid[b] * n + valid[a]] = d;
-            if (d <= max_len) kept.push_back({d, valid[a], valid[b]});
-        }
-    }
-    // generated in (i, j) order, so a stable sort breaks ties as sorted_pairs does
-    std::stable_sort(kept.begin(), kept.end(),
-                     [](const Pair& x, const Pair& y) { return x.d < y.d; });
-    SortedPairs out;
-    out.dist.reserve(kept.size());
-    out.i.reserve(kept.size());
-    out.j.reserve(kept.size());
-    for (const Pair& e : kept) {
-        out.dist.push_back(e.d);
-        out.i.push_back(e.i);
-        out.j.push_back(e.j);
-    }
-    return out;
+    return sorted_pairs(points, n, max_len, &dist);
 }
 
 }  // namespace

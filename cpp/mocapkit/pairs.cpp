@@ -5,7 +5,10 @@
 
 namespace mocapkit {
 
-SortedPairs sorted_pairs(const double* points, int64_t n) {
+SortedPairs sorted_pairs(const double* points, int64_t n, double max_len,
+                         std::vector<double>* dist) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    if (dist) dist->assign(static_cast<size_t>(n * n), nan);
     std::vector<int32_t> valid;
     valid.reserve(static_cast<size_t>(n));
     for (int64_t k = 0; k < n; ++k) {
@@ -25,7 +28,12 @@ SortedPairs sorted_pairs(const double* points, int64_t n) {
         for (size_t b = a + 1; b < m; ++b) {
             const double* q = points + 3 * valid[b];
             const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-            pairs.push_back({std::sqrt(dx * dx + dy * dy + dz * dz), valid[a], valid[b]});
+            const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
+            if (dist) {
+                (*dist)[valid[a] * n + valid[b]] = d;
+                (*dist)[valid[b] * n + valid[a]] = d;
+            }
+            if (d <= max_len) pairs.push_back({d, valid[a], valid[b]});
         }
     }
     // Ties are broken by (i, j) so the order is total and matches the NumPy reference.

@@ -122,3 +122,35 @@ def test_body_ambiguity_unlabels_instead_of_swapping(data):
     assert counts["ambiguous"] > 0  # the check really ran on these frames
     assert counts["wrong"] <= counts["wrong_guess"]
     assert counts["wrong"] / counts["labels"] <= 0.005
+
+
+def test_body_five_dropped_markers_within_the_budget(data):
+    # most-constrained-first ordering: body frames with 5 markers dropped and ghosts are
+    # solved well inside the node budget (the static order needed 399k nodes on these 13
+    # frames, 131k on the worst; the dynamic one 160k and 39k)
+    trial = read(data("auto-marker-label/data/transfer_learning_data/KneeltoProne01.c3d"))
+    tpl = build_template(trial, degree=8)[0]
+    x = trial.positions[:, template_columns(tpl, trial)]
+    scale = 1000.0 if trial.units == "m" else 1.0
+    rng = np.random.default_rng(11)
+    matcher = Matcher([tpl])
+    correct = wrong = present = nodes = 0
+    for i, f in enumerate(range(0, trial.n_frames, max(1, trial.n_frames // 12))):
+        present_f = np.flatnonzero(np.isfinite(x[f]).all(axis=1))
+        keep = np.sort(rng.choice(present_f, present_f.size - 5, replace=False))
+        lo, hi = x[f, keep].min(axis=0) - 200 / scale, x[f, keep].max(axis=0) + 200 / scale
+        pts = np.concatenate([x[f, keep], rng.uniform(lo, hi, (3, 3))])
+        truth = np.concatenate([keep, [-1, -1, -1]])
+        res = matcher.identify(pts)
+        assert "budget_exhausted" not in res.flags and len(res.instances) == 1
+        if core() is not None and i < 2:
+            assert _key(res) == _key(matcher.identify(pts, use_core=False))
+        nodes += res.nodes
+        present += len(keep)
+        got = res.instances[0].indices >= 0
+        hit = truth[res.instances[0].indices[got]] == np.flatnonzero(got)
+        correct += int(hit.sum())
+        wrong += int((~hit).sum())
+    assert nodes <= 250_000
+    assert correct / present >= 0.95
+    assert wrong / (correct + wrong) <= 0.01

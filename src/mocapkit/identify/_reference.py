@@ -6,10 +6,13 @@ Per template (seed paper, Algorithm 1):
    (:func:`mocapkit.pairs.candidate_pairs_reference`);
 2. candidate points per marker: points with a candidate edge for ``need[m]`` of its links
    (the seed's intersection over all links when no marker may be missing);
-3. depth-first search over the markers in a fixed order. A marker with a placed neighbour
-   only tries that neighbour's partners along the candidate edges of their link (the
-   seed's edge refinement, done lazily), and a point is kept only when every link to an
-   already placed marker has a length in range; a marker may also be declared missing.
+3. depth-first search, most constrained marker first: at each depth the undecided marker
+   with the fewest free candidates consistent with its placed neighbours (ties: more
+   placed neighbours, then lower index; the template order starts each connected part).
+   A marker with a placed neighbour only tries that neighbour's partners along the
+   candidate edges of their link (the seed's edge refinement, done lazily), and a point
+   is kept only when every link to an already placed marker has a length in range; a
+   marker may also be declared missing.
 
 Beyond the seed:
 
@@ -184,7 +187,7 @@ class _Search:
         if k == len(self.order):
             self._leaf(misses, sse, nl)
             return
-        m = self.order[k]
+        m = self._next(k)
         if self.fixed[m] >= 0:
             if self.budget.take():
                 p = self.fixed[m]
@@ -211,6 +214,37 @@ class _Search:
         if misses < self.limit and (self.best is None or misses < self.best_misses):
             if self.budget.take():
                 self._skip(k, m, misses, chosen + placed_any, sse, nl)
+
+    def _next(self, k: int) -> int:
+        """The marker to decide at depth ``k``: anchored markers first; then, most
+        constrained first, the undecided marker with the fewest free candidates consistent
+        with its placed neighbours (a dead one has none; ties: more placed neighbours, then
+        lower index); when none has a placed neighbour, the first undecided one in the
+        template order."""
+        if k < self.n_fixed:
+            return self.order[k]
+        pick, fewest, most = -1, 0, 0
+        for m in range(self.ct.n_markers):
+            if self.assign[m] >= 0 or self.missing[m]:
+                continue
+            if self.dead[m]:
+                return m  # nothing fits: the lowest index with no candidate
+            linked = sum(1 for _, n in self.adj[m] if self.assign[n] >= 0)
+            if not linked:
+                continue
+            count = 0
+            for q in self._options(m):
+                if q not in self.taken and self._consistent(m, q):
+                    count += 1
+                    if pick >= 0 and count > fewest:
+                        break  # cannot beat the earlier pick
+            if pick < 0 or count < fewest or (count == fewest and linked > most):
+                pick, fewest, most = m, count, linked
+                if count == 0:
+                    return m
+        if pick >= 0:
+            return pick
+        return next(m for m in self.order if self.assign[m] < 0 and not self.missing[m])
 
     def _links(self, m: int, p: int, sse: float, nl: int, check: bool):
         """Check the links of ``m`` to placed markers; accumulate their squared residuals."""
