@@ -68,27 +68,21 @@ def scenarios(truth, protocol, repeats):
 
 
 def run(truth, protocol, methods, tree_cols, repeats=6):
-    from mocapkit.evaluate.metrics import fill_errors
-    from mocapkit.evaluate.protocols import METHODS as REGISTRY
-    from mocapkit.evaluate.protocols import hide, prepare_truth
+    from mocapkit.evaluate.protocols import prepare_truth, score_methods
 
     truth = prepare_truth(truth, protocol)
+
+    def bones(t, filled, mask):
+        return {"bone_dev_mm": round(bone_deviation(t, filled, mask, tree_cols), 2)}
+
     rows = []
-    for sc in scenarios(truth, protocol, repeats):
-        mask = sc.mask & ~truth.missing
-        trial = hide(truth, mask, note=sc.name)
-        res = {}
-        for name in methods:
-            t0 = time.perf_counter()
-            filled = REGISTRY[name](trial)
-            sec = time.perf_counter() - t0
-            e = fill_errors(truth, filled, mask)
-            res[name] = {"rmse_cm": round(e["rmse_cm"], 3),
-                         "rmse_coord_cm": round(e["rmse_coord_cm"], 3),
-                         "bone_dev_mm": round(bone_deviation(truth, filled, mask, tree_cols), 2),
-                         "seconds": round(sec, 3)}
-        rows.append({"scenario": sc.name, "group": sc.group, "gap_frames": sc.gap_frames,
-                     "results": res})
+    for sc in score_methods(truth, scenarios(truth, protocol, repeats), methods, extra=bones):
+        res = {name: {"rmse_cm": round(r["rmse_cm"], 3),
+                      "rmse_coord_cm": round(r["rmse_coord_cm"], 3),
+                      "bone_dev_mm": r["bone_dev_mm"], "seconds": r["seconds"]}
+               for name, r in sc["results"].items()}
+        rows.append({"scenario": sc["name"], "group": sc["group"],
+                     "gap_frames": sc["gap_frames"], "results": res})
         print(json.dumps({"protocol": protocol, **rows[-1]}), file=sys.stderr)
     return rows
 

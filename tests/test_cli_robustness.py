@@ -279,22 +279,13 @@ def test_info_trc_header_only(trc, tmp_path):
     assert_bad_input(cli("info", path), path)
 
 
-def test_info_trc_text_cell(trc, tmp_path):
+@pytest.mark.parametrize("cell", ["abc", "inf"])
+def test_info_trc_bad_cell(trc, tmp_path, cell):
     lines = _trc_text(trc)
     cells = lines[10].split("\t")
-    cells[4] = "abc"
+    cells[4] = cell
     lines[10] = "\t".join(cells)
     path = tmp_path / "cell.trc"
-    path.write_text("\n".join(lines) + "\n")
-    assert_bad_input(cli("info", path), path)
-
-
-def test_info_trc_infinite_cell(trc, tmp_path):
-    lines = _trc_text(trc)
-    cells = lines[10].split("\t")
-    cells[4] = "inf"
-    lines[10] = "\t".join(cells)
-    path = tmp_path / "inf.trc"
     path.write_text("\n".join(lines) + "\n")
     assert_bad_input(cli("info", path), path)
 

@@ -179,8 +179,12 @@ def random_scenarios(trial: Trial, seed: int = 0, gap_frames: Sequence[int] = (1
 
 
 def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence[str],
-                  progress: Callable[[int], None] | None = None) -> list[dict]:
+                  progress: Callable[[int], None] | None = None,
+                  extra: Callable[[Trial, Trial, np.ndarray], dict] | None = None
+                  ) -> list[dict]:
     """Run every method on every scenario (the same masks) and score it.
+
+    ``extra(truth, filled, mask)``, when given, adds its own measures to each result.
 
     Returns
     -------
@@ -204,6 +208,8 @@ def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence
                     != truth.positions[~mask & ~truth.missing]).any():
                 raise MocapkitError(f"method {name!r} changed observed samples")
             results[name] = fill_errors(truth, filled, mask) | {"seconds": round(seconds, 3)}
+            if extra is not None:
+                results[name] |= extra(truth, filled, mask)
             if progress is not None:
                 progress(1)
         out.append({"name": sc.name, "group": sc.group, "gap_frames": sc.gap_frames,
