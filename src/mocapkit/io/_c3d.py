@@ -114,7 +114,7 @@ def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
     rate = float(c["header"]["points"]["frame_rate"] or _param(point, "RATE", [0])[0] or 0)
     if not rate > 0:
         raise InputFileError("POINT:RATE is missing or not positive", path)
-    source = {"path": str(path.resolve()), "format": "c3d",
+    source = {"path": str(path.absolute()), "format": "c3d",
               "units_in_file": units is not None,
               "model_outputs": sorted({s.strip() for g in ("ANGLES", "FORCES", "MOMENTS",
                                                             "POWERS", "SCALARS")

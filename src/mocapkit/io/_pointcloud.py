@@ -54,7 +54,7 @@ def read_pointcloud(path: str | Path, rate: float = 100.0,
     if not any(len(f) for f in frames):
         raise InputFileError("the file holds no points", path)
     seq = PointCloudSequence.from_frames(frames, rate=rate, units=units)
-    seq.source = {"path": str(path.resolve()), "format": "pointcloud"}
+    seq.source = {"path": str(path.absolute()), "format": "pointcloud"}
     return seq
 
 

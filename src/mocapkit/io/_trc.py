@@ -94,7 +94,7 @@ def read_trc(path: str | Path) -> Trial:
     frames = table[:, 0]
     first = int(frames[0]) if np.isfinite(frames[0]) else 1
     trial = Trial(positions, labels, rate=rate, units=units, first_frame=first,
-                  source={"path": str(path.resolve()), "format": "trc", "header": header,
+                  source={"path": str(path.absolute()), "format": "trc", "header": header,
                           "separator": sep})
     read_sidecar(trial, path)
     return trial
