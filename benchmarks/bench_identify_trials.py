@@ -95,13 +95,14 @@ def score(matcher: Matcher, frames: np.ndarray, rng, drops, ghosts, scale: float
 
 def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40,
            degree: int = 8) -> dict:
-    """Median ms per frame with two subjects (1.5 m apart, each wearing the trial's first
-    markers, as many as fit) plus ghosts up to ``n_points``."""
+    """Median ms per frame (wall, and CPU time of the thread: one core, whatever else the
+    machine runs) with two subjects (1.5 m apart, each wearing the trial's first markers,
+    as many as fit) plus ghosts up to ``n_points``."""
     ghosts = max(4, n_points // 10)
     k = min(n_markers, (n_points - ghosts) // 2)
     tpl, frames, scale = learn(path, False, k if k < n_markers else None, degree)
     matcher = Matcher([tpl], instances=2)
-    ms, both = [], 0
+    ms, cpu, both = [], [], 0
     for r in range(repeats):
         x = frames[(r * 7) % len(frames)]
         y = frames[(r * 13 + 5) % len(frames)] + np.array([1500.0, 0.0, 0.0]) / scale
@@ -110,12 +111,13 @@ def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40,
         lo, hi = sub.min(axis=0) - 300 / scale, sub.max(axis=0) + 300 / scale
         pts = np.concatenate([sub, rng.uniform(lo, hi, (n_points - len(sub), 3))])
         pts = pts[rng.permutation(len(pts))]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         res = matcher.identify(pts)
+        cpu.append((time.thread_time() - c0) * 1e3)
         ms.append((time.perf_counter() - t0) * 1e3)
         both += len(res.instances) == 2
     return {"markers_per_subject": tpl.n_markers, "ms_median": float(np.median(ms)),
-            "both_identified": both / repeats}
+            "cpu_ms_median": float(np.median(cpu)), "both_identified": both / repeats}
 
 
 def main(argv=None) -> int:

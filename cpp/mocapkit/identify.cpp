@@ -5,6 +5,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "mocapkit/ambiguity.hpp"
 #include "mocapkit/pairs.hpp"
 
 namespace mocapkit {
@@ -37,42 +38,54 @@ double signed_volume(const double* p, int64_t a, int64_t b, int64_t c, int64_t d
     return ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx);
 }
 
-// Per template entry and frame: candidate points per marker, and per link the partners
-// of each point along its candidate edges (CSR, in candidate-edge order: by length).
-// Flat arrays: few allocations per frame.
+// Per template entry and frame: candidate points per marker, in increasing order.
 struct EntryData {
     std::vector<int64_t> cand_off, cand;  // marker m: cand[cand_off[m] .. cand_off[m+1]]
-    // link l, point q: pidx[pbase[l] + poff[l * (n + 1) + q] .. + poff[l * (n + 1) + q + 1]]
-    std::vector<int64_t> poff, pbase, pidx;
+    std::vector<int32_t> links;  // marker m, point p: links[m * n + p] with a candidate edge
+};
+
+// Per point, the other points by distance (the sorted pairs, each listed at both ends):
+// point p's are pt[off[p] .. off[p + 1]] at distances d[...].
+struct Rows {
+    std::vector<int64_t> off, pt;
+    std::vector<double> d;
+
+    Rows(const SortedPairs& pairs, int64_t n) : off(static_cast<size_t>(n) + 1, 0) {
+        const size_t P = pairs.dist.size();
+        for (size_t e = 0; e < P; ++e) {
+            ++off[pairs.i[e] + 1];
+            ++off[pairs.j[e] + 1];
+        }
+        for (int64_t p = 0; p < n; ++p) off[p + 1] += off[p];
+        pt.resize(2 * P);
+        d.resize(2 * P);
+        std::vector<int64_t> fill(off.begin(), off.end() - 1);
+        for (size_t e = 0; e < P; ++e) {
+            const int64_t a = pairs.i[e], b = pairs.j[e];
+            pt[fill[a]] = b;
+            d[fill[a]++] = pairs.dist[e];
+            pt[fill[b]] = a;
+            d[fill[b]++] = pairs.dist[e];
+        }
+    }
 };
 
 // Best assignment of one template instance on the free points (see _reference._Search).
 class Search {
 public:
     Search(const TemplateSpec& ct, const std::vector<double>& dist, const double* points,
-           int64_t n, const EntryData& data, const std::vector<int64_t>& fixed,
+           int64_t n, const EntryData& data, const Rows& rows, const std::vector<int64_t>& fixed,
            const std::vector<uint8_t>& used, Budget& budget, bool mirror_check)
-        : ct_(ct), dist_(dist), points_(points), n_(n), data_(data), fixed_(fixed),
-          budget_(budget), mirror_check_(mirror_check) {
+        : ct_(ct), dist_(dist), points_(points), n_(n), data_(data), used_(used), rows_(rows),
+          fixed_(fixed), budget_(budget), mirror_check_(mirror_check) {
         const int32_t m = ct.n_markers;
         for (int32_t k = 0; k < m; ++k) n_fixed_ += fixed[k] >= 0;
         for (int32_t k : ct.order)
             if (fixed[k] >= 0) order_.push_back(k);
         for (int32_t k : ct.order)
             if (fixed[k] < 0) order_.push_back(k);
-        cand_off_.assign(static_cast<size_t>(m) + 1, 0);
-        cand_.reserve(data.cand.size());
-        is_cand_.assign(static_cast<size_t>(m) * static_cast<size_t>(n), 0);
-        for (int32_t k = 0; k < m; ++k) {
-            for (int64_t r = data.cand_off[k]; r < data.cand_off[k + 1]; ++r) {
-                const int64_t p = data.cand[r];
-                if (!used[p]) {
-                    cand_.push_back(p);
-                    is_cand_[k * n + p] = 1;
-                }
-            }
-            cand_off_[k + 1] = static_cast<int64_t>(cand_.size());
-        }
+        count_.assign(m, 0);
+        linked_.assign(m, 0);
         max_missing_ = n_fixed_ ? m - n_fixed_ : ct.max_missing;
         assign_.assign(m, -1);
         support_.assign(m, 0);
@@ -81,11 +94,36 @@ public:
         // placed neighbours; dead markers will be missing, which bounds the search.
         missing_.assign(m, 0);
         dead_.assign(m, 0);
+        is_cand_.assign(static_cast<size_t>(m) * static_cast<size_t>(n), 0);
+        n_links_ = static_cast<int64_t>(ct.link_a.size());
+    }
+
+    // Candidates at one level of the deepening (_reference._Search._level): with at most
+    // `limit` markers missing, a found marker keeps all but `limit` of its neighbours, so
+    // its point has a candidate edge for that many of its links; markers left with none
+    // are dead from the start.
+    void level(int32_t limit) {
+        const int32_t m = ct_.n_markers;
+        cand_.clear();
+        cand_off_.assign(static_cast<size_t>(m) + 1, 0);
+        n_dead_ = 0;
         for (int32_t k = 0; k < m; ++k) {
-            dead_[k] = fixed[k] < 0 && cand_off_[k] == cand_off_[k + 1];
+            const int32_t need = std::max(ct_.need[k], ct_.degree[k] - limit * ct_.mult[k]);
+            for (int64_t r = data_.cand_off[k]; r < data_.cand_off[k + 1]; ++r) {
+                const int64_t p = data_.cand[r];
+                const bool ok = !used_[p] && data_.links[k * n_ + p] >= need;
+                is_cand_[k * n_ + p] = ok;
+                if (ok) cand_.push_back(p);
+            }
+            cand_off_[k + 1] = static_cast<int64_t>(cand_.size());
+            dead_[k] = fixed_[k] < 0 && cand_off_[k] == cand_off_[k + 1];
             n_dead_ += dead_[k];
         }
-        n_links_ = static_cast<int64_t>(ct.link_a.size());
+        // Domains (_reference._Search.dom): marker k's points are dom_[dbeg_[k] .. dend_[k]];
+        // narrowed copies are appended and undone in stack order.
+        dom_.assign(cand_.begin(), cand_.end());
+        dbeg_.assign(cand_off_.begin(), cand_off_.end() - 1);
+        dend_.assign(cand_off_.begin() + 1, cand_off_.end());
     }
 
     // Iterative deepening on the number of missing markers (see the reference).
@@ -94,6 +132,7 @@ public:
         for (cap_ = kMaxChosenMisses; cap_ <= std::max(max_missing_, kMaxChosenMisses);
              ++cap_) {
             for (limit_ = 0; limit_ <= max_missing_; ++limit_) {
+                level(limit_);
                 visit(0, 0, 0, 0.0, 0);
                 if (has_best || budget_.exhausted) break;
             }
@@ -139,10 +178,10 @@ private:
         int32_t placed_any = 0;
         // a marker that can no longer reach its support is missing, not a choice
         if (!dead_[m] && potential(m) >= ct_.support[m]) {
-            const auto [first, last] = options(m);
-            for (const int64_t* it = first; it != last; ++it) {
-                const int64_t p = *it;
-                if (!is_cand_[m * n_ + p]) continue;
+            // the domain may move while deeper levels append to it: iterate by index
+            const int64_t first = dbeg_[m], last = dend_[m];
+            for (int64_t it = first; it != last; ++it) {
+                const int64_t p = dom_[it];
                 if (!budget_.take()) return;
                 if (taken_[p]) continue;
                 double s = sse;
@@ -162,9 +201,10 @@ private:
 
     // The marker to decide at depth k (_reference._Search._next): anchored markers first;
     // then, most constrained first, the undecided marker with the fewest free candidates
-    // consistent with its placed neighbours (a dead one has none; ties: more placed
-    // neighbours, then lower index); when none has a placed neighbour, the first undecided
-    // one in the template order.
+    // consistent with its placed neighbours (a dead one has none; ties: more links to placed
+    // markers, then lower index); when none has a placed neighbour, the first undecided
+    // one in the template order. The count is the domain's size at its last narrowing
+    // (narrow(); points taken since by other markers are skipped when tried).
     int32_t next(size_t k) const {
         if (k < static_cast<size_t>(n_fixed_)) return order_[k];
         int32_t pick = -1, most = 0;
@@ -172,48 +212,19 @@ private:
         for (int32_t m = 0; m < ct_.n_markers; ++m) {
             if (assign_[m] >= 0 || missing_[m]) continue;
             if (dead_[m]) return m;  // nothing fits: the lowest index with no candidate
-            int32_t linked = 0;
-            for (const auto& e : ct_.adj[m]) linked += assign_[e.second] >= 0;
+            const int32_t linked = linked_[m];
             if (!linked) continue;
-            int64_t count = 0;
-            const auto [first, last] = options(m);
-            for (const int64_t* it = first; it != last; ++it) {
-                if (!is_cand_[m * n_ + *it] || taken_[*it] || !consistent(m, *it)) continue;
-                if (++count > fewest && pick >= 0) break;  // cannot beat the earlier pick
-            }
+            const int64_t count = count_[m];
             if (pick < 0 || count < fewest || (count == fewest && linked > most)) {
                 pick = m;
                 fewest = count;
                 most = linked;
-                if (count == 0) return m;
             }
         }
         if (pick >= 0) return pick;
         for (int32_t m : order_)
             if (assign_[m] < 0 && !missing_[m]) return m;
         return order_.back();  // unreachable: visit stops at depth n_markers
-    }
-
-    // Candidates of m worth trying: the partners, along the placed link with the fewest,
-    // of its placed neighbour, by edge length (callers skip non-candidates); else cand_.
-    std::pair<const int64_t*, const int64_t*> options(int32_t m) const {
-        int64_t best = -1, lo = 0, hi = 0;
-        int32_t link = -1;
-        for (const auto& [l, other] : ct_.adj[m]) {
-            const int64_t q = assign_[other];
-            if (q < 0) continue;
-            const int64_t* row = data_.poff.data() + l * (n_ + 1) + q;
-            const int64_t a = row[0], b = row[1];
-            if (best < 0 || b - a < best) {
-                best = b - a;
-                lo = a;
-                hi = b;
-                link = l;
-            }
-        }
-        if (link < 0) return {cand_.data() + cand_off_[m], cand_.data() + cand_off_[m + 1]};
-        const int64_t* base = data_.pidx.data() + data_.pbase[link];
-        return {base + lo, base + hi};
     }
 
     // Links of m that may still be consistent: to markers neither missing nor dead.
@@ -234,35 +245,49 @@ private:
         return false;
     }
 
-    bool consistent(int32_t m, int64_t q) const {
-        const double* row = dist_.data() + q * n_;
-        for (const auto& [l, other] : ct_.adj[m]) {
-            const int64_t q2 = assign_[other];
-            if (q2 >= 0 && (row[q2] < ct_.lo[l] || row[q2] > ct_.hi[l])) return false;
-        }
-        return true;
-    }
+    struct Undo {
+        int32_t marker;
+        int64_t beg, end, count;
+    };
 
-    // Marks the unplaced neighbours of m left without a consistent candidate.
-    size_t forward(int32_t m) {
-        const size_t before = newly_.size();
-        for (const auto& e : ct_.adj[m]) {
-            const int32_t nb = e.second;
+    // Domains after placing m at p (_reference._Search._narrow): each neighbour keeps the
+    // free points whose link to p is in range (a first narrowing takes them from p's
+    // points by distance); markers left without a candidate are dead. Returns the trail
+    // and newly_ marks to undo.
+    std::pair<size_t, size_t> narrow(int32_t m, int64_t p) {
+        const size_t trail_mark = trail_.size(), dead_mark = newly_.size();
+        const double* row = dist_.data() + p * n_;
+        for (const auto& [l, nb] : ct_.adj[m]) {
+            const bool first = !linked_[nb]++;
             if (assign_[nb] >= 0 || missing_[nb] || dead_[nb] || fixed_[nb] >= 0) continue;
-            bool any = false;
-            const auto [first, last] = options(nb);
-            for (const int64_t* it = first; it != last; ++it)
-                if (is_cand_[nb * n_ + *it] && !taken_[*it] && consistent(nb, *it)) {
-                    any = true;
-                    break;
+            const double lo = ct_.lo[l], hi = ct_.hi[l];
+            trail_.push_back({nb, dbeg_[nb], dend_[nb], count_[nb]});
+            const int64_t beg = static_cast<int64_t>(dom_.size());
+            if (first) {
+                const double* d0 = rows_.d.data() + rows_.off[p];
+                const double* d1 = rows_.d.data() + rows_.off[p + 1];
+                const int64_t* pt = rows_.pt.data() + rows_.off[p];
+                for (const double* it = std::lower_bound(d0, d1, lo); it != d1 && *it <= hi;
+                     ++it) {
+                    const int64_t q = pt[it - d0];
+                    if (is_cand_[nb * n_ + q] && !taken_[q]) dom_.push_back(q);
                 }
-            if (!any) {
+            } else {
+                for (int64_t i = dbeg_[nb]; i < dend_[nb]; ++i) {
+                    const int64_t q = dom_[i];
+                    if (!taken_[q] && lo <= row[q] && row[q] <= hi) dom_.push_back(q);
+                }
+            }
+            dbeg_[nb] = beg;
+            dend_[nb] = static_cast<int64_t>(dom_.size());
+            count_[nb] = dend_[nb] - beg;
+            if (!count_[nb]) {
                 dead_[nb] = 1;
                 newly_.push_back(nb);
             }
         }
-        n_dead_ += static_cast<int32_t>(newly_.size() - before);
-        return before;
+        n_dead_ += static_cast<int32_t>(newly_.size() - dead_mark);
+        return {trail_mark, dead_mark};
     }
 
     // Declares m missing (a dead marker moves from the bound into misses).
@@ -297,24 +322,34 @@ private:
     void place(size_t k, int32_t m, int64_t p, int32_t misses, int32_t chosen, double sse,
                int64_t nl) {
         assign_[m] = p;
-        taken_[p] = 1;
         for (const auto& e : ct_.adj[m])
             if (assign_[e.second] >= 0 && e.second != m) {
                 ++support_[m];
                 ++support_[e.second];
             }
-        const size_t mark = forward(m);
+        taken_[p] = 1;
+        const size_t dom_mark = dom_.size();
+        const auto [trail_mark, mark] = narrow(m, p);
         if (!doomed(newly_.data() + mark, newly_.data() + newly_.size()))
             visit(k + 1, misses, chosen, sse, nl);
+        taken_[p] = 0;
         for (size_t i = mark; i < newly_.size(); ++i) dead_[newly_[i]] = 0;
         n_dead_ -= static_cast<int32_t>(newly_.size() - mark);
         newly_.resize(mark);
+        while (trail_.size() > trail_mark) {
+            const Undo& u = trail_.back();
+            dbeg_[u.marker] = u.beg;
+            dend_[u.marker] = u.end;
+            count_[u.marker] = u.count;
+            trail_.pop_back();
+        }
+        dom_.resize(dom_mark);
+        for (const auto& e : ct_.adj[m]) --linked_[e.second];
         for (const auto& e : ct_.adj[m])
             if (assign_[e.second] >= 0 && e.second != m) {
                 --support_[m];
                 --support_[e.second];
             }
-        taken_[p] = 0;
         assign_[m] = -1;
     }
 
@@ -362,6 +397,8 @@ private:
     const double* points_;
     int64_t n_;
     const EntryData& data_;
+    const std::vector<uint8_t>& used_;
+    const Rows& rows_;
     const std::vector<int64_t>& fixed_;
     Budget& budget_;
     bool mirror_check_;
@@ -373,204 +410,27 @@ private:
     std::vector<uint8_t> taken_;
     std::vector<uint8_t> missing_, dead_, is_cand_;
     std::vector<int32_t> newly_;  // stack of markers made dead, undone on backtrack
+    std::vector<int64_t> dom_, dbeg_, dend_, count_;
+    std::vector<int32_t> linked_;
+    std::vector<Undo> trail_;
     int32_t n_dead_ = 0;
     int64_t n_links_ = 0, lost_ = 0;  // lost: links with a missing end
 };
 
-// Links of marker m placed at point p to the found markers of idx other than skip
-// (_reference._local).
-struct Local {
-    bool ok = true;
-    int32_t count = 0;
+// RMS of distance - expected length over the links between found markers
+// (_reference.length_rms).
+double length_rms(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                  const std::vector<int64_t>& idx) {
     double sse = 0.0;
-};
-
-Local local_links(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
-                  const std::vector<int64_t>& idx, int32_t m, int64_t p, int32_t skip) {
-    Local out;
-    const double* row = dist.data() + p * n;
-    for (const auto& [l, o] : ct.adj[m]) {
-        const int64_t q = idx[o];
-        if (q < 0 || o == skip) continue;
-        const double d = row[q];
-        if (d < ct.lo[l] || d > ct.hi[l]) return Local{false, 0, 0.0};
-        const double r = (d - ct.center[l]) * ct.weight[l];
-        out.sse += r * r;
-        ++out.count;
+    int64_t count = 0;
+    for (size_t l = 0; l < ct.link_a.size(); ++l) {
+        const int64_t a = idx[ct.link_a[l]], b = idx[ct.link_b[l]];
+        if (a < 0 || b < 0) continue;
+        const double r = dist[a * n + b] - ct.center[l];
+        sse += r * r;
+        ++count;
     }
-    return out;
-}
-
-// Append the found markers (other than skip) whose link to m placed at p is out of range,
-// stopping once out holds 3 (_reference._broken).
-void broken(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
-            const std::vector<int64_t>& idx, int32_t m, int64_t p, int32_t skip,
-            std::vector<int32_t>& out) {
-    const double* row = dist.data() + p * n;
-    for (const auto& [l, o] : ct.adj[m]) {
-        const int64_t q = idx[o];
-        if (q < 0 || o == skip || std::find(out.begin(), out.end(), o) != out.end()) continue;
-        if (row[q] < ct.lo[l] || row[q] > ct.hi[l]) {
-            out.push_back(o);
-            if (out.size() > 2) return;
-        }
-    }
-}
-
-// Moving markers to new points keeps their links in range and support: the links changed
-// and the growth of their weighted squared residual (_reference._moved).
-Local moved_links(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
-                  const std::vector<int64_t>& idx,
-                  const std::vector<std::pair<int32_t, int64_t>>& moves) {
-    std::vector<int64_t> now(idx);
-    for (const auto& [m, p] : moves) now[m] = p;
-    auto is_moved = [&](int32_t o) {
-        for (const auto& mv : moves)
-            if (mv.first == o) return true;
-        return false;
-    };
-    Local out;
-    double sse_new = 0.0, sse_old = 0.0;
-    for (const auto& mv : moves) {
-        const int32_t m = mv.first;
-        int32_t count = 0;
-        for (const auto& [l, o] : ct.adj[m]) {
-            if (now[o] < 0) continue;
-            const double d = dist[now[m] * n + now[o]];
-            if (d < ct.lo[l] || d > ct.hi[l]) return Local{false, 0, 0.0};
-            ++count;
-            if (is_moved(o) && o < m) continue;  // a link between moved markers counts once
-            const double r = (d - ct.center[l]) * ct.weight[l];
-            const double r0 = (dist[idx[m] * n + idx[o]] - ct.center[l]) * ct.weight[l];
-            sse_new += r * r;
-            sse_old += r0 * r0;
-            ++out.count;
-        }
-        if (count < ct.support[m]) return Local{false, 0, 0.0};
-    }
-    out.sse = sse_new - sse_old;
-    return out;
-}
-
-// Two pairs swapped together, each swap alone breaking exactly the links to the other
-// pair (_reference._double_swaps). Returns whether any marker was marked.
-bool double_swaps(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
-                  const std::vector<int64_t>& idx, const std::vector<int32_t>& found,
-                  std::vector<uint8_t>& amb, double margin) {
-    const size_t M = idx.size();
-    std::vector<int64_t> fails(M * M, -1);  // (a, b) -> c * M + d
-    std::vector<std::pair<int32_t, int32_t>> pairs;
-    std::vector<int32_t> f;
-    for (size_t ia = 0; ia < found.size(); ++ia) {
-        const int32_t a = found[ia];
-        for (size_t ib = ia + 1; ib < found.size(); ++ib) {
-            const int32_t b = found[ib];
-            if (amb[a] || amb[b]) continue;
-            f.clear();
-            broken(ct, dist, n, idx, a, idx[b], b, f);
-            if (f.size() <= 2) broken(ct, dist, n, idx, b, idx[a], a, f);
-            if (f.size() == 2) {
-                const int64_t c = std::min(f[0], f[1]), d = std::max(f[0], f[1]);
-                fails[a * M + b] = c * static_cast<int64_t>(M) + d;
-                pairs.emplace_back(a, b);
-            }
-        }
-    }
-    bool any = false;
-    for (const auto& [a, b] : pairs) {
-        const int64_t cd = fails[a * M + b];
-        const int32_t c = static_cast<int32_t>(cd / static_cast<int64_t>(M));
-        const int32_t d = static_cast<int32_t>(cd % static_cast<int64_t>(M));
-        if (a > c || fails[cd] != static_cast<int64_t>(a) * static_cast<int64_t>(M) + b)
-            continue;
-        const Local x = moved_links(ct, dist, n, idx,
-                                    {{a, idx[b]}, {b, idx[a]}, {c, idx[d]}, {d, idx[c]}});
-        if (x.ok && x.sse <= margin * x.count) {
-            amb[a] = amb[b] = amb[c] = amb[d] = 1;
-            any = true;
-        }
-    }
-    return any;
-}
-
-// Markers of idx that an alternative explains (nearly) as well (_reference.disambiguate).
-std::vector<int32_t> disambiguate(const TemplateSpec& ct, const std::vector<double>& dist,
-                                  int64_t n, const std::vector<int64_t>& idx,
-                                  const std::vector<int64_t>& fixed,
-                                  const std::vector<uint8_t>& free) {
-    const int32_t M = static_cast<int32_t>(idx.size());
-    std::vector<int32_t> out;
-    if (ct.ambiguity < 0.0) return out;
-    const double margin = ct.ambiguity;
-    std::vector<int32_t> found;
-    for (int32_t m = 0; m < M; ++m)
-        if (idx[m] >= 0 && fixed[m] < 0) found.push_back(m);
-    std::vector<uint8_t> amb(static_cast<size_t>(M), 0);
-    bool any = false;
-    for (size_t ia = 0; ia < found.size(); ++ia) {
-        const int32_t a = found[ia];
-        const int64_t pa = idx[a];
-        for (size_t ib = ia + 1; ib < found.size(); ++ib) {
-            const int32_t b = found[ib];
-            if (amb[a] && amb[b]) continue;
-            const int64_t pb = idx[b];
-            const Local x = local_links(ct, dist, n, idx, a, pb, b);
-            if (!x.ok || x.count < ct.support[a]) continue;
-            const Local y = local_links(ct, dist, n, idx, b, pa, a);
-            if (!y.ok || y.count < ct.support[b]) continue;
-            const double s0 = local_links(ct, dist, n, idx, a, pa, b).sse +
-                              local_links(ct, dist, n, idx, b, pb, a).sse;
-            if ((x.sse + y.sse) - s0 <= margin * (x.count + y.count)) {
-                amb[a] = amb[b] = 1;
-                any = true;
-            }
-        }
-        if (amb[a]) continue;
-        const Local own = local_links(ct, dist, n, idx, a, pa, -1);
-        const double s0 = own.sse;
-        for (int64_t q = 0; q < n; ++q) {
-            if (!free[q]) continue;
-            const Local x = local_links(ct, dist, n, idx, a, q, -1);
-            if (x.ok && x.count >= ct.support[a] && x.sse - s0 <= margin * x.count) {
-                amb[a] = 1;
-                any = true;
-                break;
-            }
-        }
-        if (amb[a] || own.count == 0) continue;
-        for (int32_t b = 0; b < M; ++b) {  // the point of a read as a marker not found
-            if (idx[b] >= 0) continue;
-            const Local x = local_links(ct, dist, n, idx, b, pa, a);
-            if (x.ok && x.count >= ct.support[b] &&
-                x.sse / x.count - s0 / own.count <= margin) {
-                amb[a] = 1;
-                any = true;
-                break;
-            }
-        }
-    }
-    // rigid: all pairs are links, and (ab)(cd) of a flat board is a rotation that the
-    // residual judges
-    if (!ct.mirror_strict && double_swaps(ct, dist, n, idx, found, amb, margin)) any = true;
-    if (!any) return out;
-    std::vector<int64_t> keep(idx);
-    for (int32_t m = 0; m < M; ++m)
-        if (amb[m]) keep[m] = -1;
-    for (bool changed = true; changed;) {  // a marker that lost its support goes too
-        changed = false;
-        for (int32_t m = 0; m < M; ++m) {
-            if (keep[m] < 0 || fixed[m] >= 0) continue;
-            int32_t n_ok = 0;
-            for (const auto& lo : ct.adj[m]) n_ok += keep[lo.second] >= 0;
-            if (n_ok < ct.support[m]) {
-                keep[m] = -1;
-                changed = true;
-            }
-        }
-    }
-    for (int32_t m = 0; m < M; ++m)
-        if (keep[m] < 0 && idx[m] >= 0) out.push_back(m);
-    return out;
+    return count ? std::sqrt(sse / static_cast<double>(count)) : 0.0;
 }
 
 // Only pairs up to the longest link matter; dist gets every pair's length (n x n).
@@ -602,6 +462,16 @@ Matcher::Matcher(std::vector<TemplateSpec> templates, std::vector<int32_t> quota
             t.adj[a].emplace_back(static_cast<int32_t>(l), b);
             t.adj[b].emplace_back(static_cast<int32_t>(l), a);
         }
+        t.degree.assign(M, 0);
+        t.mult.assign(M, 1);
+        for (size_t m = 0; m < M; ++m) {
+            t.degree[m] = static_cast<int32_t>(t.adj[m].size());
+            for (const auto& e : t.adj[m]) {
+                int32_t same = 0;
+                for (const auto& f : t.adj[m]) same += f.second == e.second;
+                t.mult[m] = std::max(t.mult[m], same);
+            }
+        }
         for (int32_t q : t.quads)
             if (q < 0 || q >= t.n_markers) throw std::invalid_argument("bad quadruple");
         for (int32_t k : t.order)
@@ -620,6 +490,7 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
     const size_t E = templates_.size();
     std::vector<double> dist;
     const SortedPairs pairs = short_pairs(points, n, max_hi_, dist);
+    const Rows rows(pairs, n);
     // Candidate edges of link g: rows edge_lo[g] .. edge_hi[g] - 1 of the sorted pairs,
     // the range candidate_pairs would list, without copying it.
     const size_t K = lo_.size();
@@ -633,7 +504,7 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
     // Computed when an entry is first searched (later passes are rarely needed).
     std::vector<EntryData> data(E);
     std::vector<uint8_t> have_data(E, 0);
-    std::vector<int64_t> stamp(static_cast<size_t>(n), -1), fill;
+    std::vector<int64_t> stamp(static_cast<size_t>(n), -1);
     auto candidates = [&](size_t t) -> const EntryData& {
         if (have_data[t]) return data[t];
         have_data[t] = 1;
@@ -641,31 +512,31 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
         const size_t M = static_cast<size_t>(ct.n_markers);
         const size_t L = ct.link_a.size();
         EntryData& d = data[t];
-        d.poff.assign(L * static_cast<size_t>(n + 1), 0);
-        d.pbase.assign(L + 1, 0);
         std::vector<int32_t> count(M * static_cast<size_t>(n), 0);
         for (size_t l = 0; l < L; ++l) {
             const int64_t g = first_link_[t] + static_cast<int64_t>(l);
-            int64_t* off = d.poff.data() + l * static_cast<size_t>(n + 1);
+            const int32_t a = ct.link_a[l], b = ct.link_b[l];
+            if (edge_hi[g] - edge_lo[g] > 4 * n) {
+                // many edges (a long, loose link): ask each point's row instead, one binary
+                // search per point; the same points either way
+                for (int64_t p = 0; p < n; ++p) {
+                    const double* d1 = rows.d.data() + rows.off[p + 1];
+                    const double* it = std::lower_bound(rows.d.data() + rows.off[p], d1, lo_[g]);
+                    if (it != d1 && *it <= hi_[g]) {
+                        ++count[a * n + p];
+                        ++count[b * n + p];
+                    }
+                }
+                continue;
+            }
             for (int64_t e = edge_lo[g]; e < edge_hi[g]; ++e) {
-                ++off[pairs.i[e] + 1];
-                ++off[pairs.j[e] + 1];
                 for (int64_t p : {static_cast<int64_t>(pairs.i[e]),
                                   static_cast<int64_t>(pairs.j[e])}) {
                     if (stamp[p] == g) continue;
                     stamp[p] = g;
-                    ++count[ct.link_a[l] * n + p];
-                    ++count[ct.link_b[l] * n + p];
+                    ++count[a * n + p];
+                    ++count[b * n + p];
                 }
-            }
-            for (int64_t p = 0; p < n; ++p) off[p + 1] += off[p];
-            const int64_t base = d.pbase[l];
-            d.pbase[l + 1] = base + off[n];
-            d.pidx.resize(static_cast<size_t>(d.pbase[l + 1]));
-            fill.assign(off, off + n);
-            for (int64_t e = edge_lo[g]; e < edge_hi[g]; ++e) {
-                d.pidx[base + fill[pairs.i[e]]++] = pairs.j[e];
-                d.pidx[base + fill[pairs.j[e]]++] = pairs.i[e];
             }
         }
         d.cand_off.assign(M + 1, 0);
@@ -674,6 +545,7 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
                 if (count[m * n + p] >= ct.need[m]) d.cand.push_back(p);
             d.cand_off[m + 1] = static_cast<int64_t>(d.cand.size());
         }
+        d.links = std::move(count);
         return d;
     };
 
@@ -697,11 +569,11 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
         im.tmpl = static_cast<int32_t>(t);
         im.instance = count[t]++;
         im.indices = best;
-        im.residual = rms;
         im.flags = flags;
         const std::vector<int32_t> amb =
             disambiguate(templates_[e], dist, n, best, fixed, free);
         for (int32_t m : amb) im.indices[m] = -1;
+        im.residual = length_rms(templates_[e], dist, n, im.indices);
         im.n_found = found - static_cast<int32_t>(amb.size());
         if (!amb.empty()) im.flags |= kAmbiguous;
         if (im.n_found < templates_[t].n_markers) im.flags |= kPartial;
@@ -723,7 +595,7 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
         const size_t t = static_cast<size_t>(a.tmpl);
         for (int64_t p : a.fixed)
             if (p >= 0) used[p] = 0;
-        Search s(templates_[t], dist, points, n, candidates(t), a.fixed, used, state,
+        Search s(templates_[t], dist, points, n, candidates(t), rows, a.fixed, used, state,
                  mirror_check);
         s.run();
         for (int64_t p : a.fixed)
@@ -754,7 +626,7 @@ FrameResult Matcher::identify(const double* points, int64_t n, const uint8_t* us
                 if (count[t] < quotas_[t] && !dead[t] && dirty[t]) {
                     const TemplateSpec& ct = templates_[first + t];
                     const std::vector<int64_t> none(ct.n_markers, -1);
-                    Search s(ct, dist, points, n, candidates(first + t), none, used, state,
+                    Search s(ct, dist, points, n, candidates(first + t), rows, none, used, state,
                              mirror_check);
                     s.run();
                     out.flags |= s.flags() & (kMirrored | kBudget);

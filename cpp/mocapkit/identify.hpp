@@ -26,9 +26,9 @@ enum : int32_t {
 constexpr int32_t kMaxChosenMisses = 1;
 
 // An alternative assignment (a swap of two found markers, a found marker moved onto a free
-// point) that keeps its links in range and raises their weighted squared residual by at
-// most this much per link leaves its markers unlabeled (_reference.AMBIGUITY_MARGIN;
-// the default of TemplateSpec::ambiguity).
+// point, ...; see ambiguity.hpp) that keeps its links in range and raises their weighted
+// squared residual by at most this much per link leaves its markers unlabeled
+// (_compile.AMBIGUITY_MARGIN; the default of TemplateSpec::ambiguity).
 constexpr double kAmbiguityMargin = 0.5;
 
 // One compiled template (mocapkit.identify._compile.CompiledTemplate).
@@ -42,15 +42,17 @@ struct TemplateSpec {
     std::vector<int32_t> quad_sign;
     bool mirror_strict = false;  // rigid: no complete quadruple also rejects
     double ambiguity = kAmbiguityMargin;  // negative: no ambiguity check
-    // Per marker, (link, other marker) in increasing link order; filled by the Matcher.
+    // Per marker, (link, other marker) in increasing link order, its number of links and
+    // the most links it has to one other marker; filled by the Matcher.
     std::vector<std::vector<std::pair<int32_t, int32_t>>> adj;
+    std::vector<int32_t> degree, mult;
 };
 
 struct InstanceMatch {
     int32_t tmpl = 0;
     int32_t instance = 0;
     std::vector<int64_t> indices;  // point per marker, -1 when absent
-    double residual = 0.0;
+    double residual = 0.0;  // RMS of distance - center over links between found markers
     int32_t n_found = 0;
     int32_t flags = 0;
 };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace mocapkit {
 
@@ -36,12 +37,26 @@ SortedPairs sorted_pairs(const double* points, int64_t n, double max_len,
             if (d <= max_len) pairs.push_back({d, valid[a], valid[b]});
         }
     }
-    // Ties are broken by (i, j) so the order is total and matches the NumPy reference.
-    std::sort(pairs.begin(), pairs.end(), [](const Pair& x, const Pair& y) {
-        if (x.d != y.d) return x.d < y.d;
-        if (x.i != y.i) return x.i < y.i;
-        return x.j < y.j;
-    });
+    // Ties are broken by (i, j) so the order is total and matches the NumPy reference: the
+    // pairs come in (i, j) order, and a stable LSD radix sort on the bits of d (lengths are
+    // >= 0, so their bit patterns sort as the numbers do) keeps it among equal lengths.
+    // Bytes that all keys share are skipped.
+    std::vector<Pair> tmp(pairs.size());
+    std::vector<uint64_t> key(pairs.size()), key_tmp(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k) std::memcpy(&key[k], &pairs[k].d, sizeof(double));
+    for (int shift = 0; shift < 64; shift += 8) {
+        size_t count[257] = {0};
+        for (uint64_t x : key) ++count[((x >> shift) & 0xff) + 1];
+        if (std::find(count + 1, count + 257, pairs.size()) != count + 257) continue;
+        for (int b = 0; b < 256; ++b) count[b + 1] += count[b];
+        for (size_t k = 0; k < pairs.size(); ++k) {
+            const size_t to = count[(key[k] >> shift) & 0xff]++;
+            tmp[to] = pairs[k];
+            key_tmp[to] = key[k];
+        }
+        pairs.swap(tmp);
+        key.swap(key_tmp);
+    }
     SortedPairs out;
     out.dist.resize(pairs.size());
     out.i.resize(pairs.size());

@@ -127,7 +127,8 @@ def test_body_ambiguity_unlabels_instead_of_swapping(data):
 def test_body_five_dropped_markers_within_the_budget(data):
     # most-constrained-first ordering: body frames with 5 markers dropped and ghosts are
     # solved well inside the node budget (the static order needed 399k nodes on these 13
-    # frames, 131k on the worst; the dynamic one 160k and 39k)
+    # frames, 131k on the worst; the dynamic one 160k and 39k; with the candidates of each
+    # level of the deepening narrowed to all but `limit` links, 90k and 18k)
     trial = read(data("auto-marker-label/data/transfer_learning_data/KneeltoProne01.c3d"))
     tpl = build_template(trial, degree=8)[0]
     x = trial.positions[:, template_columns(tpl, trial)]
@@ -151,6 +152,6 @@ def test_body_five_dropped_markers_within_the_budget(data):
         hit = truth[res.instances[0].indices[got]] == np.flatnonzero(got)
         correct += int(hit.sum())
         wrong += int((~hit).sum())
-    assert nodes <= 250_000
+    assert nodes <= 150_000
     assert correct / present >= 0.95
     assert wrong / (correct + wrong) <= 0.01

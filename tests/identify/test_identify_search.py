@@ -273,3 +273,27 @@ def test_two_pairs_swapped_together_are_ambiguous():
     pos2[1] = [60, 95, 0]
     res = _both(Matcher([_links_template("H", pos2, pairs)]), pos2)
     assert res.instances[0].indices.tolist() == list(range(7))
+
+
+def test_markers_shifted_along_a_chain_with_one_hidden_are_ambiguous():
+    # wrist W1, W2 and finger F in a row, 50 mm apart, over a triangle E1-E3; F is hidden.
+    # W2 also fits W1's point and F fits W2's point (their ranges to the triangle span
+    # both), so "W2, F" explains the two points as well as "W1, W2": no single swap, move
+    # or reading-as-hidden shows it, only the two points relabeled together.
+    tri = np.array([[0, 0, 0], [100, 0, 0], [30, 80, 0]], dtype=float)
+    w1, w2, f = np.array([[50, 40, 150], [50, 40, 200], [50, 40, 250]], dtype=float)
+    names = ["E1", "E2", "E3", "W1", "W2", "F"]
+    links = [Link(names[a], names[b], float(np.linalg.norm(tri[a] - tri[b])),
+                  float(np.linalg.norm(tri[a] - tri[b]))) for a, b in [(0, 1), (0, 2), (1, 2)]]
+    for name, spots in (("W1", [w1]), ("W2", [w1, w2]), ("F", [w2, f])):
+        for k in range(3):
+            d = [float(np.linalg.norm(tri[k] - x)) for x in spots]
+            links.append(Link(f"E{k + 1}", name, min(d) - 3.0, max(d) + 3.0))
+    links += [Link("W1", "W2", 50, 50), Link("W2", "F", 50, 50), Link("W1", "F", 100, 100)]
+    tpl = Template("Arm", [Marker(s) for s in names], links, tolerance=2.0)
+    pts = np.concatenate([tri, [w1, w2]])
+    res = _both(Matcher([tpl], relax=None), pts)
+    m = res.instances[0]
+    assert m.indices.tolist() == [0, 1, 2, -1, -1, -1] and "ambiguous" in m.flags
+    guess = _both(Matcher([tpl], relax=None, ambiguity=None), pts).instances[0]
+    assert guess.n_found == 5 and "ambiguous" not in guess.flags

@@ -20,7 +20,7 @@ from mocapkit.template.model import ABSOLUTE, Template
 MIN_SUPPORT = 2  # a marker is never labeled from a single link
 # An alternative assignment that keeps its links in range and raises the weighted squared
 # residual of the links it changes by at most this much per link is as good as the best,
-# within noise: its markers are left unlabeled (see _reference.disambiguate; kAmbiguityMargin
+# within noise: its markers are left unlabeled (see _ambiguity.disambiguate; kAmbiguityMargin
 # in the core). Weighted residuals lie in [-1, 1] inside the accepted range.
 AMBIGUITY_MARGIN = 0.5
 MAX_QUADS = 96

@@ -5,22 +5,24 @@ Per template (seed paper, Algorithm 1):
 1. all point pairs sorted by length, candidate edges per link by binary search
    (:func:`mocapkit.pairs.candidate_pairs_reference`);
 2. candidate points per marker: points with a candidate edge for ``need[m]`` of its links
-   (the seed's intersection over all links when no marker may be missing);
+   (the seed's intersection over all links when no marker may be missing), narrowed at
+   each level of the deepening below to the points with a candidate edge for all but
+   ``limit`` links (a found marker loses at most the links to the missing markers);
 3. depth-first search, most constrained marker first: at each depth the undecided marker
    with the fewest free candidates consistent with its placed neighbours (ties: more
-   placed neighbours, then lower index; the template order starts each connected part).
-   A marker with a placed neighbour only tries that neighbour's partners along the
-   candidate edges of their link (the seed's edge refinement, done lazily), and a point
-   is kept only when every link to an already placed marker has a length in range; a
-   marker may also be declared missing.
+   links to placed markers, then lower index; the template order starts each connected
+   part). Each marker keeps a domain: its free candidates whose links to the placed
+   markers are all in range (the seed's edge refinement, done incrementally: placing a
+   marker narrows the domains of its neighbours; a first narrowing lists the points by
+   distance from the neighbour's point); a marker may also be declared missing.
 
 Beyond the seed:
 
 * best, not first: most markers found, then the smallest RMS length residual; ties keep
   the first in search order, so the result is deterministic;
 * iterative deepening on the number of missing markers (0, 1, ... ``max_missing``), with
-  forward checking (a neighbour left without a consistent candidate is "dead" and counts
-  as missing in the bound) and a residual bound within a level; declaring a marker
+  forward checking (a marker left without a consistent candidate is "dead" and counts as
+  missing in the bound) and a residual bound within a level; declaring a marker
   missing although a point fits it ("chosen") is capped, the cap growing only while
   nothing is found, which keeps frames with ghosts and occlusions polynomial;
 * every found marker needs ``support[m]`` consistent links to other found markers (a
@@ -29,10 +31,11 @@ Beyond the seed:
   mirror image and is rejected;
 * a node budget per frame (each point tried and each "missing" is a node);
 * ambiguity: when a committed match has an alternative nearly as good (two found markers
-  swapped, a marker moved onto a free point or read as a marker not found, two pairs
-  swapped together on a non-rigid template), those markers are left unlabeled and the
-  instance is flagged, since a wrong label is worse than a missing one
-  (:func:`disambiguate`).
+  swapped, a marker moved onto a free point or read as a marker not found; on a non-rigid
+  template also two pairs swapped together, or two or three points relabeled among their
+  markers and markers not found), those markers are left unlabeled and the instance is
+  flagged, since a wrong label is worse than a missing one
+  (:func:`mocapkit.identify._ambiguity.disambiguate`).
 
 Templates and instances are assigned jointly, best first: each template's best match on
 the free points is computed, the overall best (fewest missing markers, then residual,
@@ -45,12 +48,14 @@ tolerances pull points away from well-fitting ones.
 
 from __future__ import annotations
 
+import bisect
 import math
 import sys
 from dataclasses import dataclass
 
 import numpy as np
 
+from mocapkit.identify._ambiguity import Limits, disambiguate
 from mocapkit.identify._compile import CompiledTemplate
 from mocapkit.pairs import candidate_pairs_reference
 
@@ -64,7 +69,7 @@ class RawInstance:
     template: int
     instance: int
     indices: np.ndarray  # (M,) int64 point per marker, -1 when absent
-    residual: float
+    residual: float  # RMS of distance - expected length over links between found markers
     n_found: int
     flags: int
 
@@ -110,10 +115,10 @@ def adjacency(ct: CompiledTemplate) -> list[list[tuple[int, int]]]:
 class _Search:
     """Best assignment of one template instance on the free points."""
 
-    def __init__(self, ct, adj, dist, points, cand, partners, fixed, used, budget,
-                 mirror_check):
+    def __init__(self, ct, adj, dist, rows, points, cand, fixed, used, budget, mirror_check):
         m = ct.n_markers
         self.ct, self.adj, self.dist, self.points = ct, adj, dist, points
+        self.rows = rows  # per point: (other points, their distances), by distance
         self.lo, self.hi, self.center = ct.lo.tolist(), ct.hi.tolist(), ct.center.tolist()
         self.weight = ct.weight.tolist()
         self.req = ct.support.tolist()
@@ -122,9 +127,19 @@ class _Search:
         # anchored markers first, then the template order
         order = ct.order.tolist()
         self.order = [k for k in order if fixed[k] >= 0] + [k for k in order if fixed[k] < 0]
-        self.cand = [[p for p in c if not used[p]] for c in cand]
-        self.is_cand = [set(c) for c in self.cand]
-        self.partners = partners
+        self.base_cand, self.edges = cand  # candidates, links with a candidate edge
+        self.used = used
+        self.degree = [len(a) for a in adj]
+        self.mult = [max([sum(1 for _, o2 in a if o2 == o) for _, o in a], default=1)
+                     for a in adj]
+        self.cand: list[list[int]] = []
+        self.is_cand: list[set[int]] = []
+        # Domains, kept incrementally: the free candidates of a marker consistent with its
+        # placed neighbours (filtered from cand when a neighbour is placed, restored on
+        # backtrack), their count not yet taken, and its links to placed markers.
+        self.dom: list[list[int]] = []
+        self.count = [0] * m
+        self.linked = [0] * m
         self.max_missing = m - self.n_fixed if self.n_fixed else ct.max_missing
         self.limit = self.max_missing
         self.cap = MAX_CHOSEN_MISSES
@@ -141,8 +156,8 @@ class _Search:
         # Forward checking: a marker is dead when no free candidate is consistent with its
         # placed neighbours; dead markers will be missing, which bounds the search.
         self.missing = [False] * m
-        self.dead = [fixed[k] < 0 and not self.cand[k] for k in range(m)]
-        self.n_dead = sum(self.dead)
+        self.dead = [False] * m
+        self.n_dead = 0
         self.n_links = ct.link_a.size
         self.lost = 0  # links with a missing end: they will not count in the residual
 
@@ -158,6 +173,7 @@ class _Search:
             self.cap = cap
             for limit in range(self.max_missing + 1):
                 self.limit = limit
+                self._level(limit)
                 self._visit(0, 0, 0, 0.0, 0)
                 if self.best is not None or self.budget.exhausted:
                     break
@@ -166,6 +182,22 @@ class _Search:
         if self.budget.exhausted:
             self.flags |= BUDGET
         return self.best
+
+    def _level(self, limit: int) -> None:
+        """Candidates at one level of the deepening: with at most ``limit`` markers missing,
+        a found marker keeps all but ``limit`` of its neighbours, so its point has a
+        candidate edge for that many of its links; markers left with none are dead from
+        the start."""
+        need = self.ct.need.tolist()
+        self.cand = []
+        for k, c in enumerate(self.base_cand):
+            least = max(need[k], self.degree[k] - limit * self.mult[k])
+            row = self.edges[k]
+            self.cand.append([p for p in c if not self.used[p] and row[p] >= least])
+        self.is_cand = [set(c) for c in self.cand]
+        self.dom = list(self.cand)
+        self.dead = [self.fixed[k] < 0 and not self.cand[k] for k in range(self.ct.n_markers)]
+        self.n_dead = sum(self.dead)
 
     def _pruned(self, misses: int, sse: float) -> bool:
         bound = misses + self.n_dead  # markers that will be missing, at least
@@ -197,7 +229,7 @@ class _Search:
         placed_any = False
         # a marker that can no longer reach its support is missing, not a choice
         if not self.dead[m] and self._potential(m) >= self.req[m]:
-            for p in self._options(m):
+            for p in list(self.dom[m]):
                 if not self.budget.take():
                     return
                 if p in self.taken:
@@ -218,9 +250,10 @@ class _Search:
     def _next(self, k: int) -> int:
         """The marker to decide at depth ``k``: anchored markers first; then, most
         constrained first, the undecided marker with the fewest free candidates consistent
-        with its placed neighbours (a dead one has none; ties: more placed neighbours, then
-        lower index); when none has a placed neighbour, the first undecided one in the
-        template order."""
+        with its placed neighbours (a dead one has none; ties: more links to placed
+        markers, then lower index); when none has a placed neighbour, the first undecided
+        one in the template order. The count is the domain's size at its last narrowing
+        (:meth:`_narrow`; points taken since by other markers are skipped when tried)."""
         if k < self.n_fixed:
             return self.order[k]
         pick, fewest, most = -1, 0, 0
@@ -229,19 +262,12 @@ class _Search:
                 continue
             if self.dead[m]:
                 return m  # nothing fits: the lowest index with no candidate
-            linked = sum(1 for _, n in self.adj[m] if self.assign[n] >= 0)
+            linked = self.linked[m]
             if not linked:
                 continue
-            count = 0
-            for q in self._options(m):
-                if q not in self.taken and self._consistent(m, q):
-                    count += 1
-                    if pick >= 0 and count > fewest:
-                        break  # cannot beat the earlier pick
+            count = self.count[m]
             if pick < 0 or count < fewest or (count == fewest and linked > most):
                 pick, fewest, most = m, count, linked
-                if count == 0:
-                    return m
         if pick >= 0:
             return pick
         return next(m for m in self.order if self.assign[m] < 0 and not self.missing[m])
@@ -261,20 +287,6 @@ class _Search:
             nl += 1
         return True, sse, nl
 
-    def _options(self, m: int) -> list[int]:
-        """Candidates of ``m`` worth trying: the partners, along the placed link with the
-        fewest, of its placed neighbour (the seed's candidate edges, by length)."""
-        shortest = None
-        for l, n in self.adj[m]:
-            q = self.assign[n]
-            if q >= 0:
-                lst = self.partners[l].get(q, ())
-                if shortest is None or len(lst) < len(shortest):
-                    shortest = lst
-        if shortest is None:
-            return self.cand[m]
-        return [p for p in shortest if p in self.is_cand[m]]
-
     def _potential(self, m: int) -> int:
         """Links of ``m`` that may still be consistent: to markers not missing nor dead."""
         return sum(1 for _, n in self.adj[m] if not self.missing[n] and not self.dead[n])
@@ -288,46 +300,57 @@ class _Search:
                     return True
         return False
 
-    def _consistent(self, n: int, q: int) -> bool:
-        row = self.dist[q]
-        for l, other in self.adj[n]:
-            q2 = self.assign[other]
-            if q2 >= 0 and (row[q2] < self.lo[l] or row[q2] > self.hi[l]):
-                return False
-        return True
-
-    def _forward(self, m: int) -> list[int]:
-        """Mark the unplaced neighbours of ``m`` left without a consistent candidate."""
-        newly = []
-        for _, n in self.adj[m]:
-            if (self.assign[n] >= 0 or self.missing[n] or self.dead[n]
-                    or self.fixed[n] >= 0):
+    def _narrow(self, m: int, p: int):
+        """Domains after placing ``m`` at ``p``: each neighbour keeps the free points whose
+        link to ``p`` is in range (a first narrowing takes them from ``p``'s points by
+        distance). Returns the undo trail and the markers left without a candidate (dead:
+        they count as missing in the bound)."""
+        trail, newly = [], []
+        row = self.dist[p]
+        for l, n in self.adj[m]:
+            first = not self.linked[n]
+            self.linked[n] += 1
+            if self.assign[n] >= 0 or self.missing[n] or self.dead[n] or self.fixed[n] >= 0:
                 continue
-            if not any(q not in self.taken and self._consistent(n, q)
-                       for q in self._options(n)):
+            lo, hi = self.lo[l], self.hi[l]
+            trail.append((n, self.dom[n], self.count[n]))
+            if first:
+                pts, ds = self.rows[p]
+                start = bisect.bisect_left(ds, lo)
+                stop = bisect.bisect_right(ds, hi, lo=start)
+                is_cand = self.is_cand[n]
+                dom = [q for q in pts[start:stop] if q in is_cand and q not in self.taken]
+            else:
+                dom = [q for q in self.dom[n] if q not in self.taken and lo <= row[q] <= hi]
+            self.dom[n], self.count[n] = dom, len(dom)
+            if not dom:
                 self.dead[n] = True
                 newly.append(n)
         self.n_dead += len(newly)
-        return newly
+        return trail, newly
 
     def _place(self, k, m, p, misses, chosen, sse, nl) -> None:
         self.assign[m] = p
-        self.taken.add(p)
         for _, n in self.adj[m]:
             if self.assign[n] >= 0 and n != m:
                 self.support[m] += 1
                 self.support[n] += 1
-        newly = self._forward(m)
+        self.taken.add(p)
+        trail, newly = self._narrow(m, p)
         if not self._doomed(newly):
             self._visit(k + 1, misses, chosen, sse, nl)
+        self.taken.discard(p)
         for n in newly:
             self.dead[n] = False
         self.n_dead -= len(newly)
+        for n, dom, count in reversed(trail):
+            self.dom[n], self.count[n] = dom, count
+        for _, n in self.adj[m]:
+            self.linked[n] -= 1
         for _, n in self.adj[m]:
             if self.assign[n] >= 0 and n != m:
                 self.support[m] -= 1
                 self.support[n] -= 1
-        self.taken.discard(p)
         self.assign[m] = -1
 
     def _skip(self, k, m, misses, chosen, sse, nl) -> None:
@@ -381,206 +404,43 @@ class _Search:
         return flip >= agree if self.ct.mirror_strict else flip > agree
 
 
-@dataclass
-class _Limits:
-    """Per-link lists of one compiled template (plain floats: the reference's speed)."""
-
-    lo: list[float]
-    hi: list[float]
-    center: list[float]
-    weight: list[float]
-    support: list[int]
-    ambiguity: float
-    rigid: bool
-
-    @classmethod
-    def of(cls, ct: CompiledTemplate) -> _Limits:
-        return cls(ct.lo.tolist(), ct.hi.tolist(), ct.center.tolist(), ct.weight.tolist(),
-                   ct.support.tolist(), float(ct.ambiguity), bool(ct.mirror_strict))
-
-
-def _local(ct: _Limits, adj, dist, idx, m: int, p: int, skip: int):
-    """Links of marker ``m`` placed at ``p`` to the found markers of ``idx`` other than
-    ``skip``: (all in range, count, sum of weighted squared residuals)."""
-    row = dist[p]
-    count, sse = 0, 0.0
-    for l, n in adj[m]:
-        q = idx[n]
-        if q < 0 or n == skip:
+def length_rms(ct: CompiledTemplate, dist, indices: list[int]) -> float:
+    """RMS of ``distance - expected length`` over the links between found markers."""
+    sse, count = 0.0, 0
+    for a, b, c in zip(ct.link_a.tolist(), ct.link_b.tolist(), ct.center.tolist(),
+                       strict=True):
+        pa, pb = indices[a], indices[b]
+        if pa < 0 or pb < 0:
             continue
-        d = row[q]
-        if d < ct.lo[l] or d > ct.hi[l]:
-            return False, 0, 0.0
-        r = (d - ct.center[l]) * ct.weight[l]
+        r = dist[pa][pb] - c
         sse += r * r
         count += 1
-    return True, count, sse
+    return math.sqrt(sse / count) if count else 0.0
 
 
-def disambiguate(ct: _Limits, adj, dist, idx: list[int], fixed: list[int],
-                 free: list[bool]) -> list[int]:
-    """Markers of the assignment ``idx`` that an alternative explains (nearly) as well.
-
-    Tried: swapping two found markers ``a`` and ``b``, moving a found marker onto a free
-    point, reading the point of a found marker as a marker not found, and two pairs
-    swapped together (:func:`_double_swaps`). An alternative counts when every changed
-    link stays in range, each moved marker keeps its support, and the changed links'
-    weighted squared residual grows by at most ``ct.ambiguity`` per link (compared as
-    means for a relabeling, whose links differ; negative: no check). Anchored markers
-    (``fixed``) are never ambiguous. Markers then left with fewer than their support of
-    links to the others are dropped too. Returns the markers to unlabel, in order.
-    """
-    m_total, margin = len(idx), ct.ambiguity
-    if margin < 0:
-        return []
-    sup = ct.support
-    found = [m for m in range(m_total) if idx[m] >= 0 and fixed[m] < 0]
-    amb = [False] * m_total
-    for ia, a in enumerate(found):
-        pa = idx[a]
-        for b in found[ia + 1:]:
-            if amb[a] and amb[b]:
-                continue
-            pb = idx[b]
-            ok1, n1, s1 = _local(ct, adj, dist, idx, a, pb, b)
-            if not ok1 or n1 < sup[a]:
-                continue
-            ok2, n2, s2 = _local(ct, adj, dist, idx, b, pa, a)
-            if not ok2 or n2 < sup[b]:
-                continue
-            # the a-b link keeps its length under the swap: it is left out of both sides
-            s0 = _local(ct, adj, dist, idx, a, pa, b)[2] + _local(ct, adj, dist, idx, b, pb, a)[2]
-            if (s1 + s2) - s0 <= margin * (n1 + n2):
-                amb[a] = amb[b] = True
-        if amb[a]:
-            continue
-        _, n0, s0 = _local(ct, adj, dist, idx, a, pa, -1)
-        for q in range(len(free)):
-            if not free[q]:
-                continue
-            ok1, n1, s1 = _local(ct, adj, dist, idx, a, q, -1)
-            if ok1 and n1 >= sup[a] and s1 - s0 <= margin * n1:
-                amb[a] = True
-                break
-        if amb[a] or n0 == 0:
-            continue
-        for b in range(m_total):  # the point of a read as a marker not found
-            if idx[b] >= 0:
-                continue
-            ok1, n1, s1 = _local(ct, adj, dist, idx, b, pa, a)
-            if ok1 and n1 >= sup[b] and s1 / n1 - s0 / n0 <= margin:
-                amb[a] = True
-                break
-    # Not on a rigid template: all its pairs are links, and (ab)(cd) of a flat board is a
-    # near-rotation that the residual of the best match does tell apart.
-    if not ct.rigid:
-        _double_swaps(ct, adj, dist, idx, found, amb, margin)
-    if not any(amb):
-        return []
-    keep = [-1 if amb[m] else idx[m] for m in range(m_total)]
-    changed = True
-    while changed:  # a marker that lost its support is no longer identified either
-        changed = False
-        for m in range(m_total):
-            if keep[m] < 0 or fixed[m] >= 0:
-                continue
-            if sum(1 for _, n in adj[m] if keep[n] >= 0) < sup[m]:
-                keep[m] = -1
-                changed = True
-    return [m for m in range(m_total) if keep[m] < 0 and idx[m] >= 0]
-
-
-def _broken(ct: _Limits, adj, dist, idx, m: int, p: int, skip: int, out: list[int]) -> None:
-    """Append to ``out`` the found markers (other than ``skip``) whose link to ``m`` placed
-    at ``p`` is out of range, stopping once ``out`` holds 3."""
-    row = dist[p]
-    for l, n in adj[m]:
-        q = idx[n]
-        if q < 0 or n == skip or n in out:
-            continue
-        if row[q] < ct.lo[l] or row[q] > ct.hi[l]:
-            out.append(n)
-            if len(out) > 2:
-                return
-
-
-def _moved(ct: _Limits, adj, dist, idx, moves) -> tuple[bool, int, float]:
-    """Whether moving markers to new points (``moves``: (marker, point)) keeps all their
-    links to found markers in range and their support; the links changed and the growth
-    of their weighted squared residual."""
-    new = list(idx)
-    for m, p in moves:
-        new[m] = p
-    moved = [m for m, _ in moves]
-    n_links, sse_new, sse_old = 0, 0.0, 0.0
-    for m, _ in moves:
-        count = 0
-        for l, o in adj[m]:
-            if new[o] < 0:
-                continue
-            d = dist[new[m]][new[o]]
-            if d < ct.lo[l] or d > ct.hi[l]:
-                return False, 0, 0.0
-            count += 1
-            if o in moved and o < m:  # a link between two moved markers counts once
-                continue
-            r = (d - ct.center[l]) * ct.weight[l]
-            r0 = (dist[idx[m]][idx[o]] - ct.center[l]) * ct.weight[l]
-            sse_new += r * r
-            sse_old += r0 * r0
-            n_links += 1
-        if count < ct.support[m]:
-            return False, 0, 0.0
-    return True, n_links, sse_new - sse_old
-
-
-def _double_swaps(ct: _Limits, adj, dist, idx, found: list[int], amb: list[bool],
-                  margin: float) -> None:
-    """Two pairs swapped together (a head's four markers, left for right): each swap alone
-    breaks exactly the links to the other pair. Marks the four as ambiguous when the
-    double swap fits within ``margin``."""
-    fails: dict[tuple[int, int], tuple[int, int]] = {}
-    pairs = []
-    for ia, a in enumerate(found):
-        for b in found[ia + 1:]:
-            if amb[a] or amb[b]:
-                continue
-            f: list[int] = []
-            _broken(ct, adj, dist, idx, a, idx[b], b, f)
-            if len(f) <= 2:
-                _broken(ct, adj, dist, idx, b, idx[a], a, f)
-            if len(f) == 2:
-                fails[(a, b)] = (min(f), max(f))
-                pairs.append((a, b))
-    for a, b in pairs:
-        c, d = fails[(a, b)]
-        if a > c or fails.get((c, d)) != (a, b):
-            continue
-        ok, n_links, grow = _moved(ct, adj, dist, idx,
-                                   [(a, idx[b]), (b, idx[a]), (c, idx[d]), (d, idx[c])])
-        if ok and grow <= margin * n_links:
-            amb[a] = amb[b] = amb[c] = amb[d] = True
+def _rows(pairs, n: int) -> list[tuple[list[int], list[float]]]:
+    """Per point, the other points of the sorted pairs and their distances, by distance."""
+    pts: list[list[int]] = [[] for _ in range(n)]
+    ds: list[list[float]] = [[] for _ in range(n)]
+    for i, j, d in zip(pairs.i.tolist(), pairs.j.tolist(), pairs.dist.tolist(), strict=True):
+        pts[i].append(j)
+        ds[i].append(d)
+        pts[j].append(i)
+        ds[j].append(d)
+    return list(zip(pts, ds, strict=True))
 
 
 def _candidates(ct: CompiledTemplate, cp, first_link: int, n: int):
-    """Points with a candidate edge for at least ``need[m]`` links of marker ``m``, and per
-    link the partners of each point along its candidate edges (in edge order: by length,
-    then pair index)."""
+    """Per marker, the points with a candidate edge for at least ``need[m]`` of its links,
+    in increasing order, and per marker and point the number of such links."""
     count = np.zeros((ct.n_markers, n), dtype=np.int64)
-    partners = []
     for l in range(ct.link_a.size):
         rows = cp.of(first_link + l)
-        i, j = cp.pairs.i[rows].tolist(), cp.pairs.j[rows].tolist()
-        ends = np.unique(np.array(i + j, dtype=np.int64))
+        ends = np.unique(np.concatenate([cp.pairs.i[rows], cp.pairs.j[rows]]))
         count[ct.link_a[l], ends] += 1
         count[ct.link_b[l], ends] += 1
-        table: dict[int, list[int]] = {}
-        for a, b in zip(i, j, strict=True):
-            table.setdefault(a, []).append(b)
-            table.setdefault(b, []).append(a)
-        partners.append(table)
-    cand = [np.flatnonzero(count[m] >= ct.need[m]).tolist() for m in range(ct.n_markers)]
-    return cand, partners
+    return ([np.flatnonzero(count[m] >= ct.need[m]).tolist() for m in range(ct.n_markers)],
+            count.tolist())
 
 
 def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
@@ -614,6 +474,7 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
     dist[cp.pairs.i, cp.pairs.j] = cp.pairs.dist
     dist[cp.pairs.j, cp.pairs.i] = cp.pairs.dist
     dist = dist.tolist()
+    rows = _rows(cp.pairs, n)
     pts = points.tolist()
     first = np.concatenate([[0], np.cumsum([ct.link_a.size for ct in cts])]).astype(int)
     cand: list = [None] * len(cts)  # computed when an entry is first searched
@@ -627,7 +488,8 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
     def search(e: int, fixed: list[int]):
         if cand[e] is None:
             cand[e] = _candidates(cts[e], cp, int(first[e]), n)
-        s = _Search(cts[e], adjs[e], dist, pts, *cand[e], fixed, used, state, mirror_check)
+        s = _Search(cts[e], adjs[e], dist, rows, pts, cand[e], fixed, used, state,
+                    mirror_check)
         return s.run(), s
 
     limits: list = [None] * len(cts)
@@ -639,7 +501,7 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
         flags = s.flags | extra_flags
         taken = {p for p in best if p >= 0}
         if limits[e] is None:
-            limits[e] = _Limits.of(cts[e])
+            limits[e] = Limits.of(cts[e])
         free = [not used[q] and q not in taken for q in range(n)]
         amb = disambiguate(limits[e], adjs[e], dist, best, fixed, free)
         labels = list(best)
@@ -651,8 +513,8 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
         if n_found < cts[t].n_markers:
             flags |= PARTIAL
         frame_flags |= s.flags & (MIRRORED | BUDGET)
-        out.append(RawInstance(t, count[t], np.array(labels, dtype=np.int64), s.best_rms,
-                               n_found, flags))
+        out.append(RawInstance(t, count[t], np.array(labels, dtype=np.int64),
+                               length_rms(cts[e], dist, labels), n_found, flags))
         count[t] += 1
         for p in taken:
             used[p] = True

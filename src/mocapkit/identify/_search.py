@@ -124,22 +124,9 @@ class SequenceIdentification:
     cpu_seconds: np.ndarray
 
 
-def length_rms(ct: CompiledTemplate, points: np.ndarray, indices: np.ndarray) -> float:
-    """RMS of ``distance - expected length`` over the links between found markers."""
-    ia, ib = indices[ct.link_a], indices[ct.link_b]
-    ok = (ia >= 0) & (ib >= 0)
-    if not ok.any():
-        return 0.0
-    d = np.linalg.norm(points[ia[ok]] - points[ib[ok]], axis=1)
-    return float(np.sqrt(np.mean((d - ct.center[ok]) ** 2)))
-
-
-def _build(raw: RawFrame, finite: np.ndarray, cts: list[CompiledTemplate],
-           points: np.ndarray) -> Identification:
-    # the search ranks by a weighted residual; the result reports it in length units
+def _build(raw: RawFrame, finite: np.ndarray) -> Identification:
     instances = [InstanceMatch(r.template, r.instance, np.asarray(r.indices, np.int64),
-                               length_rms(cts[r.template], points, np.asarray(r.indices)),
-                               int(r.n_found), _flag_set(int(r.flags)))
+                               float(r.residual), int(r.n_found), _flag_set(int(r.flags)))
                  for r in raw.instances]
     instances.sort(key=lambda m: (m.template, m.instance))
     labeled = np.zeros(finite.size, dtype=bool)
@@ -178,11 +165,13 @@ class Matcher:
         missing, keeping at least 3) looks for the instances the first pass did not find,
         among the points it left; ``None`` or 1 disables it.
     ambiguity : float or None
-        Markers that a swap with another found marker, or a move onto a free point,
-        explains as well (every changed link in range, weighted squared residual of the
-        changed links up by at most ``ambiguity`` per link; 1 is the whole accepted
-        half-width) are left unlabeled (-1) and the instance is flagged ``"ambiguous"``:
-        a wrong label is worse than a missing one. ``None`` disables the check.
+        Markers that an alternative explains as well (a swap with another found marker,
+        a move onto a free point or onto a marker not found, and on non-rigid templates
+        two pairs swapped or two or three points relabeled together; every changed link
+        in range, weighted squared residual of the changed links up by at most
+        ``ambiguity`` per link; 1 is the whole accepted half-width) are left unlabeled
+        (-1) and the instance is flagged ``"ambiguous"``: a wrong label is worse than a
+        missing one. ``None`` disables the check.
     """
 
     def __init__(self, templates: Sequence[Template], instances: int | Sequence[int] = 1,
@@ -273,7 +262,7 @@ class Matcher:
                 pts, usable.astype(np.uint8), [t for t, _ in anchor_list],
                 [int(p) for _, a in anchor_list for p in a], budget, bool(mirror_check))
             raw = RawFrame(_raw_from_flat(flat, self.sizes), int(flags), int(nodes))
-        return _build(raw, finite, self.compiled, pts)
+        return _build(raw, finite)
 
     def identify_sequence(self, frames: PointCloudSequence, *, mirror_check: bool = True,
                           budget: int = DEFAULT_BUDGET, use_core: bool | None = None,
@@ -291,8 +280,7 @@ class Matcher:
             for f in range(frames.n_frames):
                 frame_raw = RawFrame(raws[inst_off[f]:inst_off[f + 1]], int(flags[f]),
                                      int(nodes[f]))
-                out.append(_build(frame_raw, np.ones(frames.counts[f], dtype=bool),
-                                  self.compiled, frames.frame(f)))
+                out.append(_build(frame_raw, np.ones(frames.counts[f], dtype=bool)))
             return SequenceIdentification(out, np.asarray(time_ns, np.float64) * 1e-9,
                                           np.asarray(cpu_ns, np.float64) * 1e-9)
         import time
@@ -309,6 +297,8 @@ class Matcher:
         return SequenceIdentification(out, seconds, cpu)
 
     def _anchors(self, anchors, pts: np.ndarray, finite: np.ndarray):
+        if not anchors:
+            return []
         out = []
         for item in anchors or []:
             try:
