@@ -115,10 +115,15 @@ def speed(methods_available) -> dict:
     fill_lstm(trial, model=model, phases=None)
     out["bilstm_all_phases_seconds"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
+    fill_lstm(trial, model=model, fit=False)  # the fast path: no neighbourhood fit
+    out["bilstm_no_fit_seconds"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
     REGISTRY["linear"](trial)
     out["linear_seconds"] = round(time.perf_counter() - t0, 3)
     out["x_real_time"] = round(60.0 / out["bilstm_seconds"], 1)
-    out["bilstm_vs_linear"] = round(out["bilstm_seconds"] / max(out["linear_seconds"], 1e-9), 1)
+    for key in ("bilstm", "bilstm_no_fit"):
+        out[f"{key}_vs_linear"] = round(out[f"{key}_seconds"] / max(out["linear_seconds"],
+                                                                     1e-9), 1)
     t0 = time.perf_counter()
     fill_lstm(trial)  # including loading the shipped model
     out["bilstm_seconds_with_load"] = round(time.perf_counter() - t0, 3)

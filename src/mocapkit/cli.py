@@ -219,6 +219,7 @@ def _train(args) -> int:
                   log=(lambda line: print(line, file=sys.stderr)) if args.verbose else None)
     t = model.config["training"]
     summary = {"model": args.output, "steps": t["steps"], "seconds": t["seconds"],
+               "cpu_seconds": t["cpu_seconds"], "threads": t["threads"],
                "stopped": t["stopped"], "best_val": t["best_val"],
                "val_rmse_mm": t["val_rmse_mm"]}
     _print_json(summary)

@@ -146,6 +146,10 @@ def test_training_is_reproducible_and_resumes(tmp_path):
     c = train(trials, tmp_path / "a", body_chains(), options=more, resume=True, progress=False)
     assert c.config["training"]["steps"] == 6
     assert [h["step"] for h in c.config["training"]["history"]] == [3, 6]
+    record = c.config["training"]
+    # CPU time of all threads is recorded, and counted across the resume like wall time
+    assert record["threads"] == 1 and record["cpu_seconds"] > 0
+    assert record["history"][1]["cpu_seconds"] >= record["history"][0]["cpu_seconds"]
 
 
 def test_bad_training_options(tmp_path):

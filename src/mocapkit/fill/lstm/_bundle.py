@@ -23,6 +23,12 @@ MODELS: dict[str, tuple[str, bool, float, str]] = {
 # inputs "interp" (unknown rows pre-filled by linear interpolation, residual output) is an
 # option of every model; on the CMU data it helped 0.1 s gaps and hurt 100-600-frame ones.
 DEFAULT_DIR = Path(__file__).resolve().parent / "default"
+# how bone models place a missing marker (config "decode"): by fitting the predicted
+# neighbourhood within 3 bones onto its observed markers, then onto its bone lengths, the
+# gap-edge shift fading over 0.3 s, for gaps of 0.05 s or more (see Featurizer); models
+# without the key place it from its parent and children
+DECODE = {"segment_radius": 3, "rigid_floor_mm": 10.0, "bone_iterations": 20,
+          "edge_decay_s": 0.3, "fit_min_gap_s": 0.05}
 
 
 def _torch():
@@ -83,7 +89,13 @@ def make_model(config: dict, state_dict: dict | None = None) -> LstmModel:
     reference = np.asarray(config["reference_lengths"], dtype=np.float64)
     if reference.shape != (len(markers),):
         raise MocapkitError(f"{len(reference)} reference lengths for {len(markers)} markers")
-    feat = Featurizer(config["representation"], tree, reference, centre)
+    decode = config.get("decode", {})  # older models: parent and children anchors only
+    feat = Featurizer(config["representation"], tree, reference, centre,
+                      segment=int(decode.get("segment_radius", 0)),
+                      rigid_floor=float(decode.get("rigid_floor_mm", 10.0)),
+                      bone_iterations=int(decode.get("bone_iterations", 0)),
+                      edge_decay=float(decode.get("edge_decay_s", 0.0)),
+                      fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)))
     net = GapLSTM(NetConfig(**config["net"]))
     if state_dict is not None:
         try:
@@ -131,7 +143,7 @@ def load_model(path: str | Path | LstmModel | None = None) -> LstmModel:
         raise MocapkitError(f"cannot read model weights: {exc}", path=pt_path) from exc
     try:
         model = make_model(config, state)
-    except (KeyError, TypeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise MocapkitError(f"incomplete model config: {exc}", path=cfg_path) from exc
     model.path = path
     return model

@@ -7,6 +7,11 @@ subject's own bone length (Eq. 4) and, where its children are seen, back from ea
 the same way; each of these estimates is shifted so that it meets the marker's observed
 trajectory at both ends of the gap (a linear correction), and they are averaged (both
 beyond the seed: on the CMU test parts they halve the error of 100-600-frame gaps).
+Models whose config asks for it (``decode``, the shipped default) instead place a marker
+with at least 3 observed neighbours within a few bones by fitting the predicted
+neighbourhood rigidly onto them, then move it onto its bone lengths, with an edge shift
+that fades into the gap (beyond the seed too: on the same data it cuts the error of
+100-250-frame gaps by another half).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.fill.lstm._fit import gap_runs, neighbourhood, neighbourhood_fit, onto_bones
 from mocapkit.fill.lstm._representation import (
     bone_lengths,
     signed_square,
@@ -72,6 +78,29 @@ class Featurizer:
         Markers whose mean is the origin (the hips for the CMU set).
     anchors : bool
         Place a missing marker from its observed children as well as from its parent.
+    segment : int
+        When > 0, a missing marker with at least 3 observed markers within ``segment``
+        bones is placed by fitting the predicted neighbourhood rigidly onto them
+        (:func:`~mocapkit.fill.lstm._fit.neighbourhood_fit`) instead of from its parent
+        and children.
+    rigid_floor : float
+        Millimetres added (in quadrature) to the spread of each neighbour's distance in
+        the neighbour weights of that fit.
+    bone_iterations : int
+        The fitted position is then moved, by this many rounds of averaged projections,
+        towards the subject's bone lengths (Eq. 4) to its parent and observed children
+        (0: not moved).
+    edge_decay : float
+        Seconds; when > 0 (and the rate is known), the shift that makes a fitted marker
+        meet its observed trajectory at the gap's ends fades as ``exp(-d / edge_decay)``
+        with the distance ``d`` from the nearest end, instead of running linearly across
+        the gap: the fit is anchored to the neighbours in every frame and has no drift
+        for a linear shift to remove (on the CMU test parts this lowers 150-250-frame gap
+        errors by 10-25 %).
+    fit_min_gap : float
+        Seconds; with the rate known, gaps shorter than this are not fitted: over a few
+        frames the parent and children estimates, shifted linearly to meet the gap's
+        ends, are all but exact (single-frame dropouts: 0.28 cm against 1.0 cm fitted).
     """
 
     kind: str
@@ -79,6 +108,11 @@ class Featurizer:
     reference: np.ndarray
     centre_rows: list[int]
     anchors: bool = True  # also place a missing marker from its observed children
+    segment: int = 0      # radius (bones) of the predicted neighbourhood fitted (0: off)
+    rigid_floor: float = 10.0  # mm, in the neighbour weights 1 / (sd^2 + floor^2)
+    bone_iterations: int = 20  # of the projection of the fit onto its bones' lengths
+    edge_decay: float = 0.0    # s; > 0: the fit's edge shift fades like exp(-d / decay)
+    fit_min_gap: float = 0.0   # s; shorter gaps are not fitted
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -115,7 +149,8 @@ class Featurizer:
         return lengths
 
     def positions(self, pred: np.ndarray, Y: np.ndarray, centre: np.ndarray,
-                  fill: np.ndarray, match_edges: bool = True) -> np.ndarray:
+                  fill: np.ndarray, match_edges: bool = True,
+                  rate: float | None = None) -> np.ndarray:
         """Positions from predicted features, keeping every observed sample.
 
         Parameters
@@ -129,6 +164,9 @@ class Featurizer:
             Samples to fill (missing ones).
         match_edges : bool
             Shift each filled run linearly so it meets the observed samples at its ends.
+        rate : float, optional
+            Frame rate (Hz) of ``Y``: with ``edge_decay`` the shift of a fitted marker
+            fades away from the gap's ends instead.
 
         Returns
         -------
@@ -159,8 +197,67 @@ class Featurizer:
             if match_edges and observed[:, k].any():  # each anchor meets the gap edges
                 anchors = [a + _edge_offsets(Y[:, k] - a, observed[:, k]) for a in anchors]
             guess = _nanmean(anchors)
+            if self.kind == "bone" and self.segment > 0:  # the gaps the fit can be made for
+                fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate)
+                guess = np.where(np.isfinite(fitted), fitted, guess)
             est[:, k] = np.where(observed[:, k, None], Y[:, k], guess)
             out[fill[:, k], k] = guess[fill[:, k]]
+        return out
+
+    def _fit_gaps(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
+                  observed: np.ndarray, est: np.ndarray, match_edges: bool,
+                  rate: float | None) -> np.ndarray:
+        """(N, 3) marker ``k`` in each of its gaps the neighbourhood fit can be made for
+        (:func:`~mocapkit.fill.lstm._fit.neighbourhood_fit`), moved onto its bone lengths
+        and shifted to meet its observations at the gap's ends; NaN in the other frames.
+
+        Each gap and its two edge frames use the same neighbours (those seen in all of
+        them), so that the shift measured at the edges applies inside the gap; a gap
+        where fewer than 3 are left is not fitted.
+        """
+        n = len(Y)
+        gaps = gap_runs(~observed[:, k])
+        if rate and self.fit_min_gap > 0:  # short gaps: the chain and the edges do better
+            gaps = gaps[gaps[:, 1] - gaps[:, 0] >= self.fit_min_gap * rate]
+        out = np.full((n, 3), np.nan)
+        if not len(gaps):
+            return out
+        lo, hi = np.maximum(gaps[:, 0] - 1, 0), np.minimum(gaps[:, 1], n - 1)  # edges
+        size = hi - lo + 1
+        gap_of = np.repeat(np.arange(len(gaps)), size)
+        rows = lo[gap_of] + np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
+        near = [j for j, _, _ in neighbourhood(self.tree, k, self.segment)]
+        unseen = np.vstack([np.zeros((1, len(near)), int),
+                            np.cumsum(~observed[:, near], axis=0)])
+        whole = (unseen[hi + 1] - unseen[lo]) == 0            # (gaps, S) seen throughout
+        fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, self.segment,
+                                self.rigid_floor, rows, whole[gap_of])
+        if self.bone_iterations > 0:  # back onto the bones to its parent and seen children
+            p = self.tree.parent[k]
+            ends = ([(est[rows, p], lengths[k])] if p >= 0 else []) + [
+                (np.where(observed[rows, c, None], Y[rows, c], np.nan), lengths[c])
+                for c in self.tree.children(k)]
+            fit = onto_bones(fit, ends, self.bone_iterations)
+        ok = np.isfinite(fit).all(axis=1)
+        complete = np.bincount(gap_of, weights=~ok, minlength=len(gaps)) == 0
+        inside = ~observed[rows, k] & complete[gap_of]
+        shift = np.zeros_like(fit)
+        has_a, has_b = lo < gaps[:, 0], hi >= gaps[:, 1]  # an edge before / after
+        if match_edges and (has_a | has_b).any():
+            # r = y - fit at the edges, linear between them (held where there is one)
+            start, end = np.cumsum(size) - size, np.cumsum(size) - 1
+            r = np.where(observed[rows, k, None], Y[rows, k] - fit, 0.0)
+            r_a = np.where(has_a[:, None], r[start], r[end])
+            r_b = np.where(has_b[:, None], r[end], r_a)
+            r_a = np.where(has_a[:, None], r_a, r_b)
+            r_a[~(has_a | has_b)] = r_b[~(has_a | has_b)] = 0.0
+            t = (rows - lo[gap_of]) / np.maximum(size - 1, 1)[gap_of]
+            shift = r_a[gap_of] + (r_b - r_a)[gap_of] * t[:, None]
+            if self.edge_decay > 0 and rate:  # fading with the distance to the nearest edge
+                d = np.minimum(np.where(has_a[gap_of], rows - lo[gap_of], n),
+                               np.where(has_b[gap_of], hi[gap_of] - rows, n))
+                shift *= np.exp(-d / (self.edge_decay * rate))[:, None]
+        out[rows[inside]] = (fit + shift)[inside]
         return out
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from mocapkit.errors import MocapkitError
@@ -140,8 +142,10 @@ def _interp_rows(t: np.ndarray, at: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def fill_positions(model: LstmModel, Y: np.ndarray, fill: np.ndarray, rate: float,
-                   match_edges: bool = True, phases: int | None = 1) -> np.ndarray:
-    """Fill ``fill`` samples of (N, M, 3) millimetre positions in model marker order."""
+                   match_edges: bool = True, phases: int | None = 1,
+                   fit: bool = True) -> np.ndarray:
+    """Fill ``fill`` samples of (N, M, 3) millimetre positions in model marker order
+    (``fit=False``: without the neighbourhood fit the model's config may ask for)."""
     torch = _torch()
     feat = model.featurizer
     centre = feat.centre(Y)
@@ -158,11 +162,13 @@ def fill_positions(model: LstmModel, Y: np.ndarray, fill: np.ndarray, rate: floa
     with torch.inference_mode():
         zp = predict_features(model, z, ~known, step, needed=near, phases=phases)
     pred = zp * std + mean
-    return feat.positions(pred, Y, centre, fill, match_edges)
+    if not fit and feat.segment:
+        feat = dataclasses.replace(feat, segment=0)
+    return feat.positions(pred, Y, centre, fill, match_edges, rate)
 
 
 def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
-              match_edges: bool = True, phases: int | None = 1) -> Trial:
+              match_edges: bool = True, phases: int | None = 1, fit: bool = True) -> Trial:
     """Fill missing markers with a trained LSTM; observed samples are never changed.
 
     Parameters
@@ -182,6 +188,11 @@ def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
         sub-sampled phases to run, each interpolated to every frame and averaged; ``None``
         runs all.  One (the default) is twice as fast as two and, on the CMU benchmarks,
         within 2 % on gaps (10-20 % worse on single-frame dropouts, which splines fill).
+    fit : bool
+        Place markers by fitting the predicted neighbourhood onto the observed one where
+        the model's config asks for it (the shipped default does: on the CMU test parts
+        it halves the error of 100-250-frame gaps); ``False`` is the fast path, about
+        half the time, that places them from parent and children only.
 
     Returns
     -------
@@ -212,12 +223,14 @@ def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
         fill = missing[:, cols]
         if not fill.any():
             continue
-        filled = fill_positions(model, Y, fill, trial.rate, match_edges, phases) / scale
+        filled = fill_positions(model, Y, fill, trial.rate, match_edges, phases,
+                                fit) / scale
         ok = fill & np.isfinite(filled).all(axis=2)
         for j, c in enumerate(cols):
             out.positions[ok[:, j], c] = filled[ok[:, j], j]
             out.filled[ok[:, j], c] = True
         n_filled += int(ok.sum())
     out.add_log("fill_lstm", model=model.name, model_path=str(model.path),
-                samples=n_filled, match_edges=match_edges, phases=phases)
+                samples=n_filled, match_edges=match_edges, phases=phases,
+                fit=bool(fit and model.featurizer.segment))
     return out

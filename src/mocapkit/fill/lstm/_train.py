@@ -22,6 +22,7 @@ import numpy as np
 
 from mocapkit.errors import MocapkitError
 from mocapkit.fill.lstm._bundle import (
+    DECODE,
     FORMAT,
     MODELS,
     LstmModel,
@@ -31,6 +32,7 @@ from mocapkit.fill.lstm._bundle import (
 )
 from mocapkit.fill.lstm._features import INPUTS, Featurizer, fill_unknown
 from mocapkit.fill.lstm._infer import fill_positions, subject_columns, unit_scale
+from mocapkit.fill.lstm._objective import Objective
 from mocapkit.fill.lstm._skeleton import bone_tree, occlusion_weights
 from mocapkit.trial import Trial
 
@@ -268,6 +270,7 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
         "markers": markers, "chains": [list(c) for c in chains],
         "centre_markers": list(centre_markers), "reference_lengths": reference.tolist(),
         "units": "mm", "rate": o.rate, "window": o.window, "up_axis": up, "inputs": inputs,
+        "decode": dict(DECODE) if rep == "bone" else {},
         "net": {"n_markers": len(markers), "width": o.width, "depth": o.depth,
                 "bidirectional": bidir, "dropout": 0.0, "residual": inputs == "interp",
                 "extra": {}},
@@ -288,44 +291,10 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
     net.mean.copy_(torch.tensor(mean.ravel(), dtype=torch.float32))
     net.std.copy_(torch.tensor(std.ravel(), dtype=torch.float32))
 
-    ref_t = torch.tensor(reference, dtype=torch.float32, device=device)
-    bones_t = torch.tensor(tree.bones, device=device)
-    parent_t = torch.tensor(np.where(tree.parent >= 0, tree.parent, 0), device=device)
-
-    def to_t(a, dtype=torch.float32):
-        return torch.as_tensor(a, dtype=dtype, device=device)
-
-    def tensors(b):
-        xin, kin, xt, kt = b
-        M = len(markers)
-        has = to_t(np.isfinite(xin).reshape(*xin.shape[:2], 3 * M), torch.bool)
-        z_in = (to_t(np.nan_to_num(xin)).reshape(*xin.shape[:2], 3 * M) - net.mean) / net.std
-        z_t = (to_t(xt).reshape(*xt.shape[:2], 3 * M) - net.mean) / net.std
-        kin_t, kt_t = to_t(kin, torch.bool), to_t(kt, torch.bool)
-        z_in = torch.where(has, z_in, 0.0)
-        return z_in, kin_t, z_t, kt_t
-
-    def losses(pred, kin, zt, kt):
-        """Feature MSE over all known targets, plus over the hidden ones, plus bone term."""
-        B, T, _ = pred.shape
-        err = ((pred - zt) ** 2).reshape(B, T, -1, 3).sum(3)
-        hidden = kt & ~kin
-        fit = err[kt].mean() + (err[hidden].mean() if hidden.any() else 0.0)
-        bone = torch.zeros((), device=device)
-        if bone_w > 0:
-            f = net.denormalize(pred).reshape(B, T, -1, 3)
-            if rep == "bone":   # Eq. 4: sum |F2| over a bone = L^2 after standardisation
-                s = f.abs().sum(3) / ref_t.clamp_min(1e-6) ** 2
-                bone = ((s - 1.0) ** 2)[:, :, bones_t].mean()
-            else:
-                ft = net.denormalize(zt).reshape(B, T, -1, 3)
-                lp = (f - f[:, :, parent_t]).norm(dim=3)
-                lt = (ft - ft[:, :, parent_t]).norm(dim=3)
-                bone = (((lp - lt) / ref_t.clamp_min(1e-6)) ** 2)[:, :, bones_t].mean()
-        return fit, bone
+    obj = Objective(net, tree, reference, rep, bone_w, o.noise, device)
 
     val_rng = np.random.default_rng(o.seed + 1)
-    val_batches = [tensors(val_sampler.batch(val_rng, o.batch)) for _ in range(4)]
+    val_batches = [obj.tensors(val_sampler.batch(val_rng, o.batch)) for _ in range(4)]
 
     def validate() -> float:
         net.eval()
@@ -339,6 +308,7 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
 
     opt = torch.optim.Adam(net.parameters(), lr=o.lr)
     step, best, best_state, stale, history, elapsed0 = 0, np.inf, None, 0, [], 0.0
+    cpu0 = 0.0  # CPU seconds of all threads (process time), counted across a resume
     ckpt = out_dir / "checkpoint.pt"
     if resume and ckpt.is_file():
         state = torch.load(ckpt, map_location=device, weights_only=True)
@@ -348,44 +318,35 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
         best_state = state["best_net"]
         history = json.loads(state["history"])
         elapsed0 = float(state["elapsed"])
+        cpu0 = float(state.get("cpu", 0.0))
         rng.bit_generator.state = json.loads(state["rng"])
 
-    t0 = time.monotonic() - elapsed0
+    t0, c0 = time.monotonic() - elapsed0, time.process_time() - cpu0
     bar = tqdm(total=o.max_steps, initial=step, disable=None if progress else True,
                file=sys.stderr, desc=f"train {o.model}", unit="step")
     net.train()
     stop = "max_steps"
     while step < o.max_steps:
-        zin, kin, zt, kt = tensors(sampler.batch(rng, o.batch))
-        zin = torch.where(kin.repeat_interleave(3, dim=2),
-                          zin + o.noise * torch.randn_like(zin), zin)  # Eq. 7
-        pred = net(zin, (~kin).float())
-        fit, bone = losses(pred, kin, zt, kt)
-        loss = fit + bone_w * bone
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
-        opt.step()
+        loss, fit, bone = obj.step(opt, sampler.batch(rng, o.batch))
         step += 1
         bar.update(1)
         if step % o.eval_every == 0 or step == o.max_steps:
             val = validate()
-            elapsed = time.monotonic() - t0
-            history.append({"step": step, "loss": loss.item(), "fit": float(fit.detach()),
-                            "bone": float(bone.detach()), "val": val,
-                            "seconds": round(elapsed, 1)})
-            bar.set_postfix(loss=f"{loss.item():.3f}", val=f"{val:.3f}")
+            elapsed, cpu = time.monotonic() - t0, time.process_time() - c0
+            history.append({"step": step, "loss": loss, "fit": fit, "bone": bone, "val": val,
+                            "seconds": round(elapsed, 1), "cpu_seconds": round(cpu, 3)})
+            bar.set_postfix(loss=f"{loss:.3f}", val=f"{val:.3f}")
             if log:
                 log(json.dumps(history[-1]))
             if val < best:
                 best, stale = val, 0
                 best_state = copy.deepcopy({k: v.cpu() for k, v in net.state_dict().items()})
-                _save(model, best_state, config, history, step, best, elapsed, out_dir)
+                _save(model, best_state, config, history, step, best, (elapsed, cpu), out_dir)
             else:
                 stale += 1
             torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "step": step,
                         "best": best, "stale": stale, "best_net": best_state,
-                        "history": json.dumps(history), "elapsed": elapsed,
+                        "history": json.dumps(history), "elapsed": elapsed, "cpu": cpu,
                         "rng": json.dumps(rng.bit_generator.state)}, ckpt)
             if stale >= o.patience:
                 stop = "early_stopping"
@@ -394,20 +355,22 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
                 stop = "time_limit"
                 break
     bar.close()
-    elapsed = time.monotonic() - t0
+    elapsed, cpu = time.monotonic() - t0, time.process_time() - c0
     if best_state is None:
         best_state = {k: v.cpu() for k, v in net.state_dict().items()}
     net.load_state_dict(best_state)
     net.to("cpu").eval()
     config["training"]["stopped"] = stop
     config["training"]["val_rmse_mm"] = validation_rmse(model, parts["val"], o)
-    _save(model, best_state, config, history, step, best, elapsed, out_dir)
+    _save(model, best_state, config, history, step, best, (elapsed, cpu), out_dir)
     model.path = out_dir
     return model
 
 
-def _save(model, state, config, history, step, best, elapsed, out_dir) -> None:
-    config["training"].update(steps=step, best_val=best, seconds=round(elapsed, 1),
+def _save(model, state, config, history, step, best, times, out_dir) -> None:
+    torch = _torch()
+    config["training"].update(steps=step, best_val=best, seconds=round(times[0], 1),
+                              cpu_seconds=round(times[1], 3), threads=torch.get_num_threads(),
                               history=history)
     model.config = config
     live = model.net.state_dict()
