@@ -6,8 +6,9 @@ learns each rigid board's reference pose from the first identified frames
 (``stats.reference_learned``), so identification and tracking use all pairwise distances.
 
 Prints JSON per board: fraction of frames with the whole board labeled, with all but one
-marker, and with at least 3 markers (a rigid pose); flips (label exchanges repaired, and
-exchanges still detected in the final labels); frames per second.
+marker, with at least 3 markers (a rigid pose), and with any marker (the board found);
+flips (label exchanges repaired, and exchanges still detected in the final labels); frames
+per second.
 
     python benchmarks/bench_label_8board.py [--rate HZ]
 """
@@ -51,11 +52,13 @@ def main(argv: list[str]) -> int:
         boards.append({"board": t.name, "markers": t.n_markers,
                        "whole": float((n == t.n_markers).mean()),
                        "all_but_one": float((n >= t.n_markers - 1).mean()),
-                       "at_least_3": float((n >= 3).mean())})
+                       "at_least_3": float((n >= 3).mean()),
+                       "labeled": float((n >= 1).mean())})
     out = {"benchmark": "label_8board", "frames": seq.n_frames, "points": len(seq.points),
            "boards": boards,
            "min_whole": min(b["whole"] for b in boards),
            "min_at_least_3": min(b["at_least_3"] for b in boards),
+           "min_labeled": min(b["labeled"] for b in boards),
            "labeled_points": float(np.mean(res.labels >= 0)),
            "flips_repaired": len(res.swaps), "flips_left": len(left),
            "rf_all_boards": res.rf, "fps": res.fps, "stats": res.stats}

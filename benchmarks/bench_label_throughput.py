@@ -2,8 +2,8 @@
 shuffled per frame, identification only at the start).
 
 Prints JSON: frames per second (wall clock, and per CPU-second of the process, which is
-the one-core rate when other jobs share the machine) of the streaming ``Labeler.push`` and
-of the batch
+the one-core rate when other jobs share the machine) of the streaming ``Labeler.push``, of
+the tracking path alone (the best of three runs) and of the batch
 ``label`` (forward only, and with the backward pass and repairs), and the speed ratio
 against the seed's released tracker (first point within 50 mm of the last position, no
 prediction) run in the same process.
@@ -27,6 +27,7 @@ from mocapkit.trial import PointCloudSequence
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRIALS = ["nimblephysics/data/c3d/squat.c3d", "mocaprecovery/data/135_02.c3d"]
+REPEATS = 3
 
 
 def seed_tracker(frames: list[np.ndarray], first: np.ndarray, radius: float) -> np.ndarray:
@@ -82,12 +83,15 @@ def run(path: Path) -> dict:
     starts, stops = edges[::2], edges[1::2]
     k = int(np.argmax(stops - starts))
     run = [frames[f] for f in range(starts[k], stops[k])]
-    live = Labeler([tpl], rate=trial.rate, units=trial.units)
-    live.push(run[0])
-    t0, c0 = time.perf_counter(), time.process_time()
-    for p in run[1:]:
-        live.push(p)
-    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    dt = cpu = float("inf")
+    for _ in range(REPEATS):  # the best of a few runs: other jobs share the machine
+        live = Labeler([tpl], rate=trial.rate, units=trial.units)
+        live.push(run[0])
+        t0, c0 = time.perf_counter(), time.process_time()
+        for p in run[1:]:
+            live.push(p)
+        dt = min(dt, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
     out["tracking_frames"] = len(run)
     out["tracking_fps"] = (len(run) - 1) / dt
     out["tracking_fps_cpu"] = (len(run) - 1) / cpu

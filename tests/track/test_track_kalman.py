@@ -77,3 +77,29 @@ def test_models_and_noise():
         unit_scale("furlong")
     with pytest.raises(MocapkitError, match="motion model"):
         KalmanBank(1, 100.0, model="jerk", acceleration=1.0, noise=1.0, speed=1.0)
+
+
+def test_steady_covariances_are_reused_without_changing_the_filter():
+    """Tracked together frame after frame the covariances reach a fixed point and are
+    reused; partial updates, frames without an update and restarts end that. The states
+    stay those of a bank that recomputes everything."""
+    rng = np.random.default_rng(0)
+    kw = dict(acceleration=120000.0, noise=1.0, speed=4000.0)
+    cached, plain = KalmanBank(5, 100.0, **kw), KalmanBank(5, 100.0, **kw)
+    steady = 0
+    for f in range(400):
+        z = rng.normal(size=(5, 3)) * 10 + f
+        for kf in (cached, plain):
+            if f % 150 == 0:
+                kf.start(np.arange(5), z)
+                continue
+            kf.predict()
+            if f % 97 == 50:
+                kf.update(z[:3], np.arange(3))
+            elif f % 131 != 7:
+                kf.update(z)
+        plain._unsteady()  # never reuses
+        steady += cached._steady is not None
+        np.testing.assert_allclose(cached.x, plain.x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(cached.P, plain.P, rtol=1e-9, atol=1e-12)
+    assert steady > 200

@@ -26,8 +26,9 @@ def test_clean_shuffled_points_are_all_labeled(body, truth_identify):
     assert m["accuracy"] == 1.0 and m["wrong_rate"] == 0.0 and m["rf"] == 1.0
     # identification at the start, then only the periodic checks (which agree)
     assert res.rf == 1.0 and stand_in.calls == 1 + res.stats["verified"]
-    # checks after 1 s, then 2 s later (they agree, so the interval doubles)
-    assert res.stats["verified"] == 2 and "exchanged" not in res.stats
+    # a check 0.1 s after the identification, then at doubling intervals while they
+    # agree: frames 10, 30, 70, 150, 310
+    assert res.stats["verified"] == 5 and "exchanged" not in res.stats
     np.testing.assert_allclose(res.positions, trial.positions)
 
 

@@ -122,26 +122,18 @@ def test_verification_undoes_a_three_marker_cycle(make_trial, monkeypatch):
     """An identification that starts three markers permuted (wrist and finger markers of
     a hand) is undone by two checks that see the cycle; the batch labels are then right
     from the first frame. Loose links: only the checks can see it."""
-    from track_helpers import TruthIdentify, segment_template
+    from track_helpers import TruthIdentify, altered_identify, segment_template
 
-    from mocapkit.track._recover import _cycles
-
-    assert _cycles({0: 2, 2: 5, 5: 0, 3: 4, 4: 3, 7: 8}) == [(0, 2, 5), (3, 4)]
     trial = make_trial(300, 100.0, seed=2, n_segments=3, markers_per_segment=4)
     tpl = segment_template(trial, tolerance=400.0)
-    truth = TruthIdentify([(trial, 0, 0)])
-    calls = {"n": 0}
 
-    def permuted_first(points, templates, **kwargs):
-        res = truth(points, templates, **kwargs)
-        calls["n"] += 1
-        if calls["n"] == 1:  # the first identification: markers 0 -> 1 -> 2 -> 0
-            idx = res.instances[0].indices
+    def permute(idx, call):
+        if call == 1:  # the first identification: markers 0 -> 1 -> 2 -> 0
             idx[[1, 2, 0]] = idx[[0, 1, 2]].copy()
-        return res
 
-    monkeypatch.setattr("mocapkit.track._recover._identify", permuted_first)
+    monkeypatch.setattr("mocapkit.track._recover._identify",
+                        altered_identify(TruthIdentify([(trial, 0, 0)]), permute))
     seq = PointCloudSequence.from_trial(trial)
     res = label(seq, [tpl], backward=False)
-    assert res.stats.get("exchanged", 0) == 2  # one 3-cycle as two exchanges
+    assert res.stats.get("exchanged", 0) == 1  # one relabeling of the three markers
     np.testing.assert_allclose(res.positions, trial.positions)

@@ -79,3 +79,17 @@ class TruthIdentify:
                                nodes=0)
 
 
+
+
+def altered_identify(truth: TruthIdentify, alter):
+    """An identify that returns the truth with ``alter(indices, call)`` applied to the
+    first instance's indices (in place) on every call (``call`` counts from 1)."""
+    calls = {"n": 0}
+
+    def identify(points, templates, **kwargs):
+        res = truth(points, templates, **kwargs)
+        calls["n"] += 1
+        if res.instances:
+            alter(res.instances[0].indices, calls["n"])
+        return res
+    return identify

@@ -85,6 +85,7 @@ class KalmanBank:
         # within a tenth of a second
         sigma = acceleration if order == 1 else acceleration * 10.0
         self.Q = process_noise(order, dt, sigma)
+        self._FF = np.kron(self.F, self.F)
         self.r = float(noise) ** 2
         n = order + 1
         self.P0 = np.zeros((n, n))
@@ -94,6 +95,12 @@ class KalmanBank:
             self.P0[2, 2] = (float(acceleration) * 3.0) ** 2
         self.x = np.zeros((n, n_tracks, 3))
         self.P = np.repeat(self.P0[:, :, None], n_tracks, axis=2)
+        # Tracked together frame after frame, the covariances reach a fixed point within
+        # a few dozen frames: from then on P and the gain are reused, not recomputed
+        # (the per-frame hot path). Any other change of P ends it.
+        self._steady: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_post: np.ndarray | None = None
+        self._updated = False  # every track corrected since the last prediction
 
     @property
     def position(self) -> np.ndarray:
@@ -119,6 +126,7 @@ class KalmanBank:
               speed_var: np.ndarray | float | None = None) -> None:
         """Start tracks at measured positions ``z`` (K, 3), with velocity ``v`` (K, 3) if
         known (e.g. from neighbouring markers), else zero with the initial uncertainty."""
+        self._unsteady()
         self.x[:, tracks] = 0.0
         self.x[0, tracks] = z
         self.P[:, :, tracks] = self.P0[:, :, None]
@@ -127,28 +135,31 @@ class KalmanBank:
         if speed_var is not None:
             self.P[1, 1, tracks] = speed_var
 
+    def copy_tracks(self, dst: np.ndarray, src: np.ndarray) -> None:
+        """Give tracks ``dst`` the states of tracks ``src`` (a marker handing its filter
+        over to the marker its point turned out to be)."""
+        self._unsteady()
+        self.x[:, dst], self.P[:, :, dst] = self.x[:, src], self.P[:, :, src]
+
+    def _unsteady(self) -> None:
+        self._steady = self._last_post = None
+
     def predict(self) -> None:
         """One frame ahead for every track."""
-        if self.order == 1:
-            self._predict_cv()
-            return
         n, T = self.F.shape[0], self.x.shape[1]
         self.x = (self.F @ self.x.reshape(n, -1)).reshape(n, T, 3)  # x = F x
-        FP = (self.F @ self.P.reshape(n, -1)).reshape(n, n, T)
-        # P = F P F' + Q, as F (F P)' transposed back (P is symmetric)
-        FPF = (self.F @ FP.transpose(1, 0, 2).reshape(n, -1)).reshape(n, n, T)
-        self.P = FPF.transpose(1, 0, 2) + self.Q[:, :, None]
+        if not self._updated:
+            self._unsteady()  # a frame without a full update: P grew
+        self._updated = False
+        if self._steady is not None:
+            self.P = self._steady[1].copy()
+            return
+        # P = F P F' + Q, as one product: vec(F P F') = (F kron F) vec(P)
+        self.P = self._propagated(self.P)
 
-    def _predict_cv(self) -> None:
-        """:meth:`predict` for constant velocity, written out (the per-frame hot path:
-        a few (T,) operations instead of (2, 2, T) matrix products)."""
-        dt, P, Q = self.dt, self.P, self.Q
-        self.x[0] += dt * self.x[1]  # p = p + dt v
-        # P = F P F' + Q with F = [[1, dt], [0, 1]]
-        P[0, 0] += dt * (P[0, 1] + P[1, 0]) + dt * dt * P[1, 1] + Q[0, 0]
-        P[0, 1] += dt * P[1, 1] + Q[0, 1]
-        P[1, 0] = P[0, 1]
-        P[1, 1] += Q[1, 1]
+    def _propagated(self, P: np.ndarray) -> np.ndarray:
+        n, T = self.F.shape[0], P.shape[2]
+        return (self._FF @ P.reshape(n * n, T)).reshape(n, n, T) + self.Q[:, :, None]
 
     def innovation_var(self, tracks: np.ndarray | slice = slice(None)) -> np.ndarray:
         """(K,) variance of the measurement residual per axis: ``S = H P H' + R``."""
@@ -156,26 +167,26 @@ class KalmanBank:
 
     def update(self, z: np.ndarray, tracks: np.ndarray | None = None) -> None:
         """Correct tracks (all by default) with measured positions ``z`` (K, 3)."""
-        if tracks is None and self.order == 1:
-            self._update_cv_all(z)
+        self._updated = tracks is None
+        if tracks is None and self._steady is not None:
+            K, _, post = self._steady
+            self.x = self.x + K * (z - self.x[0])  # x = x + K y, y = z - H x
+            self.P = post.copy()
             return
-        P = self.P if tracks is None else self.P[:, :, tracks]
-        x = self.x if tracks is None else self.x[:, tracks]
-        S = P[0, 0] + self.r  # S = H P H' + R
-        K = P[:, 0] / S  # K = P H' / S, (n, K)
-        y = z - x[0]  # y = z - H x
-        x = x + K[:, :, None] * y[None]  # x = x + K y
-        P = P - K[:, None, :] * P[None, 0]  # P = (I - K H) P
         if tracks is None:
-            self.x, self.P = x, P
-        else:
-            self.x[:, tracks], self.P[:, :, tracks] = x, P
+            self.x, self.P, K = self._corrected(self.x, self.P, z)
+            last, self._last_post = self._last_post, self.P.copy()
+            if last is not None and np.allclose(last, self.P, rtol=1e-12, atol=0.0):
+                self._steady = (K[:, :, None], self._propagated(self.P), self.P.copy())
+            return
+        self._unsteady()
+        self.x[:, tracks], self.P[:, :, tracks], _ = self._corrected(
+            self.x[:, tracks], self.P[:, :, tracks], z)
 
-    def _update_cv_all(self, z: np.ndarray) -> None:
-        """:meth:`update` of every constant-velocity track, written out (hot path)."""
-        P, x = self.P, self.x
-        K = P[:, 0] / (P[0, 0] + self.r)  # K = P H' / S, S = H P H' + R
+    def _corrected(self, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray]:
+        K = P[:, 0] / (P[0, 0] + self.r)  # K = P H' / S, S = H P H' + R; (n, K)
         y = z - x[0]  # y = z - H x
-        x += K[:, :, None] * y[None]  # x = x + K y
-        # P = (I - K H) P
-        P -= K[:, None, :] * P[None, 0]
+        x = x + K[:, :, None] * y  # x = x + K y
+        P = P - K[:, None] * P[0]  # P = (I - K H) P
+        return x, P, K

@@ -15,6 +15,7 @@ from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._rigid import learn_references
+from mocapkit.track._shape import repair_by_shape
 from mocapkit.track._stream import Labeler
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
 from mocapkit.trial import PointCloudSequence, Trial
@@ -24,6 +25,7 @@ from mocapkit.trial import PointCloudSequence, Trial
 # which motion alone almost never does), a ghost when it comes straight back.
 SWAP_ACCELERATION = 100.0  # m/s^2
 SPIKE_ACCELERATION = 400.0  # m/s^2
+SHAPE_FLOOR = 2.0  # mm: link lengths vary at least this much (reconstruction noise)
 
 
 @dataclass
@@ -252,6 +254,45 @@ def drop_short_runs(assigned: np.ndarray, min_run: int) -> tuple[np.ndarray, int
     return out, int(dropped)
 
 
+def carry_relabel(assigned: np.ndarray, frame: int,
+                  moves: Sequence[tuple[int, int, int]]) -> None:
+    """Carry a relabeling found at ``frame`` back, in place: the points tracked as slot
+    ``a`` from frame ``first`` on are slot ``b``, for each ``(a, b, first)`` of
+    ``moves``."""
+    first = min((m[2] for m in moves), default=frame)
+    rows = slice(max(first, 0), frame)
+    old = assigned[rows].copy()
+    new = old.copy()
+    filled = np.zeros(old.shape, dtype=bool)
+    for a, b, f in moves:
+        k = max(f - first, 0)
+        new[k:, b] = old[k:, a]
+        filled[k:, b] = True
+    for a, _, f in moves:  # a source keeps no point unless another move gave it one
+        k = max(f - first, 0)
+        new[k:, a] = np.where(filled[k:, a], new[k:, a], -1)
+    assigned[rows] = new
+
+
+def drop_unconfirmed(assigned: np.ndarray, confirmed: np.ndarray) -> tuple[np.ndarray, int]:
+    """Unlabel each slot before the run of labeled frames through its ``confirmed`` frame
+    (T,) (no change where that is -1 or the slot is unlabeled there).
+
+    Returns the copy of ``assigned`` (F, T) and the number of labels dropped.
+    """
+    out = np.array(assigned, copy=True)
+    dropped = 0
+    for s in np.flatnonzero(confirmed >= 0):
+        f = int(confirmed[s])
+        if f >= len(out) or out[f, s] < 0:
+            continue
+        gaps = np.flatnonzero(out[:f, s] < 0)
+        if gaps.size:
+            dropped += int(np.count_nonzero(out[:gaps[-1], s] >= 0))
+            out[:gaps[-1], s] = -1
+    return out, dropped
+
+
 def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, bool]:
     """The points to label, and whether their channels are trajectory fragments."""
     if isinstance(data, PointCloudSequence):
@@ -284,8 +325,12 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         Run a second, backward pass that carries labels to frames before a marker or
         subject was first identified.
     repair : bool
-        Undo label swaps and single-frame excursions, and carry exchanges found by the
-        labeler's periodic identification checks back to the last agreeing check.
+        Undo label swaps (seen in the motion, or in the trial's own link lengths:
+        :func:`~mocapkit.track._shape.repair_by_shape`) and single-frame excursions, and
+        carry relabelings by the labeler's periodic identification checks back to where
+        the tracks took their points. With ``backward``, labels from before a check first
+        confirmed a marker that are not continuous with the confirmed run are given
+        back to the backward pass.
     fragments : bool, optional
         Label whole input fragments by majority (default: when the input is a trial read
         from C3D/TRC).
@@ -328,13 +373,11 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         stats["reference_learned"] = learned
     T = fwd.n_slots
     if repair and fwd.exchanges:
-        # an exchange found by later identifications was wrong since the last check that
-        # agreed with the tracked labels (since the start if none did)
+        # a relabeling by the checks was wrong from where each track took its point (not
+        # before the last check that agreed with it)
         assigned = _assigned(labels, seq, T)
-        for f, a, b, since in fwd.exchanges:
-            rows = slice(since + 1, f)
-            assigned[rows, a], assigned[rows, b] = (assigned[rows, b].copy(),
-                                                    assigned[rows, a].copy())
+        for f, moves, _ in fwd.exchanges:
+            carry_relabel(assigned, f, moves)
         labels = _labels_of(assigned, len(seq.points))
     groups = [i.slots for i in fwd.instances]
     metre = unit_scale(seq.units)
@@ -353,6 +396,10 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         min_run = max(3, round(0.03 * seq.rate))
         assigned, stats["short_runs_dropped"] = drop_short_runs(
             _assigned(labels, seq, T), min_run)
+        # before a check first agreed with a marker, its labels rest on one frame's
+        # identification; those not continuous with the confirmed run are given back
+        assigned, stats["unconfirmed_dropped"] = drop_unconfirmed(assigned,
+                                                                  fwd.first_agreed)
         labels = _labels_of(assigned, len(seq.points))
         back = Labeler(templates, instances, rate=seq.rate, units=seq.units,
                        **{**options, "identify": False})
@@ -368,6 +415,9 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         swaps += late
         jump = max(SPIKE_ACCELERATION / seq.rate**2, 0.01) * metre
         assigned, spikes = drop_spikes(assigned, seq.points, jump=jump)
+        assigned, stats["shape_exchanged"] = repair_by_shape(
+            assigned, seq.points, fwd.link, floor=SHAPE_FLOOR * metre / 1000.0,
+            reference=_slot_reference(fwd))
     labels = _labels_of(assigned, len(seq.points))
     if fragments and "channel" in seq.source:
         frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
@@ -380,6 +430,16 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     seconds = time.perf_counter() - t0
     return LabelResult(fwd.names, groups, seq, labels, flags, swaps, spikes, splits,
                        seconds, stats, templates)
+
+
+def _slot_reference(labeler: Labeler) -> np.ndarray:
+    """(T, 3) reference pose of every slot, NaN where its template has none."""
+    ref = np.full((labeler.n_slots, 3), np.nan)
+    for inst in labeler.instances:
+        tpl = labeler.templates[inst.template]
+        if tpl.reference is not None:
+            ref[inst.slots] = np.asarray(tpl.reference, dtype=np.float64)
+    return ref
 
 
 def _frames(frames, progress: bool, desc: str):

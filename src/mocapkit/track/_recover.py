@@ -43,32 +43,22 @@ def _clear_pairs(slots: np.ndarray, points: np.ndarray, dist: np.ndarray,
     return out
 
 
-def _cycles(nxt: dict[int, int]) -> list[tuple[int, ...]]:
-    """Closed cycles of a partial permutation ``k -> nxt[k]``, each starting at its
-    smallest member."""
-    out, seen = [], set()
-    for start in sorted(nxt):
-        if start in seen:
-            continue
-        cycle, k = [start], nxt[start]
-        while k != start and k in nxt and k not in cycle and len(cycle) <= len(nxt):
-            cycle.append(k)
-            k = nxt[k]
-        seen.update(cycle)
-        if k == start and len(cycle) >= 2:
-            out.append(tuple(cycle))
-    return out
-
-
 class Recovery:
     """Re-acquisition, re-identification and verification of a :class:`Labeler`."""
 
     # -- checking tracked labels by identification -------------------------------------
     def _verify(self, assigned: np.ndarray, pts: np.ndarray) -> None:
-        """Identify every tracked instance afresh on its points and the free ones; a pair of
-        markers seen exchanged by two checks in a row has its tracks exchanged."""
-        doubts = len(self._votes)
+        """Identify every tracked instance afresh on its points and the free ones.
+
+        A disagreement is a tracked point that the identification gives to another marker
+        of the instance (a left/right exchange, a cycle of hand markers, or an open chain
+        of neighbours each one place off, which a wrong identification at the start
+        leaves). When two checks in a row see the same disagreement about markers that no
+        check has confirmed since their tracks started, the instance's markers involved
+        take the identification's points (:meth:`_relabel`)."""
         free = self._free_mask(assigned, len(pts))
+        seen: dict[tuple[int, int], int] = {}  # disagreements -> checks in a row
+        relabeled = False
         for inst in self.instances:
             mine = assigned[inst.slots]
             if np.count_nonzero(mine >= 0) < 3:
@@ -83,45 +73,80 @@ class Recovery:
             idx = np.asarray(res.instances[0].indices, dtype=np.int64)
             if idx.shape != mine.shape:
                 continue
-            where = {int(p): k for k, p in enumerate(idx) if p >= 0}
-            nxt = {}  # slot k's point belongs to slot nxt[k], says the identification
-            for k, p in enumerate(mine):
-                j = where.get(int(p), -1) if p >= 0 else -1
-                if j == k:  # agrees: forget doubts about this marker
-                    self._agreed[inst.slots[k]] = self.frame
-                    for pair in [q for q in self._votes if inst.slots[k] in q]:
-                        del self._votes[pair]
-                elif j >= 0:
-                    nxt[k] = j
-            for cycle in _cycles(nxt):
-                # markers exchanged in a closed cycle (two: a left/right exchange; three:
-                # wrist and finger markers of a hand) by two checks in a row
-                key = tuple(int(inst.slots[k]) for k in cycle)
-                self._votes[key] = self._votes.get(key, 0) + 1
-                if self._votes[key] >= 2:
-                    del self._votes[key]
-                    for k in key[1:]:  # the cycle as exchanges with its first slot
-                        self._exchange(key[0], k, assigned)
-                    doubts += 1
+            ok = inst.slots[(mine >= 0) & (idx == mine)]
+            self._agreed[ok] = self.frame
+            self.first_agreed[ok[self.first_agreed[ok] < 0]] = self.frame
+            owner = {int(p): j for j, p in enumerate(mine) if p >= 0}
+            # (j, k): the point tracked as marker j is marker k, says the identification
+            moves = {(int(inst.slots[owner[int(p)]]), int(inst.slots[k]))
+                     for k, p in enumerate(idx) if owner.get(int(p), k) != k}
+            # Only markers that no check confirmed since their track started are
+            # relabeled, when two checks in a row see the same: one frame's
+            # identification is less certain than a track it confirmed (the
+            # near-symmetric wrist markers of a 50 Hz tennis serve: it keeps changing its
+            # mind where the tracks are right). Doubts about confirmed tracks are ignored,
+            # and do not bring checks closer (they would keep doing so).
+            votes = {(j, k): self._doubts.get((j, k), 0) + 1 for j, k in moves
+                     if self.agreements[j] == 0 and self.agreements[k] == 0}
+            sure = {m for m, n in votes.items() if n >= 2}
+            self.agreements[ok] += 1
+            if sure:
+                self._relabel(inst, idx, sure, assigned)
+                relabeled = True
+            seen.update({m: n for m, n in votes.items() if m not in sure})
         # checks that keep agreeing are spaced out (up to 4 periods: they cost an
-        # identification each); a doubt brings them back to one period
-        agreed = doubts == 0 and not self._votes
-        self._verify_wait = min(2 * self._verify_wait, 4 * self._verify_period) if agreed \
-            else self._verify_period
-        self._next_verify = self.frame + self._verify_wait
+        # identification each); a doubt brings the next one within a tenth of a second
+        self._doubts = seen
+        if seen or relabeled:
+            self._check_soon()
+        else:
+            self._verify_wait = min(2 * self._verify_wait, 4 * self._verify_period)
+            self._next_verify = self.frame + self._verify_wait
 
-    def _exchange(self, a: int, b: int, assigned: np.ndarray) -> None:
-        """Exchange the labels and filters of two slots from this frame on."""
-        assigned[[a, b]] = assigned[[b, a]]
-        kf = self.kf
-        kf.x[:, [a, b]] = kf.x[:, [b, a]]
-        kf.P[:, :, [a, b]] = kf.P[:, :, [b, a]]
-        self.last[[a, b]] = self.last[[b, a]]
-        self.miss[[a, b]] = self.miss[[b, a]]
-        self.active[[a, b]] = self.active[[b, a]]
-        touched = (self.link == a).any(axis=1) | (self.link == b).any(axis=1)
-        self.prev_len[touched] = np.nan
-        self.exchanges.append((self.frame, a, b, int(max(self._agreed[a], self._agreed[b]))))
+    def _check_soon(self) -> None:
+        """Verify within a tenth of a second (after a doubt, or a fresh identification:
+        one frame's identification is the least certain labeling there is)."""
+        if self._verify_period > 0:
+            self._verify_wait = min(self.max_wait, self._verify_period)
+            self._next_verify = min(self._next_verify, self.frame + self._verify_wait) \
+                if self._next_verify > self.frame else self.frame + self._verify_wait
+
+    def _relabel(self, inst, idx: np.ndarray, confirmed: set[tuple[int, int]],
+                 assigned: np.ndarray) -> None:
+        """Give the markers of confirmed disagreements, and every marker whose point they
+        take, the identification's points ``idx`` (M,) from this frame on; a marker whose
+        filter followed the point hands its state over, the others start afresh."""
+        local = {int(s): k for k, s in enumerate(inst.slots)}
+        slots = {s for move in confirmed for s in move}
+        owner = {int(assigned[s]): int(s) for s in inst.slots if assigned[s] >= 0}
+        todo = list(slots)
+        while todo:  # whoever holds a point given to one of them loses it
+            p = int(idx[local[todo.pop()]])
+            if p >= 0 and p in owner and owner[p] not in slots:
+                slots.add(owner[p])
+                todo.append(owner[p])
+        group = np.array(sorted(slots), dtype=np.int64)
+        new = idx[[local[int(s)] for s in group]]
+        src = np.array([owner.get(int(p), -1) if p >= 0 else -1 for p in new])
+        handed = src >= 0
+        last, miss = self.last[src[handed]].copy(), self.miss[src[handed]].copy()
+        began = self.track_start[src[handed]].copy()
+        # the labels were wrong from where the track picked up its point, and since the
+        # last check that agreed with any of them
+        since = int(self._agreed[group].max()) + 1
+        moves = tuple((int(a), int(b), max(int(f), since)) for a, b, f in zip(
+            src[handed], group[handed], began, strict=True))
+        assigned[group] = new
+        self.kf.copy_tracks(group[handed], src[handed])
+        self.last[group[handed]], self.miss[group[handed]] = last, miss
+        self.track_start[group[handed]] = began
+        self.track_start[group[~handed]] = self.frame
+        self.active[group] = handed
+        self.agreements[group] = 0
+        self.last[group[~handed]] = np.nan
+        self.miss[group[~handed]] = self.max_coast + 1
+        self.prev_len[np.isin(self.link, group).any(axis=1)] = np.nan
+        self.exchanges.append((self.frame, moves, tuple(group.tolist())))
         self.flags.add("exchanged")
         self.stats["exchanged"] = self.stats.get("exchanged", 0) + 1
 
@@ -165,7 +190,7 @@ class Recovery:
         away = lost[self.miss[lost] > 0.5 * self.rate]
         self._try_wait[away] = np.minimum(self._try_wait[away] * 2, self.max_coast)
         self._next_try[away] = self.frame + self._try_wait[away]
-        taken = np.zeros(len(pts), dtype=bool)
+        taken = self._contested(assigned, pts)
         taken[assigned[assigned >= 0]] = True
         free = np.flatnonzero(~taken)
         if free.size == 0:
@@ -233,7 +258,8 @@ class Recovery:
             lab = pts[assigned[slots[have]]]
             margin = float(self.link_hi[np.isin(self.link[:, 0], slots)].max(initial=0.0))
             lo, hi = lab.min(axis=0) - margin, lab.max(axis=0) + margin
-            near = free & ((pts >= lo) & (pts <= hi)).all(axis=1)
+            near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & \
+                ~self._contested(assigned, pts)
             if not near.any():
                 continue
             self.flags.add("reid")
@@ -257,7 +283,10 @@ class Recovery:
                         found |= bool(((trial >= 0) & (assigned < 0)).any())
                         assigned[:] = trial
                 break
-            inst.reid_wait = 1 if found else min(inst.reid_wait * 2, self.max_wait)
+            # a marker that anchored identification keeps failing to find (hidden, or
+            # its point off the template's ranges) is looked for less often, down to
+            # twice a second: each try is an identification
+            inst.reid_wait = 1 if found else min(inst.reid_wait * 2, 5 * self.max_wait)
             inst.next_reid = self.frame + inst.reid_wait
 
     def _search(self, assigned: np.ndarray, pts: np.ndarray) -> None:
@@ -300,6 +329,7 @@ class Recovery:
             assigned[:] = trial
             free[idx[ok]] = False
             got[t] += 1
+            self._check_soon()
         for t in order:
             found = got[t] > 0
             self._search_wait[t] = 1 if found else min(self._search_wait[t] * 2,

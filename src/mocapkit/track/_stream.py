@@ -103,9 +103,13 @@ class Labeler(Recovery):
         from ``known`` labels are followed).
     verify_every : float
         Seconds between checks of the tracked labels by a fresh identification (0: never);
+        the first comes 0.1 s after an instance is identified (and after a doubt), then
         while the checks agree with the tracks the interval doubles, up to 4 times this.
-        Two checks in a row that see two markers exchanged (an identification that
-        started left for right, say) exchange their tracks; :attr:`exchanges` lists them.
+        Two checks in a row that see a tracked point belong to another marker (an
+        identification that started left for right, say) relabel the markers involved,
+        unless a check has confirmed either track since it started (then the track is
+        trusted over one frame's identification); :attr:`exchanges` lists the
+        relabelings.
     identify_options : dict, optional
         Passed to :func:`mocapkit.identify.identify` (``budget``, ``max_missing``...).
 
@@ -144,12 +148,14 @@ class Labeler(Recovery):
         slack_mm = 5.0 * noise_mm if link_slack is None else float(link_slack)
         rigid_mm = max(slack_mm, RIGID_SLACK if rigid_slack is None else float(rigid_slack))
         names, links, lo, hi, slacks, slot = [], [], [], [], [], 0
+        rigid_slots = []
         for t, (tpl, n) in enumerate(zip(templates, self.counts, strict=True)):
             if tpl.n_markers == 0:
                 raise MocapkitError(f"template {tpl.name!r} has no markers")
             # a rigid template with a reference pose checks all its pairwise distances
             tlink, tlo, thi = tracking_links(tpl)
             rigid = tpl.reference is not None and is_rigid(tpl)
+            rigid_slots.append(np.full(tpl.n_markers * n, rigid))
             tslack = np.full(len(tlink), (rigid_mm if rigid else slack_mm) * scale / 1000.0)
             for k in range(n):
                 slots = np.arange(slot, slot + tpl.n_markers)
@@ -163,6 +169,7 @@ class Labeler(Recovery):
                 slot += tpl.n_markers
         self.names = names
         T = len(names)
+        self._rigid_slot = np.concatenate(rigid_slots)
         self.link = np.concatenate(links).reshape(-1, 2)
         slack = np.concatenate(slacks)
         self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
@@ -188,6 +195,10 @@ class Labeler(Recovery):
                                              for k, i in enumerate(self.instances)])
         # links of each slot, for re-acquisition from labeled neighbours
         self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
+        # how far a coasting marker may be found from its prediction: half its shortest
+        # link (the nearest neighbour it could be mistaken for), 1 cm at least
+        self._coast_reach = np.array([max(0.5 * self.link_lo[k].min(initial=np.inf),
+                                          0.01 * scale) for k in self._slot_links])
         acc = (DEFAULT_ACCELERATION if acceleration is None else acceleration) * scale
         sigma = noise_mm * scale / 1000.0
         self.kf = KalmanBank(T, rate, model=model, acceleration=acc, noise=sigma,
@@ -213,10 +224,18 @@ class Labeler(Recovery):
         self._verify_period = max(0, round(verify_every * rate))
         self._next_verify = self._verify_period
         self._verify_wait = self._verify_period
-        self._votes: dict[tuple[int, int], int] = {}
-        # (frame, slot a, slot b, last frame a check agreed with either, -1 for never)
-        self.exchanges: list[tuple[int, int, int, int]] = []
+        # disagreements (tracked as j, identified as k) that the last check saw, and in
+        # how many checks in a row
+        self._doubts: dict[tuple[int, int], int] = {}
+        # relabelings by the checks: (frame, ((from slot, to slot, since frame), ...),
+        # slots relabeled)
+        self.exchanges: list[tuple[int, tuple, tuple]] = []
         self._agreed = np.full(T, -1, dtype=np.int64)
+        # first frame a check agreed with each slot's label (-1: none yet)
+        self.first_agreed = np.full(T, -1, dtype=np.int64)
+        # checks that agreed with each slot's label since its track started
+        self.agreements = np.zeros(T, dtype=np.int64)
+        self.track_start = np.zeros(T, dtype=np.int64)  # frame each track began
         self.stats = {"identify": 0, "reid": 0, "reacquired": 0, "link_rejected": 0,
                       "fast_frames": 0}
 
@@ -249,7 +268,8 @@ class Labeler(Recovery):
             self.frame >= self._next_verify
         if due:
             pass  # the general path checks the labels by identification
-        elif known is None and self._all_active and N >= T:
+        elif known is None and self._all_active and N >= T and not self.miss.any():
+            # (a coasting marker needs the reach of _cap_coasting: not this path)
             labels = self._push_tracked(pts)
             if labels is not None:
                 return labels
@@ -277,6 +297,7 @@ class Labeler(Recovery):
         if tracks.size and free.size:
             cost = mahalanobis2(self.kf.position[tracks], self.kf.innovation_var(tracks),
                                 pts[free])
+            self._cap_coasting(cost, tracks)
             a = assign(cost, self.gate)
             hit = a >= 0
             assigned[tracks[hit]] = free[a[hit]]
@@ -312,6 +333,7 @@ class Labeler(Recovery):
         if len(pts) < act.size:
             return None
         cost = mahalanobis2(self.kf.position[act], self.kf.innovation_var(act), pts)
+        self._cap_coasting(cost, act)
         if not (cost.min(axis=1) < self.gate).all():
             return None
         best = cost.argmin(axis=1)
@@ -375,6 +397,48 @@ class Labeler(Recovery):
             raise MocapkitError(f"frame {self.frame}: NaN or infinite coordinates; drop "
                                 "missing points before labeling")
         return pts
+
+    # -- ambiguity ------------------------------------------------------------------------
+    def _cap_coasting(self, cost: np.ndarray, tracks: np.ndarray) -> None:
+        """Close the gates of coasting markers of non-rigid templates, in place, beyond
+        half the shortest link to a neighbour (or a frame's move at their speed, when
+        further). Predicted over
+        several frames with the accelerations a body can reach, a marker's gate grows
+        over its neighbours' points (a lost toe marker's over the fifth metatarsal's),
+        and a point that far is as likely theirs."""
+        rows = np.flatnonzero(self.miss[tracks] > 0)
+        if rows.size == 0:
+            return
+        k = tracks[rows]
+        S = self.kf.innovation_var(k)
+        far = cost[rows] * S[:, None] > self._reach(k)[:, None] ** 2
+        sub = cost[rows]
+        sub[far] = np.inf
+        cost[rows] = sub
+
+    def _reach(self, slots: np.ndarray) -> np.ndarray:
+        """(K,) how far from its prediction each coasting marker may take a point (see
+        :meth:`_cap_coasting`)."""
+        # a fast marker (a serving hand at 50 Hz) needs its gate: it moves further in a
+        # frame than its neighbours are apart
+        step = np.linalg.norm(self.kf.velocity[slots], axis=1) / self.rate
+        reach = np.maximum(self._coast_reach[slots], step)
+        # a rigid template checks every pair of its markers within a few millimetres: a
+        # neighbour's point fails them, and a board marker straying from its shape by
+        # more than the reach is still its own
+        reach[self._rigid_slot[slots]] = np.inf
+        return reach
+
+    def _contested(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(N,) bool: points inside the gate of a tracked marker left without a point (it
+        may be that marker's, rejected by the link checks): not for other markers. (The
+        whole gate, not the reach of :meth:`_cap_coasting`: with the reach, the wrists
+        of the 50 Hz tennis serve took each other's points twice as often.)"""
+        rivals = np.flatnonzero(self.active & (assigned < 0))
+        if rivals.size == 0:
+            return np.zeros(len(pts), dtype=bool)
+        cost = mahalanobis2(self.kf.position[rivals], self.kf.innovation_var(rivals), pts)
+        return (cost < self.gate).any(axis=0)
 
     # -- link validation ----------------------------------------------------------------
     def _bad_links(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -441,6 +505,8 @@ class Labeler(Recovery):
                 var[k] = self.kf.P0[1, 1] / 4.0
         self.kf.start(slots, z, v, var)
         self.active[slots] = True
+        self.agreements[slots] = 0
+        self.track_start[slots] = self.frame
         self.miss[slots] = 0
 
     def _advance(self, assigned: np.ndarray, pts: np.ndarray) -> None:
