@@ -420,7 +420,10 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
     if method == "lstm" and not lstm_ok:
         raise MocapkitError("method 'lstm' needs mocapkit.fill.lstm (and torch)")
     if method == "auto" and lstm_ok:
-        cands = cands + ("lstm",)
+        # first in line: where a long gap leaves nowhere to test the candidates, the
+        # learned model is the one trusted (bench_lstm: 600-frame gaps 3.5 cm against
+        # 5.5 cm for the first classical candidate)
+        cands = ("lstm",) + cands
     validation = {}
     if lstm_ok:
         try:
