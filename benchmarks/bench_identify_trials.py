@@ -10,6 +10,7 @@ number of points (two subjects plus ghosts). ``baseline`` repeats the 3-ghost sc
 the first version's setting (3 links per marker, no ambiguity check) in the same process.
 
     python benchmarks/bench_identify_trials.py [--data ../shared/data] [--frames 150]
+        [--seed 1] [--no-timing]
 """
 
 from __future__ import annotations
@@ -129,6 +130,9 @@ def main(argv=None) -> int:
     p.add_argument("--degree", type=int, default=8, help="template links per marker")
     p.add_argument("--split", action="store_true",
                    help="learn the template on the first half, test on the second")
+    p.add_argument("--seed", type=int, default=1,
+                   help="corruption seed of the 3-ghost scene (and its baseline)")
+    p.add_argument("--no-timing", action="store_true", help="skip the points-vs-time rows")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
     out = {"trials": {}}
@@ -142,16 +146,16 @@ def main(argv=None) -> int:
         frames = test[::step][:args.frames]
         matcher = Matcher([tpl])
         row = {"markers": tpl.n_markers, "links": len(tpl.links),
-               "drop0-5_ghosts3": score(matcher, frames, np.random.default_rng(1), (0, 5),
-                                        (3, 3), scale),
+               "drop0-5_ghosts3": score(matcher, frames, np.random.default_rng(args.seed),
+                                        (0, 5), (3, 3), scale),
                "drop0-5_ghosts0-10": score(matcher, frames, rng, (0, 5), (0, 10), scale),
-               "ms_vs_points": {str(n): timing(path, tpl.n_markers, rng, n,
-                                               degree=args.degree)
-                                for n in (40, 60, 100, 200)}}
+               "ms_vs_points": {} if args.no_timing else {
+                   str(n): timing(path, tpl.n_markers, rng, n, degree=args.degree)
+                   for n in (40, 60, 100, 200)}}
         old, old_test, _ = learn(path, args.split, degree=3)
         row["baseline"] = {"links": len(old.links), "drop0-5_ghosts3": score(
             Matcher([old], ambiguity=None), old_test[::step][:args.frames],
-            np.random.default_rng(1), (0, 5), (3, 3), scale)}
+            np.random.default_rng(args.seed), (0, 5), (3, 3), scale)}
         out["trials"][rel] = row
         print(rel, json.dumps(row), file=sys.stderr)
     json.dump(out, sys.stdout, indent=2)

@@ -1,11 +1,16 @@
 #include "mocapkit/ambiguity.hpp"
 
 #include <algorithm>
+#include <tuple>
 #include <utility>
 
 namespace mocapkit {
 
 namespace {
+
+bool contains(const std::vector<int32_t>& v, int32_t x) {
+    return std::find(v.begin(), v.end(), x) != v.end();
+}
 
 // Links of marker m placed at point p to the found markers of idx other than skip
 // (_ambiguity._local).
@@ -163,6 +168,61 @@ std::vector<std::vector<Viable>> viable_labels(const TemplateSpec& ct,
     return out;
 }
 
+// Current weighted squared residual and count of the links that a relabeling of group
+// changes: those of the group's markers (_ambiguity._group_sse).
+std::pair<double, int64_t> group_sse(const TemplateSpec& ct, const std::vector<double>& dist,
+                                     int64_t n, const std::vector<int64_t>& idx,
+                                     const std::vector<int32_t>& group) {
+    double sse0 = 0.0;
+    int64_t n0 = 0;
+    for (int32_t a : group) {
+        for (const auto& [l, o] : ct.adj[a]) {
+            if (idx[o] < 0 || (contains(group, o) && o < a)) continue;
+            const double r = (dist[idx[a] * n + idx[o]] - ct.center[l]) * ct.weight[l];
+            sse0 += r * r;
+            ++n0;
+        }
+    }
+    return {sse0, n0};
+}
+
+// Label x at point p keeps its links to the labels placed so far in range
+// (_ambiguity._placeable).
+bool placeable(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+               const std::vector<int64_t>& now, const std::vector<int32_t>& placed, int32_t x,
+               int64_t p) {
+    const double* row = dist.data() + p * n;
+    for (const auto& [l, o] : ct.adj[x])
+        if (contains(placed, o) && (row[now[o]] < ct.lo[l] || row[now[o]] > ct.hi[l]))
+            return false;
+    return true;
+}
+
+// A complete relabeling keeps every relabeled marker's support and raises the mean
+// weighted squared residual of the changed links by at most margin
+// (_ambiguity._relabel_fits).
+bool relabel_fits(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                  const std::vector<int64_t>& now, const std::vector<int32_t>& placed,
+                  double sse0, int64_t n0, double margin) {
+    double sse1 = 0.0;
+    int64_t n1 = 0;
+    for (int32_t x : placed) {
+        int32_t count = 0;
+        for (const auto& [l, o] : ct.adj[x]) {
+            const int64_t q = now[o];
+            if (q < 0) continue;
+            ++count;
+            if (contains(placed, o) && o < x) continue;
+            const double r = (dist[now[x] * n + q] - ct.center[l]) * ct.weight[l];
+            sse1 += r * r;
+            ++n1;
+        }
+        if (count < ct.support[x]) return false;
+    }
+    return n0 > 0 && n1 > 0 &&
+           sse1 / static_cast<double>(n1) - sse0 / static_cast<double>(n0) <= margin;
+}
+
 // One relabeling of a group (_ambiguity._relabeled and _relabel_step).
 class Relabel {
 public:
@@ -186,16 +246,7 @@ public:
             }
             if (options_[k].empty()) return false;
         }
-        sse0_ = 0.0;
-        n0_ = 0;
-        for (int32_t a : group) {
-            for (const auto& [l, o] : ct_.adj[a]) {
-                if (idx_[o] < 0 || (inside(o) && o < a)) continue;
-                const double r = (dist_[idx_[a] * n_ + idx_[o]] - ct_.center[l]) * ct_.weight[l];
-                sse0_ += r * r;
-                ++n0_;
-            }
-        }
+        std::tie(sse0_, n0_) = group_sse(ct_, dist_, n_, idx_, group);
         for (int32_t a : group) new_[a] = -1;
         placed_.clear();
         const bool found = step(0);
@@ -205,43 +256,13 @@ public:
     }
 
 private:
-    bool is_placed(int32_t o) const {
-        return std::find(placed_.begin(), placed_.end(), o) != placed_.end();
-    }
-
     bool step(size_t k) {
         const std::vector<int32_t>& group = *group_;
-        if (k == group.size()) {
-            double sse1 = 0.0;
-            int64_t n1 = 0;
-            for (int32_t x : placed_) {
-                int32_t count = 0;
-                for (const auto& [l, o] : ct_.adj[x]) {
-                    const int64_t q = new_[o];
-                    if (q < 0) continue;
-                    ++count;
-                    if (is_placed(o) && o < x) continue;
-                    const double r = (dist_[new_[x] * n_ + q] - ct_.center[l]) * ct_.weight[l];
-                    sse1 += r * r;
-                    ++n1;
-                }
-                if (count < ct_.support[x]) return false;
-            }
-            return n0_ > 0 && n1 > 0 &&
-                   sse1 / static_cast<double>(n1) - sse0_ / static_cast<double>(n0_) <= margin_;
-        }
+        if (k == group.size())
+            return relabel_fits(ct_, dist_, n_, new_, placed_, sse0_, n0_, margin_);
         const int64_t p = idx_[group[k]];
-        const double* row = dist_.data() + p * n_;
         for (int32_t x : options_[k]) {
-            if (new_[x] >= 0) continue;
-            bool ok = true;
-            for (const auto& [l, o] : ct_.adj[x]) {  // links to the group's markers placed
-                if (is_placed(o) && (row[new_[o]] < ct_.lo[l] || row[new_[o]] > ct_.hi[l])) {
-                    ok = false;
-                    break;
-                }
-            }
-            if (!ok) continue;
+            if (new_[x] >= 0 || !placeable(ct_, dist_, n_, new_, placed_, x, p)) continue;
             new_[x] = p;
             placed_.push_back(x);
             if (step(k + 1)) return true;
@@ -268,9 +289,9 @@ private:
 // Two or three found markers whose points are passed around among them and markers not
 // found (_ambiguity._relabels). Returns whether any marker was marked.
 bool relabels(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
-              const std::vector<int64_t>& idx, const std::vector<int64_t>& fixed,
-              const std::vector<int32_t>& found, std::vector<uint8_t>& amb, double margin) {
-    const auto viable = viable_labels(ct, dist, n, idx, fixed, found);
+              const std::vector<int64_t>& idx, const std::vector<int32_t>& found,
+              const std::vector<std::vector<Viable>>& viable, std::vector<uint8_t>& amb,
+              double margin) {
     std::vector<uint8_t> is_found(idx.size(), 0);
     for (int32_t m : found) is_found[m] = 1;
     std::vector<std::vector<int32_t>> sets;
@@ -310,6 +331,106 @@ bool relabels(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n
         if (all || !relabel(group)) continue;
         for (int32_t m : group) amb[m] = 1;
         any = true;
+    }
+    return any;
+}
+
+// Groups of 4 to kMaxGroup found markers whose points all take new labels together,
+// grown from each found marker by a bounded depth-first search (_ambiguity._Groups).
+class Groups {
+public:
+    Groups(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+           const std::vector<int64_t>& idx, const std::vector<int64_t>& fixed,
+           const std::vector<std::vector<Viable>>& viable, double margin)
+        : ct_(ct), dist_(dist), n_(n), idx_(idx), fixed_(fixed), viable_(viable),
+          margin_(margin), new_(idx) {}
+
+    int64_t nodes = 0;
+
+    // The group grown from a that passes (empty: none).
+    std::vector<int32_t> grow(int32_t a) {
+        group_.assign(1, a);
+        placed_.clear();
+        new_ = idx_;
+        new_[a] = -1;
+        if (step(0)) return group_;
+        return {};
+    }
+
+private:
+    bool step(size_t k) {
+        if (k == group_.size()) {
+            if (group_.size() < 4) return false;  // smaller sets are relabels's
+            const auto [sse0, n0] = group_sse(ct_, dist_, n_, idx_, group_);
+            return relabel_fits(ct_, dist_, n_, new_, placed_, sse0, n0, margin_);
+        }
+        const int64_t p = idx_[group_[k]];
+        const std::vector<Viable>& opts = viable_[group_[k]];
+        for (const Viable& v : opts) {
+            if (nodes >= kGroupBudget) return false;
+            ++nodes;
+            const int32_t x = v.label;
+            if (contains(placed_, x)) continue;
+            int32_t pulled[3];
+            int32_t n_pulled = 0;
+            if (idx_[x] >= 0) pulled[n_pulled++] = x;
+            for (int32_t b = 0; b < v.n_broken; ++b) pulled[n_pulled++] = v.broken[b];
+            bool ok = true;
+            int32_t extra = 0;
+            for (int32_t i = 0; i < n_pulled && ok; ++i) {
+                if (fixed_[pulled[i]] >= 0) ok = false;  // anchored points never move
+                bool seen = contains(group_, pulled[i]);
+                for (int32_t j = 0; j < i && !seen; ++j) seen = pulled[j] == pulled[i];
+                extra += !seen;
+            }
+            if (!ok || group_.size() + static_cast<size_t>(extra) > kMaxGroup) continue;
+            const size_t before = group_.size();
+            for (int32_t i = 0; i < n_pulled; ++i) {
+                if (contains(group_, pulled[i])) continue;
+                group_.push_back(pulled[i]);
+                new_[pulled[i]] = -1;  // its point moves (the label is free until retaken)
+            }
+            if (placeable(ct_, dist_, n_, new_, placed_, x, p)) {
+                new_[x] = p;
+                placed_.push_back(x);
+                if (step(k + 1)) return true;
+                placed_.pop_back();
+                new_[x] = -1;
+            }
+            while (group_.size() > before) {
+                new_[group_.back()] = idx_[group_.back()];
+                group_.pop_back();
+            }
+        }
+        return false;
+    }
+
+    const TemplateSpec& ct_;
+    const std::vector<double>& dist_;
+    int64_t n_;
+    const std::vector<int64_t>& idx_;
+    const std::vector<int64_t>& fixed_;
+    const std::vector<std::vector<Viable>>& viable_;
+    double margin_;
+    std::vector<int64_t> new_;
+    std::vector<int32_t> group_, placed_;
+};
+
+// A hand's markers traded with the other hand's, the wrists hidden
+// (_ambiguity._group_swaps). Returns whether any marker was marked.
+bool group_swaps(const TemplateSpec& ct, const std::vector<double>& dist, int64_t n,
+                 const std::vector<int64_t>& idx, const std::vector<int64_t>& fixed,
+                 const std::vector<int32_t>& found,
+                 const std::vector<std::vector<Viable>>& viable, std::vector<uint8_t>& amb,
+                 double margin) {
+    Groups groups(ct, dist, n, idx, fixed, viable, margin);
+    bool any = false;
+    for (int32_t a : found) {
+        if (amb[a] || groups.nodes >= kGroupBudget) continue;
+        for (int32_t m : groups.grow(a)) {
+            amb[m] = 1;
+            any = true;
+        }
     }
     return any;
 }
@@ -376,7 +497,9 @@ std::vector<int32_t> disambiguate(const TemplateSpec& ct, const std::vector<doub
     // residual judges
     if (!ct.mirror_strict) {
         if (double_swaps(ct, dist, n, idx, found, amb, margin)) any = true;
-        if (relabels(ct, dist, n, idx, fixed, found, amb, margin)) any = true;
+        const auto viable = viable_labels(ct, dist, n, idx, fixed, found);
+        if (relabels(ct, dist, n, idx, found, viable, amb, margin)) any = true;
+        if (group_swaps(ct, dist, n, idx, fixed, found, viable, amb, margin)) any = true;
     }
     if (!any) return out;
     std::vector<int64_t> keep(idx);

@@ -2,12 +2,18 @@
 // explains (nearly) as well are left unlabeled. The reference is
 // src/mocapkit/identify/_ambiguity.py; both must give identical results.
 #pragma once
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
 #include "mocapkit/identify.hpp"
 
 namespace mocapkit {
+
+// A group swap relabels at most this many found markers; the search tries at most
+// kGroupBudget labels per frame (_ambiguity.MAX_GROUP, GROUP_BUDGET).
+constexpr size_t kMaxGroup = 6;
+constexpr int64_t kGroupBudget = 2000;
 
 // Markers of idx (point per marker, -1 absent) to unlabel, in increasing order. dist: the
 // n x n point distances; fixed: anchored points (never ambiguous); free: points no match

@@ -48,6 +48,36 @@ def rigid_template(n: int = 6, seed: int = 0, tolerance: float = 2.0, name: str 
                     rigid_groups=[names], reference=ref)
 
 
+ALL_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+
+
+def two_hands() -> tuple[Template, np.ndarray]:
+    """A trunk C0-C3 on the plane x = 0, a hand of three markers on each side (mirror
+    images) and a wrist on each side (not mirror images). The hands' links to the trunk
+    span a joint (+-10 mm); only the wrists tell left from right."""
+    trunk = np.array([[0, 0, 0], [0, 100, 0], [0, 30, 80], [0, -40, 60]], dtype=float)
+    left = np.array([[200, 50, 20], [230, 80, 30], [265, 40, 10]], dtype=float)
+    right = left * np.array([-1.0, 1.0, 1.0])
+    wrists = np.array([[150, 50, 50], [-160, 35, 75]], dtype=float)
+    pos = np.concatenate([trunk, left, right, wrists])
+    names = ["C0", "C1", "C2", "C3", "L0", "L1", "L2", "R0", "R1", "R2", "LW", "RW"]
+
+    def exact(a, b):
+        d = float(np.linalg.norm(pos[a] - pos[b]))
+        return Link(names[a], names[b], d, d)
+
+    links = [exact(a, b) for a, b in ALL_PAIRS]
+    for hand, wrist in (([4, 5, 6], 10), ([7, 8, 9], 11)):
+        links += [exact(a, b) for k, a in enumerate(hand) for b in hand[k + 1:]]
+        for a in hand:
+            for c in range(4):
+                d = float(np.linalg.norm(pos[a] - pos[c]))
+                links.append(Link(names[a], names[c], d - 10.0, d + 10.0))
+            links.append(exact(a, wrist))
+        links += [exact(wrist, c) for c in range(4)]
+    return Template("Two", [Marker(s) for s in names], links, tolerance=2.0), pos
+
+
 def place(template: Template, rng: np.random.Generator, offset=(0.0, 0.0, 0.0),
           noise: float = 0.2, mirror: bool = False) -> np.ndarray:
     """The reference pose moved by a random rigid transform (optionally mirrored)."""

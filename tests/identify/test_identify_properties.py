@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import place, rigid_template
+from conftest import place, rigid_template, two_hands
 from mocapkit._backend import core
 from mocapkit.identify import Matcher
 from mocapkit.template import Template
@@ -130,3 +130,33 @@ def test_core_and_reference_agree_on_hard_scenes(seed, n_drop, n_ghosts, instanc
     assert _key(a) == _key(b)
     assert [m.residual for m in a.instances] == [m.residual for m in b.instances]
     assert a.unassigned.tolist() == b.unassigned.tolist()
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n_drop=st.integers(0, 4), n_ghosts=st.integers(0, 8),
+       spread=st.floats(0.0, 15.0))
+def test_core_and_reference_agree_on_group_swaps(seed, n_drop, n_ghosts, spread):
+    # two hands that trade places when the wrists are hidden (the group-swap check), with
+    # loosened links, more markers dropped, ghosts near the hands and sometimes anchors
+    if len(ENGINES) < 2:
+        pytest.skip("C++ core not built")
+    rng = np.random.default_rng(seed)
+    tpl, pos = two_hands()
+    for link in tpl.links:
+        link.min, link.max = link.min - spread, link.max + spread
+    x = pos[np.setdiff1d(np.arange(10), rng.choice(10, n_drop, replace=False))]
+    if seed % 3 == 0:
+        x = np.concatenate([x, pos[10:11]])
+    ghosts = pos[4 + rng.integers(0, 6, n_ghosts)] + rng.normal(scale=15.0, size=(n_ghosts, 3))
+    pts = np.concatenate([x, ghosts]) + rng.normal(scale=1.0, size=(len(x) + n_ghosts, 3))
+    pts = pts[rng.permutation(len(pts))]
+    anchors = None
+    if seed % 4 == 0:
+        anchor = np.full(tpl.n_markers, -1)
+        anchor[4] = int(np.argmin(np.linalg.norm(pts - pos[4], axis=1)))
+        anchors = [(0, anchor)]
+    matcher = Matcher([tpl], max_missing=4)
+    a = matcher.identify(pts, anchors=anchors, use_core=True)
+    b = matcher.identify(pts, anchors=anchors, use_core=False)
+    assert _key(a) == _key(b)
+    assert [m.residual for m in a.instances] == [m.residual for m in b.instances]

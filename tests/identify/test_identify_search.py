@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import place, rigid_template
+from conftest import ALL_PAIRS, place, rigid_template, two_hands
 from mocapkit._backend import core
 from mocapkit.errors import MocapkitError
 from mocapkit.identify import Matcher, identify
@@ -39,7 +39,6 @@ def _both(matcher: Matcher, pts, **kw):
 
 
 BOARD = np.array([[0, 0, 0], [100, 0, 0], [130, 70, 0], [20, 90, 0]], dtype=float)
-ALL_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
 
 
 def test_seed_board_without_reference_and_partial():
@@ -297,3 +296,30 @@ def test_markers_shifted_along_a_chain_with_one_hidden_are_ambiguous():
     assert m.indices.tolist() == [0, 1, 2, -1, -1, -1] and "ambiguous" in m.flags
     guess = _both(Matcher([tpl], relax=None, ambiguity=None), pts).instances[0]
     assert guess.n_found == 5 and "ambiguous" not in guess.flags
+
+
+def test_hands_traded_with_the_wrists_hidden_are_ambiguous():
+    # Without the wrists each hand fits every link to the trunk in the other's place: no
+    # swap of two markers, double swap or relabeling of three shows it, only the six
+    # hand markers relabeled together (a group swap).
+    tpl, pos = two_hands()
+    rng = np.random.default_rng(3)
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    order = rng.permutation(10)  # the wrists (10, 11) hidden
+    pts = pos[order] @ rot.T
+    res = _both(Matcher([tpl]), pts)
+    m = res.instances[0]
+    where = {int(p): k for k, p in enumerate(order)}
+    assert m.indices.tolist()[:4] == [where[c] for c in range(4)]
+    assert m.indices.tolist()[4:] == [-1] * 8 and "ambiguous" in m.flags
+    guess = _both(Matcher([tpl], ambiguity=None), pts).instances[0]
+    assert guess.n_found == 10 and "ambiguous" not in guess.flags
+    # a wrist seen breaks the symmetry: everything labeled, and right
+    for seen in ([10], [10, 11]):
+        order = rng.permutation(10 + len(seen))
+        keep = np.concatenate([np.arange(10), seen])[order]
+        res = _both(Matcher([tpl]), pos[keep] @ rot.T)
+        m = res.instances[0]
+        assert "ambiguous" not in m.flags
+        assert [int(keep[p]) if p >= 0 else -1 for p in m.indices] == \
+            list(range(10)) + [k if k in seen else -1 for k in (10, 11)]

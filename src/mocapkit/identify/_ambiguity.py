@@ -3,8 +3,9 @@
 A wrong label is worse than a missing one: markers that an alternative assignment explains
 (nearly) as well as the committed one are left unlabeled. Alternatives tried: two found
 markers swapped, a found marker moved onto a free point, the point of a found marker read
-as a marker not found, two pairs swapped together, and two or three points passed around
-among their markers and markers not found (:func:`disambiguate`).
+as a marker not found, two pairs swapped together, two or three points passed around
+among their markers and markers not found, and groups of four to six points relabeled
+together (one hand traded with the other, the wrists hidden) (:func:`disambiguate`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mocapkit.identify._compile import CompiledTemplate
+
+MAX_GROUP = 6  # markers of a group swap (_group_swaps; kMaxGroup in the core)
+GROUP_BUDGET = 2000  # labels tried per frame by _group_swaps (kGroupBudget)
 
 
 @dataclass
@@ -56,11 +60,13 @@ def disambiguate(ct: Limits, adj, dist, idx: list[int], fixed: list[int],
 
     Tried: swapping two found markers ``a`` and ``b``, moving a found marker onto a free
     point, reading the point of a found marker as a marker not found, two pairs swapped
-    together (:func:`_double_swaps`) and two or three points relabeled together
-    (:func:`_relabels`). An alternative counts when every changed link stays in range,
-    each moved marker keeps its support, and the changed links' weighted squared
-    residual grows by at most ``ct.ambiguity`` per link (compared as means for a
-    relabeling, whose links differ; negative: no check). Anchored markers (``fixed``) are
+    together (:func:`_double_swaps`), two or three points relabeled together
+    (:func:`_relabels`) and groups of 4 to ``MAX_GROUP`` relabeled together
+    (:func:`_group_swaps`, within ``GROUP_BUDGET`` tries per call). An alternative
+    counts when every changed link stays in range, each moved marker keeps its support,
+    and the changed links' weighted squared residual grows by at most ``ct.ambiguity``
+    per link (compared as means for a relabeling, whose links differ; negative: no
+    check). Anchored markers (``fixed``) are
     never ambiguous. Markers then left with fewer than their support of links to the
     others are dropped too. Returns the markers to unlabel, in order.
     """
@@ -109,7 +115,9 @@ def disambiguate(ct: Limits, adj, dist, idx: list[int], fixed: list[int],
     # near-rotation that the residual of the best match does tell apart.
     if not ct.rigid:
         _double_swaps(ct, adj, dist, idx, found, amb, margin)
-        _relabels(ct, adj, dist, idx, fixed, found, amb, margin)
+        viable = _viable(ct, adj, dist, idx, fixed, found)
+        _relabels(ct, adj, dist, idx, found, amb, margin, viable)
+        _group_swaps(ct, adj, dist, idx, fixed, found, amb, margin, viable)
     if not any(amb):
         return []
     keep = [-1 if amb[m] else idx[m] for m in range(m_total)]
@@ -225,8 +233,8 @@ def _viable(ct: Limits, adj, dist, idx, fixed, found: list[int]):
     return out
 
 
-def _relabels(ct: Limits, adj, dist, idx, fixed, found: list[int], amb: list[bool],
-              margin: float) -> None:
+def _relabels(ct: Limits, adj, dist, idx, found: list[int], amb: list[bool],
+              margin: float, viable) -> None:
     """Two or three found markers whose points are passed around among them and markers not
     found (a hand's markers shifted along the arm, a head seen mirrored, with one of them
     hidden): each such set ``S`` comes from a point that another label fits but for links
@@ -234,7 +242,6 @@ def _relabels(ct: Limits, adj, dist, idx, fixed, found: list[int], amb: list[boo
     label, every changed link stays in range, every relabeled marker keeps its support,
     and the mean weighted squared residual of the changed links grows by at most
     ``margin``: then the markers of ``S`` are ambiguous."""
-    viable = _viable(ct, adj, dist, idx, fixed, found)
     is_found = [False] * len(idx)
     for m in found:
         is_found[m] = True
@@ -265,21 +272,13 @@ def _relabeled(ct: Limits, adj, dist, idx, group: tuple, viable, margin: float) 
     """Whether the points of ``group`` can all take new labels (see :func:`_relabels`)."""
     inside = set(group)
     options = []
-    for a in group:
-        opts = [x for x, broken in viable[a] if all(o in inside for o in broken)
+    for a in group:  # an anchored marker has no options: its point never moves
+        opts = [x for x, broken in viable.get(a, ()) if all(o in inside for o in broken)
                 and (idx[x] < 0 or x in inside)]
         if not opts:
             return False
         options.append(opts)
-    # current residual of the links that change: those of the group's markers
-    sse0, n0 = 0.0, 0
-    for a in group:
-        for l, o in adj[a]:
-            if idx[o] < 0 or (o in inside and o < a):
-                continue
-            r = (dist[idx[a]][idx[o]] - ct.center[l]) * ct.weight[l]
-            sse0 += r * r
-            n0 += 1
+    sse0, n0 = _group_sse(ct, adj, dist, idx, group)
     new = list(idx)
     for a in group:
         new[a] = -1
@@ -289,33 +288,10 @@ def _relabeled(ct: Limits, adj, dist, idx, group: tuple, viable, margin: float) 
 def _relabel_step(ct: Limits, adj, dist, idx, group, options, new, k: int, placed: list,
                   sse0: float, n0: int, margin: float) -> bool:
     if k == len(group):
-        sse1, n1 = 0.0, 0
-        for x in placed:
-            count = 0
-            for l, o in adj[x]:
-                q = new[o]
-                if q < 0:
-                    continue
-                count += 1
-                if o in placed and o < x:
-                    continue
-                r = (dist[new[x]][q] - ct.center[l]) * ct.weight[l]
-                sse1 += r * r
-                n1 += 1
-            if count < ct.support[x]:
-                return False
-        return n0 > 0 and n1 > 0 and sse1 / n1 - sse0 / n0 <= margin
+        return _relabel_fits(ct, adj, dist, new, placed, sse0, n0, margin)
     p = idx[group[k]]
-    row = dist[p]
     for x in options[k]:
-        if new[x] >= 0:
-            continue
-        ok = True
-        for l, o in adj[x]:  # links to the group's markers placed so far
-            if o in placed and (row[new[o]] < ct.lo[l] or row[new[o]] > ct.hi[l]):
-                ok = False
-                break
-        if not ok:
+        if new[x] >= 0 or not _placeable(ct, adj, dist, new, placed, x, p):
             continue
         new[x] = p
         placed.append(x)
@@ -325,3 +301,132 @@ def _relabel_step(ct: Limits, adj, dist, idx, group, options, new, k: int, place
         placed.pop()
         new[x] = -1
     return False
+
+
+def _group_sse(ct: Limits, adj, dist, idx, group) -> tuple[float, int]:
+    """Current weighted squared residual and count of the links that a relabeling of
+    ``group`` changes: those of the group's markers."""
+    inside = set(group)
+    sse0, n0 = 0.0, 0
+    for a in group:
+        for l, o in adj[a]:
+            if idx[o] < 0 or (o in inside and o < a):
+                continue
+            r = (dist[idx[a]][idx[o]] - ct.center[l]) * ct.weight[l]
+            sse0 += r * r
+            n0 += 1
+    return sse0, n0
+
+
+def _placeable(ct: Limits, adj, dist, new, placed: list, x: int, p: int) -> bool:
+    """Whether label ``x`` at point ``p`` keeps its links to the labels placed so far in
+    range."""
+    row = dist[p]
+    for l, o in adj[x]:
+        if o in placed and (row[new[o]] < ct.lo[l] or row[new[o]] > ct.hi[l]):
+            return False
+    return True
+
+
+def _relabel_fits(ct: Limits, adj, dist, new, placed: list, sse0: float, n0: int,
+                  margin: float) -> bool:
+    """A complete relabeling (labels ``placed`` at their points in ``new``): every
+    relabeled marker keeps its support and the mean weighted squared residual of the
+    changed links grows by at most ``margin``."""
+    sse1, n1 = 0.0, 0
+    for x in placed:
+        count = 0
+        for l, o in adj[x]:
+            q = new[o]
+            if q < 0:
+                continue
+            count += 1
+            if o in placed and o < x:
+                continue
+            r = (dist[new[x]][q] - ct.center[l]) * ct.weight[l]
+            sse1 += r * r
+            n1 += 1
+        if count < ct.support[x]:
+            return False
+    return n0 > 0 and n1 > 0 and sse1 / n1 - sse0 / n0 <= margin
+
+
+def _group_swaps(ct: Limits, adj, dist, idx, fixed, found: list[int], amb: list[bool],
+                 margin: float, viable) -> None:
+    """Groups of 4 to ``MAX_GROUP`` found markers whose points all take new labels
+    together (a hand's markers traded with the other hand's, the wrists hidden: each hand
+    fits every link to the rest of the body). Grown from each found marker by a bounded
+    depth-first search (:class:`_Groups`); a group that passes the test of
+    :func:`_relabels` is ambiguous."""
+    groups = _Groups(ct, adj, dist, idx, fixed, viable, margin)
+    for a in found:
+        if amb[a] or groups.nodes >= GROUP_BUDGET:
+            continue
+        group = groups.grow(a)
+        if group:
+            for m in group:
+                amb[m] = True
+
+
+class _Groups:
+    """The search of :func:`_group_swaps` (``group_swaps`` in the core).
+
+    Members join in order; each takes a label its point fits (:func:`_viable`). A label
+    held by a found marker pulls that marker in, and so do the found markers whose links
+    to the label would break: their points must move too. Tries (one per label tried) are
+    counted against ``GROUP_BUDGET`` over the whole frame.
+    """
+
+    def __init__(self, ct: Limits, adj, dist, idx, fixed, viable, margin: float):
+        self.ct, self.adj, self.dist, self.idx, self.fixed = ct, adj, dist, idx, fixed
+        self.viable, self.margin, self.nodes = viable, margin, 0
+        self.new = list(idx)
+        self.group: list[int] = []
+        self.placed: list[int] = []
+
+    def grow(self, a: int) -> list[int]:
+        self.group, self.placed = [a], []
+        self.new = list(self.idx)
+        self.new[a] = -1
+        return list(self.group) if self._step(0) else []
+
+    def _join(self, members: list[int]) -> list[int]:
+        joined = []
+        for m in members:
+            if m not in self.group:
+                self.group.append(m)
+                self.new[m] = -1  # its point moves (the label is free until retaken)
+                joined.append(m)
+        return joined
+
+    def _step(self, k: int) -> bool:
+        group = self.group
+        if k == len(group):
+            if len(group) < 4:  # smaller sets are _relabels's
+                return False
+            sse0, n0 = _group_sse(self.ct, self.adj, self.dist, self.idx, group)
+            return _relabel_fits(self.ct, self.adj, self.dist, self.new, self.placed, sse0,
+                                 n0, self.margin)
+        p = self.idx[group[k]]
+        for x, broken in self.viable[group[k]]:
+            if self.nodes >= GROUP_BUDGET:
+                return False
+            self.nodes += 1
+            if x in self.placed:
+                continue
+            pulled = ([x] if self.idx[x] >= 0 else []) + broken
+            if (any(self.fixed[m] >= 0 for m in pulled)  # anchored points never move
+                    or len(set(group) | set(pulled)) > MAX_GROUP):
+                continue
+            joined = self._join(pulled)
+            if _placeable(self.ct, self.adj, self.dist, self.new, self.placed, x, p):
+                self.new[x] = p
+                self.placed.append(x)
+                if self._step(k + 1):
+                    return True
+                self.placed.pop()
+                self.new[x] = -1
+            for m in reversed(joined):
+                group.pop()
+                self.new[m] = self.idx[m]
+        return False

@@ -32,9 +32,10 @@ Beyond the seed:
 * a node budget per frame (each point tried and each "missing" is a node);
 * ambiguity: when a committed match has an alternative nearly as good (two found markers
   swapped, a marker moved onto a free point or read as a marker not found; on a non-rigid
-  template also two pairs swapped together, or two or three points relabeled among their
-  markers and markers not found), those markers are left unlabeled and the instance is
-  flagged, since a wrong label is worse than a missing one
+  template also two pairs swapped together, two or three points relabeled among their
+  markers and markers not found, or a group of 4-6 points relabeled together, such as a
+  hand traded with the other hand when the wrists are hidden), those markers are left
+  unlabeled and the instance is flagged, since a wrong label is worse than a missing one
   (:func:`mocapkit.identify._ambiguity.disambiguate`).
 
 Templates and instances are assigned jointly, best first: each template's best match on
