@@ -103,3 +103,35 @@ def test_steady_covariances_are_reused_without_changing_the_filter():
         np.testing.assert_allclose(cached.x, plain.x, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(cached.P, plain.P, rtol=1e-9, atol=1e-12)
     assert steady > 200
+
+
+def test_partial_update_corrects_only_its_tracks():
+    """An update of some tracks gives them the textbook correction and leaves the others'
+    states and covariances bit for bit as predicted."""
+    rng = np.random.default_rng(3)
+    bank = KalmanBank(6, 100.0, model="ca", acceleration=4e4, noise=1.0, speed=4e3)
+    bank.start(np.arange(6), rng.normal(size=(6, 3)))
+    bank.predict()
+    x0, P0 = bank.x.copy(), bank.P.copy()
+    tracks = np.array([4, 0, 2])
+    z = rng.normal(size=(3, 3))
+    bank.update(z, tracks)
+    rest = np.array([1, 3, 5])
+    np.testing.assert_array_equal(bank.x[:, rest], x0[:, rest])
+    np.testing.assert_array_equal(bank.P[:, :, rest], P0[:, :, rest])
+    for k, t in enumerate(tracks):
+        S = P0[0, 0, t] + bank.r
+        K = P0[:, 0, t] / S
+        np.testing.assert_allclose(bank.x[:, t], x0[:, t] + K[:, None] * (z[k] - x0[0, t]))
+        np.testing.assert_allclose(bank.P[:, :, t], P0[:, :, t] - np.outer(K, P0[0, :, t]))
+
+
+def test_steady_innovation_variance_is_that_of_the_prediction():
+    bank = KalmanBank(3, 100.0, acceleration=4e4, noise=1.0, speed=4e3)
+    bank.start(np.arange(3), np.zeros((3, 3)))
+    for _ in range(300):
+        bank.predict()
+        S = bank.P[0, 0] + bank.r
+        np.testing.assert_array_equal(bank.innovation_var(), S)
+        bank.update(np.zeros((3, 3)))
+    assert bank._steady is not None

@@ -48,7 +48,7 @@ def assign(cost: np.ndarray, gate: float) -> np.ndarray:
     chosen = best[ok]
     # Each marker taking its own nearest point is optimal when no two want the same one:
     # the sum of row minima bounds every assignment from below.
-    if np.unique(chosen).size == chosen.size:
+    if np.bincount(chosen, minlength=N).max(initial=0) <= 1:
         out[ok] = chosen
         return out
     # Conflicts: solve the (K, N + K) problem whose extra columns are "no point".

@@ -98,7 +98,8 @@ class KalmanBank:
         # Tracked together frame after frame, the covariances reach a fixed point within
         # a few dozen frames: from then on P and the gain are reused, not recomputed
         # (the per-frame hot path). Any other change of P ends it.
-        self._steady: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # (gain, predicted P, filtered P, predicted S)
+        self._steady: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_post: np.ndarray | None = None
         self._updated = False  # every track corrected since the last prediction
 
@@ -152,7 +153,9 @@ class KalmanBank:
             self._unsteady()  # a frame without a full update: P grew
         self._updated = False
         if self._steady is not None:
-            self.P = self._steady[1].copy()
+            # shared with the cache, not copied: every in-place change of P (start,
+            # copy_tracks, a partial update) drops the cache first
+            self.P = self._steady[1]
             return
         # P = F P F' + Q, as one product: vec(F P F') = (F kron F) vec(P)
         self.P = self._propagated(self.P)
@@ -161,27 +164,45 @@ class KalmanBank:
         n, T = self.F.shape[0], P.shape[2]
         return (self._FF @ P.reshape(n * n, T)).reshape(n, n, T) + self.Q[:, :, None]
 
-    def innovation_var(self, tracks: np.ndarray | slice = slice(None)) -> np.ndarray:
-        """(K,) variance of the measurement residual per axis: ``S = H P H' + R``."""
+    def innovation_var(self, tracks: np.ndarray | slice | None = None) -> np.ndarray:
+        """(K,) variance of the measurement residual per axis: ``S = H P H' + R``, of
+        every track by default."""
+        if tracks is None:
+            if self._steady is not None and self.P is self._steady[1]:
+                return self._steady[3]  # predicted in the steady state: S is known
+            tracks = slice(None)
         return self.P[0, 0, tracks] + self.r
 
     def update(self, z: np.ndarray, tracks: np.ndarray | None = None) -> None:
         """Correct tracks (all by default) with measured positions ``z`` (K, 3)."""
         self._updated = tracks is None
         if tracks is None and self._steady is not None:
-            K, _, post = self._steady
-            self.x = self.x + K * (z - self.x[0])  # x = x + K y, y = z - H x
-            self.P = post.copy()
+            K, _, post, _ = self._steady
+            y = z - self.x[0]  # y = z - H x
+            y = K * y
+            self.x += y  # x = x + K y
+            self.P = post  # shared, see predict
             return
         if tracks is None:
             self.x, self.P, K = self._corrected(self.x, self.P, z)
             last, self._last_post = self._last_post, self.P.copy()
-            if last is not None and np.allclose(last, self.P, rtol=1e-12, atol=0.0):
-                self._steady = (K[:, :, None], self._propagated(self.P), self.P.copy())
+            # np.allclose(last, P, rtol=1e-12, atol=0), without its overhead (P is finite)
+            if last is not None and (np.abs(last - self.P) <= 1e-12 * np.abs(self.P)).all():
+                prior = self._propagated(self.P)
+                self._steady = (K[:, :, None], prior, self.P.copy(), prior[0, 0] + self.r)
             return
         self._unsteady()
-        self.x[:, tracks], self.P[:, :, tracks], _ = self._corrected(
-            self.x[:, tracks], self.P[:, :, tracks], z)
+        # all tracks at once with a zero gain for the others (x + 0 y = x, P - 0 P = P
+        # exactly): cheaper than gathering and scattering the chosen tracks' states
+        P, T = self.P, self.x.shape[1]
+        K = P[:, 0] / (P[0, 0] + self.r)  # K = P H' / S, S = H P H' + R; (n, T)
+        rest = np.ones(T, dtype=bool)
+        rest[tracks] = False
+        K[:, rest] = 0.0
+        y = np.zeros((T, 3))
+        y[tracks] = z - self.x[0, tracks]  # y = z - H x
+        self.x += K[:, :, None] * y  # x = x + K y
+        P -= K[:, None] * P[0]  # P = (I - K H) P
 
     def _corrected(self, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> tuple[
             np.ndarray, np.ndarray, np.ndarray]:

@@ -151,7 +151,9 @@ class Recovery:
         self.stats["exchanged"] = self.stats.get("exchanged", 0) + 1
 
     # -- recovering lost markers and instances ------------------------------------------
-    def _recover(self, assigned: np.ndarray, pts: np.ndarray) -> None:
+    def _recover(self, assigned: np.ndarray, pts: np.ndarray) -> bool:
+        """Look for lost markers and instances among the free points; whether any was
+        found (``assigned`` (T,) gains their points, in place)."""
         before = assigned.copy()
         self._reacquire(assigned, pts)
         if self.use_identify:
@@ -160,6 +162,7 @@ class Recovery:
         new = np.flatnonzero((assigned >= 0) & (before < 0))
         if new.size:
             self._start(new, assigned, pts)
+        return bool(new.size)
 
     def _estimate(self, s: int, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray | None:
         """Where lost slot ``s`` should be: its last position moved as its labeled
@@ -245,18 +248,20 @@ class Recovery:
 
     def _reidentify(self, assigned: np.ndarray, pts: np.ndarray) -> None:
         """Anchored identification near instances that lost markers."""
-        for inst in self.instances:
+        for k, inst in enumerate(self.instances):
+            if self.frame < inst.next_reid:  # backing off (the cheap test first)
+                continue
             slots = inst.slots
             have = assigned[slots] >= 0
             missing = ~have & ~self.active[slots]
-            if have.all() or not have.any() or not missing.any() or self.frame < inst.next_reid:
+            if have.all() or not have.any() or not missing.any():
                 continue
             free = self._free_mask(assigned, len(pts))
             if not free.any():
                 return
             tpl = self.templates[inst.template]
             lab = pts[assigned[slots[have]]]
-            margin = float(self.link_hi[np.isin(self.link[:, 0], slots)].max(initial=0.0))
+            margin = self._margins[k]
             lo, hi = lab.min(axis=0) - margin, lab.max(axis=0) + margin
             near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & \
                 ~self._contested(assigned, pts)

@@ -174,7 +174,6 @@ class Labeler(Recovery):
         slack = np.concatenate(slacks)
         self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
         self.link_hi = np.concatenate(hi) + slack
-        self._lo2, self._hi2 = self.link_lo**2, self.link_hi**2
         self._link_mid = 0.5 * (self.link_lo + self.link_hi)
         self._link_half = 0.5 * (self.link_hi - self.link_lo)
         # A link's length changes little from one frame to the next (half its range at
@@ -186,10 +185,13 @@ class Labeler(Recovery):
         self.prev_len = np.full(len(self.link), np.nan)
         self._len_frame = np.full(len(self.link), -(10**9), dtype=np.int64)
         self._len_keep = max(1, round(0.5 * rate))
-        # signed incidence of the links: D @ z gives every link's vector in one product
-        self._incidence = np.zeros((len(self.link), len(names)))
-        self._incidence[np.arange(len(self.link)), self.link[:, 0]] = 1.0
-        self._incidence[np.arange(len(self.link)), self.link[:, 1]] = -1.0
+        # the two ends of every link, contiguous (indexing with them is the hot path)
+        self._link_a = np.ascontiguousarray(self.link[:, 0])
+        self._link_b = np.ascontiguousarray(self.link[:, 1])
+        # largest link range of each instance: how far around its labeled markers a lost
+        # one is looked for by anchored identification
+        self._margins = [float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(
+            initial=0.0)) for i in self.instances]
         self._rows = np.arange(len(names))
         self.slot_instance = np.concatenate([np.full(i.slots.size, k)
                                              for k, i in enumerate(self.instances)])
@@ -236,6 +238,7 @@ class Labeler(Recovery):
         # checks that agreed with each slot's label since its track started
         self.agreements = np.zeros(T, dtype=np.int64)
         self.track_start = np.zeros(T, dtype=np.int64)  # frame each track began
+        self._settled = False  # see push
         self.stats = {"identify": 0, "reid": 0, "reacquired": 0, "link_rejected": 0,
                       "fast_frames": 0}
 
@@ -263,20 +266,23 @@ class Labeler(Recovery):
         pts = self._check(points)
         N, T = len(pts), self.n_slots
         self.flags = set()
+        # the last frame took the fast path: every marker is still tracked and seen
+        settled, self._settled = self._settled, False
         self.kf.predict()
         due = self.use_identify and self._verify_period > 0 and \
             self.frame >= self._next_verify
         if due:
             pass  # the general path checks the labels by identification
-        elif known is None and self._all_active and N >= T and not self.miss.any():
+        elif known is None and N >= T and (settled or (
+                self.active.all() and not self.miss.any())):
             # (a coasting marker needs the reach of _cap_coasting: not this path)
             labels = self._push_tracked(pts)
             if labels is not None:
                 return labels
         elif known is None and self.active.any():
-            assigned = self._nearest_tracked(pts)
-            if assigned is not None:
-                return self._finish(assigned, pts)
+            found = self._nearest_tracked(pts)
+            if found is not None:
+                return self._finish(*found, pts)
         assigned = np.full(T, -1, dtype=np.int64)
         forced = np.zeros(T, dtype=bool)
         if known is not None:
@@ -302,7 +308,7 @@ class Labeler(Recovery):
             hit = a >= 0
             assigned[tracks[hit]] = free[a[hit]]
             score[tracks[hit]] = cost[hit, a[hit]]
-        self._reject_links(assigned, pts, forced, score)
+        lengths = self._reject_links(assigned, pts, forced, score)
         started = (assigned >= 0) & ~self.active
         upd = np.flatnonzero((assigned >= 0) & self.active)
         if upd.size:
@@ -311,41 +317,45 @@ class Labeler(Recovery):
             self._start(np.flatnonzero(started), assigned, pts)
         if due:
             self._verify(assigned, pts)
-        return self._finish(assigned, pts)
+            lengths = None  # it may relabel
+        return self._finish(assigned, lengths, pts)
 
-    def _finish(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    def _finish(self, assigned: np.ndarray, lengths: np.ndarray | None,
+                pts: np.ndarray) -> np.ndarray:
         """Look for lost markers among the points left, advance the frame, and turn the
-        slot -> point assignment into point labels."""
-        if len(pts) > np.count_nonzero(assigned >= 0):
-            self._recover(assigned, pts)
-        self._advance(assigned, pts)
+        slot -> point assignment into point labels (``lengths``: the assignment's link
+        lengths, if known)."""
+        if len(pts) > np.count_nonzero(assigned >= 0) and self._recover(assigned, pts):
+            lengths = None  # markers found: more links measured
+        self._advance(assigned, pts, lengths)
         labels = np.full(len(pts), -1, dtype=np.int64)
         have = np.flatnonzero(assigned >= 0)
         labels[assigned[have]] = have
         self.frame += 1
         return labels
 
-    def _nearest_tracked(self, pts: np.ndarray) -> np.ndarray | None:
+    def _nearest_tracked(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """:meth:`_push_tracked` for the tracked markers when some are lost: the lost ones
         are then looked for by :meth:`_finish`. Returns the assignment (filters updated)
-        or ``None`` when the general path is needed."""
+        and its link lengths, or ``None`` when the general path is needed."""
         act = np.flatnonzero(self.active)
         if len(pts) < act.size:
             return None
         cost = mahalanobis2(self.kf.position[act], self.kf.innovation_var(act), pts)
         self._cap_coasting(cost, act)
-        if not (cost.min(axis=1) < self.gate).all():
-            return None
         best = cost.argmin(axis=1)
+        if not (cost[np.arange(act.size), best] < self.gate).all():
+            return None
         if np.bincount(best, minlength=len(pts)).max() > 1:
             return None
         assigned = np.full(self.n_slots, -1, dtype=np.int64)
         assigned[act] = best
-        if self._bad_links(assigned, pts).any():
+        d = self._link_lengths(assigned, pts)
+        if self._out_of_range(d).any():
             return None
         self.kf.update(pts[best], act)
         self.stats["fast_frames"] += 1
-        return assigned
+        return assigned, d
 
     def _push_tracked(self, pts: np.ndarray) -> np.ndarray | None:
         """The common frame: every marker tracked, each nearest to its own point, inside
@@ -362,7 +372,8 @@ class Labeler(Recovery):
         if np.count_nonzero(seen) < best.size:  # two markers on one point
             return None
         z = pts[best]
-        vec = self._incidence @ z
+        vec = z[self._link_a]
+        vec -= z[self._link_b]
         d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
         # lo <= d <= hi as |d - mid| <= half; a NaN previous length compares False
         if (np.abs(d - self._link_mid) > self._link_half).any() or \
@@ -372,16 +383,12 @@ class Labeler(Recovery):
         self.last = z
         self.prev_len = d
         self._len_frame[:] = self.frame
-        self.stats["fast_frames"] += 1
-        self.miss[:] = 0
+        self.stats["fast_frames"] += 1  # (no marker was missing: miss stays 0)
+        self._settled = True
         labels = np.full(len(pts), -1, dtype=np.int64)
         labels[best] = self._rows
         self.frame += 1
         return labels
-
-    @property
-    def _all_active(self) -> bool:
-        return bool(self.active.all())
 
     def _check(self, points) -> np.ndarray:
         pts = np.asarray(points, dtype=np.float64)
@@ -393,7 +400,9 @@ class Labeler(Recovery):
         if len(pts) > self.max_points:
             raise MocapkitError(f"frame {self.frame}: {len(pts)} points (limit "
                                 f"{self.max_points}): not a frame of markers")
-        if not np.isfinite(pts).all():
+        # one sum first (a NaN or inf anywhere makes it non-finite), the full test only
+        # to tell an overflow of huge coordinates from a bad one
+        if not np.isfinite(pts.sum()) and not np.isfinite(pts).all():
             raise MocapkitError(f"frame {self.frame}: NaN or infinite coordinates; drop "
                                 "missing points before labeling")
         return pts
@@ -411,9 +420,8 @@ class Labeler(Recovery):
             return
         k = tracks[rows]
         S = self.kf.innovation_var(k)
-        far = cost[rows] * S[:, None] > self._reach(k)[:, None] ** 2
         sub = cost[rows]
-        sub[far] = np.inf
+        sub[sub * S[:, None] > self._reach(k)[:, None] ** 2] = np.inf
         cost[rows] = sub
 
     def _reach(self, slots: np.ndarray) -> np.ndarray:
@@ -441,42 +449,42 @@ class Labeler(Recovery):
         return (cost < self.gate).any(axis=0)
 
     # -- link validation ----------------------------------------------------------------
-    def _bad_links(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """(L,) bool: links whose two ends are labeled and whose length is out of range
-        or changed too much since the last frame."""
-        a, b = assigned[self.link[:, 0]], assigned[self.link[:, 1]]
-        both = np.flatnonzero((a >= 0) & (b >= 0))
-        bad = np.zeros(len(self.link), dtype=bool)
-        if both.size:
-            d2 = ((pts[a[both]] - pts[b[both]]) ** 2).sum(axis=1)
-            with np.errstate(invalid="ignore"):
-                jump = np.abs(np.sqrt(d2) - self.prev_len[both]) > self.link_step[both]
-            bad[both] = (d2 < self._lo2[both]) | (d2 > self._hi2[both]) | jump
-        return bad
+    def _out_of_range(self, d: np.ndarray) -> np.ndarray:
+        """(L,) bool: link lengths ``d`` (L,) out of range or changed too much since the
+        last frame (NaN, an end unlabeled or no previous length, compares False)."""
+        return (np.abs(d - self._link_mid) > self._link_half) | \
+            (np.abs(d - self.prev_len) > self.link_step)
 
     def _link_lengths(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        a, b = assigned[self.link[:, 0]], assigned[self.link[:, 1]]
-        both = (a >= 0) & (b >= 0)
-        d = np.full(len(self.link), np.nan)
-        d[both] = np.linalg.norm(pts[a[both]] - pts[b[both]], axis=1)
+        """(L,) length of every link with both ends labeled, NaN elsewhere."""
+        a, b = assigned[self._link_a], assigned[self._link_b]
+        if len(pts) == 0:
+            return np.full(len(a), np.nan)
+        # all links at once (an unlabeled end, -1, indexes some point: masked after)
+        vec = pts[a]
+        vec -= pts[b]
+        d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
+        d[(a < 0) | (b < 0)] = np.nan
         return d
 
     def _reject_links(self, assigned: np.ndarray, pts: np.ndarray, forced: np.ndarray,
-                      score: np.ndarray) -> None:
+                      score: np.ndarray) -> np.ndarray | None:
         """Unlabel markers until no labeled link is out of range: each round drops the
         marker in most bad links (ties: the least likely under its filter). A missing
-        label is better than a wrong one."""
+        label is better than a wrong one. Returns the link lengths of the final
+        assignment (``None`` if the rounds ran out)."""
         T = self.n_slots
         for _ in range(T):
-            bad = self._bad_links(assigned, pts)
+            d = self._link_lengths(assigned, pts)
+            bad = self._out_of_range(d)
             if not bad.any():
-                return
+                return d
             ends = self.link[bad].ravel()
             count = np.bincount(ends, minlength=T).astype(float)
             count[forced] = 0.0
             worst = int(np.argmax(count + score / (self.gate + 1.0)))
             if count[worst] == 0:
-                return
+                return d
             assigned[worst] = -1
             self.flags.add("link_rejected")
             self.stats["link_rejected"] += 1
@@ -509,7 +517,8 @@ class Labeler(Recovery):
         self.track_start[slots] = self.frame
         self.miss[slots] = 0
 
-    def _advance(self, assigned: np.ndarray, pts: np.ndarray) -> None:
+    def _advance(self, assigned: np.ndarray, pts: np.ndarray,
+                 lengths: np.ndarray | None = None) -> None:
         seen = assigned >= 0
         newly_missing = np.flatnonzero(~seen & (self.miss == 0) & self.active)
         if newly_missing.size and self.snapshot is not None:
@@ -517,13 +526,13 @@ class Labeler(Recovery):
             # where its neighbours' motion since then puts it
             self.snapshot[newly_missing] = self.last
         self.last[seen] = pts[assigned[seen]]
-        d = self._link_lengths(assigned, pts)
+        d = self._link_lengths(assigned, pts) if lengths is None else lengths
         now = ~np.isnan(d)
-        self.prev_len[now] = d[now]
+        np.copyto(self.prev_len, d, where=now)
         self._len_frame[now] = self.frame
         self.prev_len[self.frame - self._len_frame > self._len_keep] = np.nan
+        self.miss += 1
         self.miss[seen] = 0
-        self.miss[~seen] += 1
         self._try_wait[seen] = 1
         self._next_try[seen] = 0
         lost = self.active & (self.miss > self.max_coast)
