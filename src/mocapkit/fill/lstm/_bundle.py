@@ -95,7 +95,9 @@ def make_model(config: dict, state_dict: dict | None = None) -> LstmModel:
                       rigid_floor=float(decode.get("rigid_floor_mm", 10.0)),
                       bone_iterations=int(decode.get("bone_iterations", 0)),
                       edge_decay=float(decode.get("edge_decay_s", 0.0)),
-                      fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)))
+                      fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)),
+                      edge_poses=bool(decode.get("edge_poses", False)),
+                      edge_floor=float(decode.get("edge_floor_mm", 3.0)))
     net = GapLSTM(NetConfig(**config["net"]))
     if state_dict is not None:
         try:

@@ -21,7 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from mocapkit.errors import MocapkitError
-from mocapkit.fill.lstm._fit import gap_runs, neighbourhood, neighbourhood_fit, onto_bones
+from mocapkit.fill.lstm._fit import (
+    distance_spread,
+    gap_runs,
+    neighbourhood,
+    neighbourhood_fit,
+    onto_bones,
+    predicted_pose,
+)
 from mocapkit.fill.lstm._representation import (
     bone_lengths,
     signed_square,
@@ -113,6 +120,8 @@ class Featurizer:
     bone_iterations: int = 20  # of the projection of the fit onto its bones' lengths
     edge_decay: float = 0.0    # s; > 0: the fit's edge shift fades like exp(-d / decay)
     fit_min_gap: float = 0.0   # s; shorter gaps are not fitted
+    edge_poses: bool = False   # also fit the observed poses at the gap's edges
+    edge_floor: float = 3.0    # mm, the floor of the neighbour weights of those fits
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -150,7 +159,7 @@ class Featurizer:
 
     def positions(self, pred: np.ndarray, Y: np.ndarray, centre: np.ndarray,
                   fill: np.ndarray, match_edges: bool = True,
-                  rate: float | None = None) -> np.ndarray:
+                  rate: float | None = None, every: int = 1) -> np.ndarray:
         """Positions from predicted features, keeping every observed sample.
 
         Parameters
@@ -167,6 +176,10 @@ class Featurizer:
         rate : float, optional
             Frame rate (Hz) of ``Y``: with ``edge_decay`` the shift of a fitted marker
             fades away from the gap's ends instead.
+        every : int
+            Fit the neighbourhood at every ``every``-th frame of a gap (and its edges) and
+            interpolate linearly in between: the network's own frames when ``pred`` was
+            interpolated from a slower model rate.
 
         Returns
         -------
@@ -198,7 +211,8 @@ class Featurizer:
                 anchors = [a + _edge_offsets(Y[:, k] - a, observed[:, k]) for a in anchors]
             guess = _nanmean(anchors)
             if self.kind == "bone" and self.segment > 0:  # the gaps the fit can be made for
-                fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate)
+                fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate,
+                                        every)
                 guess = np.where(np.isfinite(fitted), fitted, guess)
             est[:, k] = np.where(observed[:, k, None], Y[:, k], guess)
             out[fill[:, k], k] = guess[fill[:, k]]
@@ -206,14 +220,16 @@ class Featurizer:
 
     def _fit_gaps(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
                   observed: np.ndarray, est: np.ndarray, match_edges: bool,
-                  rate: float | None) -> np.ndarray:
+                  rate: float | None, every: int = 1) -> np.ndarray:
         """(N, 3) marker ``k`` in each of its gaps the neighbourhood fit can be made for
         (:func:`~mocapkit.fill.lstm._fit.neighbourhood_fit`), moved onto its bone lengths
         and shifted to meet its observations at the gap's ends; NaN in the other frames.
 
         Each gap and its two edge frames use the same neighbours (those seen in all of
         them), so that the shift measured at the edges applies inside the gap; a gap
-        where fewer than 3 are left is not fitted.
+        where fewer than 3 are left is not fitted.  The fit is made at every ``every``-th
+        row of a gap and at its last one, and interpolated linearly in between (then
+        moved onto the bones in every row).
         """
         n = len(Y)
         gaps = gap_runs(~observed[:, k])
@@ -230,8 +246,20 @@ class Featurizer:
         unseen = np.vstack([np.zeros((1, len(near)), int),
                             np.cumsum(~observed[:, near], axis=0)])
         whole = (unseen[hi + 1] - unseen[lo]) == 0            # (gaps, S) seen throughout
-        fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, self.segment,
-                                self.rigid_floor, rows, whole[gap_of])
+        # fitted rows: every `every`-th of each gap and its last (its edges stay exact);
+        # in between linear (never across gaps: each one's ends are fitted), before the
+        # bone projection so that every frame meets its bone lengths
+        at = np.arange(len(rows))
+        pos = rows - lo[gap_of]
+        sub = at[(pos % max(every, 1) == 0) | (rows == hi[gap_of])]
+        if self.edge_poses and len(near) >= 3:
+            fit = self._with_edge_poses(k, F1, lengths, Y, observed, near, rows[sub], lo,
+                                        hi, gap_of[sub], whole[gap_of[sub]])
+        else:
+            fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, self.segment,
+                                    self.rigid_floor, rows[sub], whole[gap_of[sub]])
+        if len(sub) < len(rows):
+            fit = np.stack([np.interp(at, sub, fit[:, i]) for i in range(3)], axis=1)
         if self.bone_iterations > 0:  # back onto the bones to its parent and seen children
             p = self.tree.parent[k]
             ends = ([(est[rows, p], lengths[k])] if p >= 0 else []) + [
@@ -259,6 +287,50 @@ class Featurizer:
                 shift *= np.exp(-d / (self.edge_decay * rate))[:, None]
         out[rows[inside]] = (fit + shift)[inside]
         return out
+
+
+    def _with_edge_poses(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
+                         observed: np.ndarray, near: list[int], rows: np.ndarray,
+                         lo: np.ndarray, hi: np.ndarray, gap_of: np.ndarray,
+                         allowed: np.ndarray) -> np.ndarray:
+        """(R, 3) marker ``k`` at gap rows ``rows``: the fit of the predicted pose
+        averaged with the fits of the neighbourhood's observed poses at the gap's two
+        edges, each weighted by ``1 / (residual^2 + (1 mm)^2)``.
+
+        An edge pose is the neighbours' observed offsets from ``k`` in the gap's edge
+        frame; its fit is exact there, and inside the gap it is right wherever the
+        neighbourhood stays rigid (a head, a pelvis, a thigh), which its residual
+        measures; the two edges' fits are blended linearly over the gap.  Where the
+        neighbourhood bends (wrist against elbow) the network's pose explains the
+        neighbours better and takes over.  The three fits run as one batch.
+        """
+        poses = [predicted_pose(k, F1, lengths, self.tree, self.segment, rows)]
+        for edge in (lo[gap_of], hi[gap_of]):
+            seen = observed[edge][:, near] & observed[edge, k][:, None]
+            poses.append(np.where(seen[..., None], Y[edge][:, near] - Y[edge, k][:, None],
+                                  np.nan))
+        n = len(rows)
+        floor = np.repeat([self.rigid_floor, self.edge_floor, self.edge_floor], n)
+        fits, res = neighbourhood_fit(
+            k, F1, lengths, Y, observed, self.tree, self.segment, floor, np.tile(rows, 3),
+            np.tile(allowed, (3, 1)), pose=np.concatenate(poses), residual=True,
+            spread=distance_spread(k, near, Y, observed))
+        ests, weights = [fits[:n]], [1.0 / (res[:n] ** 2 + 1.0)]
+        edge_fits = [(fits[n:2 * n], res[n:2 * n]), (fits[2 * n:], res[2 * n:])]
+        (fa, ra), (fb, rb) = edge_fits
+        good_a, good_b = np.isfinite(fa).all(axis=1), np.isfinite(fb).all(axis=1)
+        t = (rows - lo[gap_of]) / np.maximum(hi - lo, 1)[gap_of]
+        ta = np.where(good_a & good_b, 1.0 - t, good_a.astype(float))  # weight of edge a
+        ests.append(np.where((good_a | good_b)[:, None], np.nan_to_num(fa) * ta[:, None]
+                             + np.nan_to_num(fb) * (1.0 - ta)[:, None], np.nan))
+        r = np.where(good_a, ra, 0.0) * ta + np.where(good_b, rb, 0.0) * (1.0 - ta)
+        weights.append(1.0 / (r ** 2 + 1.0))
+        E, W = np.stack(ests), np.stack(weights)
+        W = np.where(np.isfinite(E).all(axis=2), W, 0.0)
+        total = W.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.einsum("er,eri->ri", W, np.nan_to_num(E)) / total[:, None]
+        return np.where((total > 0)[:, None], mean, np.nan)
 
 
 def _nanmean(estimates: list[np.ndarray]) -> np.ndarray:

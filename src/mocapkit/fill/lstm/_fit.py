@@ -34,10 +34,39 @@ def neighbourhood(tree: BoneTree, k: int, radius: int) -> list[tuple[int, int, b
     return out
 
 
+def distance_spread(k: int, near: list[int], Y: np.ndarray,
+                    observed: np.ndarray) -> np.ndarray:
+    """(S,) standard deviation (mm) of the distance from ``k`` to each of ``near`` over
+    the frames both are seen (inf where under 2): how rigidly they move together."""
+    # over at most ~2000 evenly spread frames: a statistic, not worth a long trial's time
+    every = slice(None, None, max(1, len(Y) // 2000))
+    both = observed[every][:, near] & observed[every][:, [k]]
+    diff = np.where(both[..., None], Y[every][:, near] - Y[every][:, [k]], 0.0)
+    dist = np.sqrt(np.einsum("nsi,nsi->ns", diff, diff))
+    count = both.sum(axis=0)
+    mean = dist.sum(axis=0) / np.maximum(count, 1)
+    sd = np.sqrt(np.maximum((dist ** 2).sum(axis=0) / np.maximum(count, 1) - mean ** 2, 0))
+    sd[count < 2] = np.inf   # a neighbour never seen with k weighs 0
+    return sd
+
+
+def predicted_pose(k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree,
+                   radius: int, rows: np.ndarray) -> np.ndarray:
+    """(R, S, 3) offsets from ``k`` of its :func:`neighbourhood` at frames ``rows``: the
+    (N, M, 3) unit bone directions ``F1`` at ``lengths``, chained outward from ``k``."""
+    F1r = F1[rows]
+    P = {k: np.zeros((len(rows), 3))}
+    for j, via, down in neighbourhood(tree, k, radius):
+        # bone j hangs from its parent; parent = child - bone
+        P[j] = P[via] + F1r[:, j] * lengths[j] if down else P[via] - F1r[:, via] * lengths[via]
+    return np.stack([P[j] for j, _, _ in neighbourhood(tree, k, radius)], axis=1)
+
+
 def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
                     observed: np.ndarray, tree: BoneTree, radius: int,
-                    floor: float = 10.0, rows: np.ndarray | None = None,
-                    allowed: np.ndarray | None = None) -> np.ndarray:
+                    floor: float | np.ndarray = 10.0, rows: np.ndarray | None = None,
+                    allowed: np.ndarray | None = None, pose: np.ndarray | None = None,
+                    residual: bool = False, spread: np.ndarray | None = None):
     """(R, 3) marker ``k`` at frames ``rows`` (all when omitted) placed by fitting the
     predicted neighbourhood to the observed one, NaN where fewer than 3 neighbours are
     seen (and ``allowed``, an (R, S) mask over the neighbours of
@@ -50,6 +79,12 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
     markers on ``k``'s own segment, whose predicted offsets the fit can trust, count most.
     Beyond the seed: on the CMU test parts it cuts the error of 100-250-frame gaps by a
     third to a half against placing ``k`` from its parent and children alone.
+
+    ``floor`` may be an (R,) array, one per row.  ``pose``, an (R, S, 3) array of the
+    neighbours' offsets from ``k`` (NaN: not used), replaces the :func:`predicted_pose`
+    (e.g. with the observed one at a gap's edge).  With ``residual``
+    also returns the (R,) weighted RMS distance (mm) of the fitted neighbours from the
+    observed ones: how well the pose explains the frame.
     """
     reach = neighbourhood(tree, k, radius)
     rows = np.arange(len(Y)) if rows is None else np.asarray(rows)
@@ -57,40 +92,91 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
     if len(reach) < 3:
         return out
     near = [j for j, _, _ in reach]
-    # weights: how rigidly each neighbour moved with k where both were seen (over the
-    # trial, at most ~2000 evenly spread frames: a statistic, not worth a long trial's time)
-    every = slice(None, None, max(1, len(Y) // 2000))
-    both = observed[every][:, near] & observed[every][:, [k]]
-    diff = np.where(both[..., None], Y[every][:, near] - Y[every][:, [k]], 0.0)
-    dist = np.sqrt(np.einsum("nsi,nsi->ns", diff, diff))
-    count = both.sum(axis=0)
-    mean = dist.sum(axis=0) / np.maximum(count, 1)
-    sd = np.sqrt(np.maximum((dist ** 2).sum(axis=0) / np.maximum(count, 1) - mean ** 2, 0))
-    sd[count < 2] = np.inf   # a neighbour never seen with k weighs 0
-    seen = observed[rows][:, near] & (True if allowed is None else allowed)
-    w = seen / (sd ** 2 + max(floor, 1e-6) ** 2)                         # (R, S)
-    F1r = F1[rows]
-    P = {k: np.zeros((len(rows), 3))}
-    for j, via, down in reach:  # bone j hangs from its parent; parent = child - bone
-        P[j] = P[via] + F1r[:, j] * lengths[j] if down else P[via] - F1r[:, via] * lengths[via]
-    Pn = np.stack([P[j] for j in near], axis=1)             # (R, S, 3)
-    ok = ((w > 0).sum(axis=1) >= 3) & np.isfinite(Pn).all(axis=(1, 2))
-    if not ok.any():
-        return out
-    Pk, Pn, Yn, w = P[k][ok], Pn[ok], np.nan_to_num(Y[rows[ok]][:, near]), w[ok]
-    cnt = w.sum(axis=1)[:, None]
-    cp = (w[..., None] * Pn).sum(axis=1) / cnt
-    cy = (w[..., None] * Yn).sum(axis=1) / cnt
-    # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
-    H = np.swapaxes(w[..., None] * (Pn - cp[:, None]), 1, 2) @ (Yn - cy[:, None])
+    sd = distance_spread(k, near, Y, observed) if spread is None else spread
+    seen = observed[rows[:, None], near] & (True if allowed is None else allowed)
+    floor = np.maximum(np.broadcast_to(floor, rows.shape), 1e-6)[:, None]
+    w = seen / (sd ** 2 + floor ** 2)                                    # (R, S)
+    Pn = predicted_pose(k, F1, lengths, tree, radius, rows) if pose is None else pose
+    w = np.where(np.isfinite(Pn).all(axis=2), w, 0.0)
+    ok = ((w > 0).sum(axis=1) >= 3) & (pose is not None or np.isfinite(Pn).all(axis=(1, 2)))
+    res = np.full(len(rows), np.inf)
+    if ok.any():
+        Pn, w = np.nan_to_num(Pn[ok]), w[ok]
+        Yn = np.nan_to_num(Y[rows[ok][:, None], near])
+        w = w / w.sum(axis=1, keepdims=True)                 # normalised weights
+        cp = np.einsum("rs,rsi->ri", w, Pn)
+        cy = np.einsum("rs,rsi->ri", w, Yn)
+        Pc, Yc = Pn - cp[:, None], Yn - cy[:, None]
+        # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
+        R = kabsch_rotations(np.einsum("rs,rsi,rsj->rij", w, Pc, Yc))
+        out[ok] = np.einsum("rij,rj->ri", R, -cp) + cy       # k itself sits at p = 0
+        if residual:  # e^2 = sum_s w_s |R (p_s - cp) - (y_s - cy)|^2 (w normalised)
+            e = np.einsum("rij,rsj->rsi", R, Pc) - Yc
+            res[ok] = np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
+    return (out, res) if residual else out
+
+
+def _kabsch_svd(H: np.ndarray) -> np.ndarray:
+    """(R, 3, 3) rotations of :func:`kabsch_rotations` by SVD (reflections handled)."""
+    # R = V diag(1, 1, det(V U^T)) U^T  with  H = U S V^T
     U, _, Vt = np.linalg.svd(H)
     V, Ut = np.swapaxes(Vt, 1, 2), np.swapaxes(U, 1, 2)
     D = np.zeros((len(H), 3, 3))
     D[:, 0, 0] = D[:, 1, 1] = 1.0
     D[:, 2, 2] = np.sign(np.linalg.det(V @ Ut))
-    R = V @ D @ Ut
-    out[ok] = (R @ (Pk - cp)[..., None])[..., 0] + cy
-    return out
+    return V @ D @ Ut
+
+
+_NEXT, _LAST = [1, 2, 0], [2, 0, 1]
+
+
+def _cofactors(X: np.ndarray) -> np.ndarray:
+    """(R, 3, 3) cofactor matrices, ``det(X) X^-T``, of (R, 3, 3) ``X`` (closed form)."""
+    # C_ij = X_{i+1, j+1} X_{i+2, j+2} - X_{i+1, j+2} X_{i+2, j+1}  (indices mod 3)
+    a, b = X[:, _NEXT], X[:, _LAST]
+    return a[:, :, _NEXT] * b[:, :, _LAST] - a[:, :, _LAST] * b[:, :, _NEXT]
+
+
+def kabsch_rotations(H: np.ndarray, iterations: int = 20, tol: float = 1e-7) -> np.ndarray:
+    """(R, 3, 3) rotations ``R`` maximising ``trace(R H)`` for (R, 3, 3) covariances ``H``
+    (Kabsch: ``p -> R p`` maps the centred ``p`` of ``H = sum p y^T`` onto the ``y``).
+
+    Where ``det(H)`` is clearly positive, ``R`` is the orthogonal polar factor of
+    ``H^T``, found by the scaled Newton iteration (a few closed-form 3 x 3 inverses: about
+    3x faster than a batched LAPACK SVD); rows with ``det(H) <= 1e-6 |H|^3`` (near
+    planar or reflected, where the polar factor would not be a proper rotation) or not
+    converged in ``iterations`` use the SVD with the reflection fix.  The iteration
+    stops once no entry moved by ``tol``: convergence is quadratic, so the last iterate
+    is then off by about ``tol^2``.
+    """
+    X = np.swapaxes(H, 1, 2)
+    size = np.sqrt(np.einsum("nij,nij->n", X, X))
+    cof = _cofactors(X)
+    det = np.einsum("nj,nj->n", X[:, 0], cof[:, 0])
+    newton = det > 1e-6 * size ** 3
+    R = np.empty_like(X)
+    Xg = X[newton] / size[newton, None, None]
+    cof, det = cof[newton] / size[newton, None, None] ** 2, det[newton] / size[newton] ** 3
+    change = np.zeros(len(Xg))
+    for i in range(iterations):
+        inv_t = cof / det[:, None, None]                                # X^-T
+        # X <- (z X + X^-T / z) / 2, z = (|X^-1| / |X|)^(1/2) for the first steps (Higham)
+        z = (np.sqrt(np.einsum("nij,nij->n", inv_t, inv_t) / np.einsum("nij,nij->n", Xg, Xg))
+             ** 0.5 if i < 3 else np.ones(len(Xg)))[:, None, None]
+        new = 0.5 * (z * Xg + inv_t / z)
+        change = np.abs(new - Xg).max(axis=(1, 2), initial=0.0)
+        Xg = new
+        if change.max(initial=0.0) < tol:
+            break
+        cof = _cofactors(Xg)
+        det = np.einsum("nj,nj->n", Xg[:, 0], cof[:, 0])
+    done = change < tol
+    R[newton] = Xg
+    slow = ~newton
+    slow[np.flatnonzero(newton)[~done]] = True
+    if slow.any():
+        R[slow] = _kabsch_svd(H[slow])
+    return R
 
 
 def onto_bones(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
@@ -106,15 +192,15 @@ def onto_bones(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
     L = np.array([length for _, length in ends])[:, None, None]
     go = np.isfinite(x).all(axis=1) & np.isfinite(A).all(axis=2).any(axis=0)
     A, xs = A[:, go], x[go]
-    seen = np.isfinite(A).all(axis=2, keepdims=True)        # (E, n, 1)
-    A = np.where(seen, A, 0.0)
-    count = seen.sum(axis=0)
+    seen = np.isfinite(A).all(axis=2)                       # (E, n)
+    A = np.where(seen[..., None], A, 0.0)
+    w = seen / seen.sum(axis=0)            # an end's share of the mean (0 where unseen)
+    wL = w * L[..., 0]
     for _ in range(iterations):
         v = xs - A
-        r = np.sqrt(np.einsum("eni,eni->en", v, v))[..., None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.where(seen & (r > 0), v * (L / r - 1.0), 0.0)  # onto each sphere
-        step = step.sum(axis=0) / count       # to the mean of the ends' projections
+        r = np.maximum(np.sqrt(np.einsum("eni,eni->en", v, v)), 1e-12)  # (v = 0: no step)
+        # step = mean over seen ends of  v (L / r - 1)  (onto each sphere)
+        step = np.einsum("en,eni->ni", wL / r - w, v)
         xs = xs + step
         if np.abs(step).max(initial=0.0) < tol:  # converged (one end: at once)
             break

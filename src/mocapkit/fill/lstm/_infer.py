@@ -164,7 +164,8 @@ def fill_positions(model: LstmModel, Y: np.ndarray, fill: np.ndarray, rate: floa
     pred = zp * std + mean
     if not fit and feat.segment:
         feat = dataclasses.replace(feat, segment=0)
-    return feat.positions(pred, Y, centre, fill, match_edges, rate)
+    # the fit at the network's own frames (the others are interpolated predictions)
+    return feat.positions(pred, Y, centre, fill, match_edges, rate, every=step)
 
 
 def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
