@@ -197,25 +197,42 @@ class Featurizer:
         est = np.where(observed[..., None], Y, np.nan)
         out = Y.copy()
         for k in self.tree.order:
+            miss = ~observed[:, k]
+            if not miss.any():
+                continue
+            # k is estimated where it is missing and, for the edge shift, at the observed
+            # frames next to those: not over the whole trial (most of it is observed)
+            need = miss.copy()
+            need[1:] |= miss[:-1]
+            need[:-1] |= miss[1:]
+            W = np.flatnonzero(need)
             p = self.tree.parent[k]
+            # each anchor places k at given frames (NaN where it cannot); est[:, p] is
+            # final here (parents come first in the tree's order)
             if self.kind == "raw" or p < 0:
-                guess = centre + F1[:, k]
+                anchors = [lambda r, k=k: centre[r] + F1[r, k]]
             else:
-                guess = est[:, p] + F1[:, k] * lengths[k]
-            anchors = [guess]
+                anchors = [lambda r, k=k, p=p: est[r, p] + F1[r, k] * lengths[k]]
+            known = [observed[:, k]]  # frames each anchor's residual may be known at
             if self.kind == "bone" and self.anchors:
                 for c in self.tree.children(k):  # y_k = y_c - u_c L_c where c is seen
-                    anchors.append(np.where(observed[:, c, None],
-                                            Y[:, c] - F1[:, c] * lengths[c], np.nan))
-            if match_edges and observed[:, k].any():  # each anchor meets the gap edges
-                anchors = [a + _edge_offsets(Y[:, k] - a, observed[:, k]) for a in anchors]
+                    anchors.append(lambda r, c=c: np.where(
+                        observed[r, c, None], Y[r, c] - F1[r, c] * lengths[c], np.nan))
+                    known.append(observed[:, k] & observed[:, c])
+            seen = observed[W, k]
+            if match_edges and seen.any():  # each anchor meets the gap edges
+                anchors = [_meeting_edges(a, Y[:, k], m, W)
+                           for a, m in zip(anchors, known, strict=True)]
+            else:
+                anchors = [a(W) for a in anchors]
             guess = _nanmean(anchors)
             if self.kind == "bone" and self.segment > 0:  # the gaps the fit can be made for
                 fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate,
-                                        every)
+                                        every)[W]
                 guess = np.where(np.isfinite(fitted), fitted, guess)
-            est[:, k] = np.where(observed[:, k, None], Y[:, k], guess)
-            out[fill[:, k], k] = guess[fill[:, k]]
+            est[W[~seen], k] = guess[~seen]
+            todo = fill[W, k]
+            out[W[todo], k] = guess[todo]
         return out
 
     def _fit_gaps(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
@@ -345,11 +362,23 @@ def _nanmean(estimates: list[np.ndarray]) -> np.ndarray:
         return np.where(count > 0, total / count, np.nan)
 
 
-def _edge_offsets(residual: np.ndarray, observed: np.ndarray) -> np.ndarray:
-    """(N, 3) offsets interpolated linearly between observed frames (held at the ends):
-    across a gap they go from the residual at its first edge to the one at its last."""
-    ok = observed & np.isfinite(residual).all(axis=1)
-    if not ok.any():
-        return np.zeros_like(residual)
-    t = np.arange(len(residual))
-    return np.stack([np.interp(t, t[ok], residual[ok, i]) for i in range(3)], axis=1)
+def _meeting_edges(anchor, y: np.ndarray, observed: np.ndarray,
+                   rows: np.ndarray) -> np.ndarray:
+    """(R, 3) ``anchor(rows)`` shifted by its residual ``y - anchor`` at the ``observed``
+    frames, interpolated linearly between the nearest ones where it is finite (held beyond
+    them): across a gap the shift goes from the residual at its first edge to the one at
+    its last.  ``y`` (N, 3) and ``observed`` (N,) cover the trial; the residual is computed
+    only at the observed frames that bracket ``rows`` (all that the interpolation uses).
+    """
+    a = anchor(rows)
+    cand = np.flatnonzero(observed)
+    while cand.size:
+        i = np.searchsorted(cand, rows)
+        near = np.unique(np.concatenate([cand[np.maximum(i - 1, 0)],
+                                         cand[np.minimum(i, cand.size - 1)]]))
+        r = y[near] - anchor(near)
+        bad = ~np.isfinite(r).all(axis=1)
+        if not bad.any():
+            return a + np.stack([np.interp(rows, near, r[:, j]) for j in range(3)], axis=1)
+        cand = np.setdiff1d(cand, near[bad], assume_unique=True)  # look further out
+    return a

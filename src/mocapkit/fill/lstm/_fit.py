@@ -104,14 +104,15 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
         Pn, w = np.nan_to_num(Pn[ok]), w[ok]
         Yn = np.nan_to_num(Y[rows[ok][:, None], near])
         w = w / w.sum(axis=1, keepdims=True)                 # normalised weights
-        cp = np.einsum("rs,rsi->ri", w, Pn)
-        cy = np.einsum("rs,rsi->ri", w, Yn)
+        # (batched matmuls, not einsum: 3-6x faster on these small last axes)
+        cp = (w[:, None] @ Pn)[:, 0]                         # cp = sum_s w_s p_s
+        cy = (w[:, None] @ Yn)[:, 0]
         Pc, Yc = Pn - cp[:, None], Yn - cy[:, None]
         # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
-        R = kabsch_rotations(np.einsum("rs,rsi,rsj->rij", w, Pc, Yc))
+        R = kabsch_rotations(np.swapaxes(w[..., None] * Pc, 1, 2) @ Yc)
         out[ok] = np.einsum("rij,rj->ri", R, -cp) + cy       # k itself sits at p = 0
         if residual:  # e^2 = sum_s w_s |R (p_s - cp) - (y_s - cy)|^2 (w normalised)
-            e = np.einsum("rij,rsj->rsi", R, Pc) - Yc
+            e = Pc @ np.swapaxes(R, 1, 2) - Yc
             res[ok] = np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
     return (out, res) if residual else out
 
