@@ -2,7 +2,8 @@
 shuffled per frame, identification only at the start).
 
 Prints JSON: frames per second (wall clock, and per CPU-second of the process, which is
-the one-core rate when other jobs share the machine) of the streaming ``Labeler.push``, of
+the one-core rate when other jobs share the machine) of the streaming ``Labeler.push``
+(and the median push time of its fast-path frames), of
 the tracking path alone (the best of three runs) and of the batch
 ``label`` (forward only, and with the backward pass and repairs), and the speed ratio
 against the seed's released tracker (first point within 50 mm of the last position, no
@@ -76,6 +77,19 @@ def run(path: Path) -> dict:
                                            np.concatenate(truth[1:])))
     out["identify_calls"] = live.stats["identify"] + live.stats["reid"]
     out["fast_path_frames"] = live.stats["fast_frames"] / (len(frames) - 1)
+
+    # the push time of a frame that the fast path took (every marker tracked and nearest
+    # to its own point), timed frame by frame in another pass: the median, others sharing
+    # the machine
+    live = Labeler([tpl], rate=trial.rate, units=trial.units)
+    live.push(frames[0])
+    fast = []
+    for p in frames[1:]:
+        t0 = time.perf_counter()
+        live.push(p)
+        if live._settled:
+            fast.append(time.perf_counter() - t0)
+    out["fast_path_push_us"] = 1e6 * float(np.median(fast)) if fast else None
 
     # the tracking path alone: the longest run of frames with every marker visible
     full = np.concatenate([[False], ~np.isnan(pos).any(axis=(1, 2)), [False]])

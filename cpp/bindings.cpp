@@ -21,10 +21,12 @@ nb::ndarray<nb::numpy, T, nb::ndim<1>> to_numpy(std::vector<T>&& v) {
 }
 
 void bind_identify(nb::module_& m);  // defined in the identify section below
+void bind_track(nb::module_& m);     // defined in the track section below
 
 NB_MODULE(_core, m) {
     m.doc() = "mocapkit C++ core";
     bind_identify(m);
+    bind_track(m);
 
     m.def(
         "sorted_pairs",
@@ -262,4 +264,67 @@ void bind_identify(nb::module_& m) {
                                       to_numpy(std::move(time_ns)), to_numpy(std::move(cpu_ns)));
             },
             "points"_a, "offsets"_a, "budget"_a, "mirror_check"_a);
+}
+
+// -- track: the common tracking frame (mocapkit.track.Labeler._push_tracked) -------------
+#include "mocapkit/track.hpp"
+
+namespace {
+
+using Indices = nb::ndarray<const int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using OutIndices = nb::ndarray<int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using OutVector = nb::ndarray<double, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using OutPoints = nb::ndarray<double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+using State = nb::ndarray<double, nb::shape<-1, -1, 3>, nb::c_contig, nb::device::cpu>;
+using Gain = nb::ndarray<const double, nb::shape<-1, -1>, nb::c_contig, nb::device::cpu>;
+
+}  // namespace
+
+void bind_track(nb::module_& m) {
+    // The GIL stays held: a frame's work is 2-3 us, and releasing it gained nothing
+    // measurable (4.5 us a call either way on 135_02.c3d, one thread), while with another
+    // Python thread running, taking it back waits until that thread yields it (up to the
+    // 5 ms switch interval), a thousand frames' worth of this work.
+    m.def(
+        "track_step",
+        [](double gate, Indices link_a, Indices link_b, Vector mid, Vector half, Vector step,
+           Points pred, Vector S, Points points, Vector prev_len, OutIndices best,
+           OutIndices labels, OutPoints z, OutVector d) {
+            const size_t T = pred.shape(0), L = link_a.shape(0);
+            if (S.shape(0) != T || best.shape(0) != T || z.shape(0) != T)
+                throw nb::value_error("S, best and z must have one row per track");
+            if (labels.shape(0) != points.shape(0))
+                throw nb::value_error("labels must have one entry per point");
+            if (link_b.shape(0) != L || mid.shape(0) != L || half.shape(0) != L ||
+                step.shape(0) != L || prev_len.shape(0) != L || d.shape(0) != L)
+                throw nb::value_error("link arrays must have the same length");
+            const mocapkit::TrackLinks links{link_a.data(), link_b.data(), mid.data(),
+                                             half.data(), step.data(),
+                                             static_cast<int64_t>(L)};
+            try {
+                return mocapkit::track_step(pred.data(), S.data(), static_cast<int64_t>(T),
+                                            points.data(),
+                                            static_cast<int64_t>(points.shape(0)), gate,
+                                            links, prev_len.data(), best.data(),
+                                            labels.data(), z.data(), d.data());
+            } catch (const std::invalid_argument& e) {
+                throw nb::value_error(e.what());
+            }
+        },
+        // the frame's constants first (mocapkit.track._fast binds them once); outputs
+        // without implicit conversion, which would write into a temporary copy
+        "gate"_a, "link_a"_a, "link_b"_a, "mid"_a, "half"_a, "step"_a, "pred"_a, "S"_a,
+        "points"_a, "prev_len"_a, "best"_a.noconvert(), "labels"_a.noconvert(),
+        "z"_a.noconvert(), "d"_a.noconvert());
+
+    m.def(
+        "steady_update",
+        [](State x, Gain K, Points z) {
+            const size_t n = x.shape(0), T = x.shape(1);
+            if (K.shape(0) != n || K.shape(1) != T || z.shape(0) != T)
+                throw nb::value_error("K must be (n, T) and z (T, 3) for x of (n, T, 3)");
+            mocapkit::steady_update(x.data(), K.data(), static_cast<int64_t>(n),
+                                    static_cast<int64_t>(T), z.data());
+        },
+        "x"_a.noconvert(), "K"_a, "z"_a);
 }

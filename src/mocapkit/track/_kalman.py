@@ -14,6 +14,7 @@ from math import factorial
 
 import numpy as np
 
+from mocapkit._backend import core
 from mocapkit.errors import MocapkitError
 from mocapkit.units import mm_per_unit
 
@@ -98,10 +99,11 @@ class KalmanBank:
         # Tracked together frame after frame, the covariances reach a fixed point within
         # a few dozen frames: from then on P and the gain are reused, not recomputed
         # (the per-frame hot path). Any other change of P ends it.
-        # (gain, predicted P, filtered P, predicted S)
+        # (gain (n, T), predicted P, filtered P, predicted S)
         self._steady: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_post: np.ndarray | None = None
         self._updated = False  # every track corrected since the last prediction
+        self._ext = core()  # the steady correction in C++ when built (5 NumPy calls)
 
     @property
     def position(self) -> np.ndarray:
@@ -178,9 +180,12 @@ class KalmanBank:
         self._updated = tracks is None
         if tracks is None and self._steady is not None:
             K, _, post, _ = self._steady
-            y = z - self.x[0]  # y = z - H x
-            y = K * y
-            self.x += y  # x = x + K y
+            if self._ext is not None:
+                self._ext.steady_update(self.x, K, z)  # x = x + K (z - H x), in place
+            else:
+                y = z - self.x[0]  # y = z - H x
+                y = K[:, :, None] * y
+                self.x += y  # x = x + K y
             self.P = post  # shared, see predict
             return
         if tracks is None:
@@ -189,7 +194,7 @@ class KalmanBank:
             # np.allclose(last, P, rtol=1e-12, atol=0), without its overhead (P is finite)
             if last is not None and (np.abs(last - self.P) <= 1e-12 * np.abs(self.P)).all():
                 prior = self._propagated(self.P)
-                self._steady = (K[:, :, None], prior, self.P.copy(), prior[0, 0] + self.r)
+                self._steady = (K, prior, self.P.copy(), prior[0, 0] + self.r)
             return
         self._unsteady()
         # all tracks at once with a zero gain for the others (x + 0 y = x, P - 0 P = P

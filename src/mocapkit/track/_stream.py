@@ -9,15 +9,16 @@ instance that vanished, by full identification of the unlabeled points.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
 from mocapkit.errors import MocapkitError
 from mocapkit.template.model import Template
 from mocapkit.track._assign import assign, gate_threshold, mahalanobis2
+from mocapkit.track._fast import bound_step
 from mocapkit.track._kalman import (
     DEFAULT_ACCELERATION,
     DEFAULT_NOISE,
@@ -192,7 +193,6 @@ class Labeler(Recovery):
         # one is looked for by anchored identification
         self._margins = [float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(
             initial=0.0)) for i in self.instances]
-        self._rows = np.arange(len(names))
         self.slot_instance = np.concatenate([np.full(i.slots.size, k)
                                              for k, i in enumerate(self.instances)])
         # links of each slot, for re-acquisition from labeled neighbours
@@ -206,6 +206,13 @@ class Labeler(Recovery):
         self.kf = KalmanBank(T, rate, model=model, acceleration=acc, noise=sigma,
                              speed=DEFAULT_SPEED * scale)
         self.gate = gate_threshold(gate)
+        # the test of the common frame, in C++ when built (see _push_tracked); it writes
+        # into these, and the last positions and link lengths trade places with them
+        self._step = bound_step(self.gate, self._link_a, self._link_b, self._link_mid,
+                                self._link_half, self.link_step)
+        self._best = np.empty(T, dtype=np.int64)
+        self._spare_last = np.empty((T, 3))
+        self._spare_len = np.empty(len(self.link))
         self.max_coast = max(2, round(0.05 * rate)) if max_coast is None else int(max_coast)
         self.scale = scale
         self.reach = 0.25 * scale  # how far a lost marker is looked for around its estimate
@@ -361,32 +368,18 @@ class Labeler(Recovery):
         """The common frame: every marker tracked, each nearest to its own point, inside
         its gate, no two on one point and every link in range. Then the nearest points are
         the optimal assignment and the general path is not needed (``None`` if it is)."""
-        # squared distances: scaling a marker's row by 1/S (Mahalanobis) moves no row
-        # minimum, so the gate is applied to the nearest point only, as d^2 < gate S
-        d2 = cdist(self.kf.position, pts, "sqeuclidean")
-        best = d2.argmin(axis=1)
-        if not (d2[self._rows, best] < self.gate * self.kf.innovation_var()).all():
-            return None
-        seen = np.zeros(len(pts), dtype=bool)
-        seen[best] = True
-        if np.count_nonzero(seen) < best.size:  # two markers on one point
-            return None
-        z = pts[best]
-        vec = z[self._link_a]
-        vec -= z[self._link_b]
-        d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
-        # lo <= d <= hi as |d - mid| <= half; a NaN previous length compares False
-        if (np.abs(d - self._link_mid) > self._link_half).any() or \
-                (np.abs(d - self.prev_len) > self.link_step).any():
+        labels = np.empty(len(pts), dtype=np.int64)
+        z, d = self._spare_last, self._spare_len
+        if not self._step(self.kf.position, self.kf.innovation_var(), pts, self.prev_len,
+                          self._best, labels, z, d):
             return None
         self.kf.update(z)
-        self.last = z
-        self.prev_len = d
-        self._len_frame[:] = self.frame
+        # the step's outputs become the state, the state's arrays the next outputs
+        self.last, self._spare_last = z, self.last
+        self.prev_len, self._spare_len = d, self.prev_len
+        self._len_frame.fill(self.frame)
         self.stats["fast_frames"] += 1  # (no marker was missing: miss stays 0)
         self._settled = True
-        labels = np.full(len(pts), -1, dtype=np.int64)
-        labels[best] = self._rows
         self.frame += 1
         return labels
 
@@ -402,7 +395,7 @@ class Labeler(Recovery):
                                 f"{self.max_points}): not a frame of markers")
         # one sum first (a NaN or inf anywhere makes it non-finite), the full test only
         # to tell an overflow of huge coordinates from a bad one
-        if not np.isfinite(pts.sum()) and not np.isfinite(pts).all():
+        if not math.isfinite(pts.sum()) and not np.isfinite(pts).all():
             raise MocapkitError(f"frame {self.frame}: NaN or infinite coordinates; drop "
                                 "missing points before labeling")
         return pts
