@@ -452,13 +452,16 @@ def _label(args) -> int:
 
     trial = read(args.input, rate=args.rate, units=args.units)
     templates = _label_templates(args.template)
+    adapt = {"auto": None, "yes": True, "no": False}[args.adapt]
     res = label(trial, templates, args.subjects, backward=not args.forward_only,
-                progress=True, **_label_options(args))
+                progress=True, adapt=adapt, **_label_options(args))
     out = res.to_trial(like=trial)
     out.add_log("label", input=str(args.input), templates=[t.name for t in templates],
                 instances=args.subjects, rf=res.rf, swaps_repaired=len(res.swaps),
                 # rigid templates given a reference pose learned from this trial
-                reference_learned=res.stats.get("reference_learned", {}))
+                reference_learned=res.stats.get("reference_learned", {}),
+                # templates of another subject calibrated to this one
+                adapted=res.stats.get("adapted", {}))
     write(out, args.output)
     report = res.report()
     report.update(input=str(args.input), output=str(args.output))
@@ -489,6 +492,12 @@ def _add_label(sub) -> None:
     p.add_argument("--report", default=None, help="write a JSON report here")
     p.add_argument("--forward-only", action="store_true",
                    help="no backward pass (what the streaming Labeler gives)")
+    p.add_argument("--adapt", choices=("auto", "yes", "no"), default="auto",
+                   help="calibrate a template learned on another subject to this one: "
+                        "its marker plates (rigid groups) are found alone, the links "
+                        "between them taken loosely, and the link ranges re-learned from "
+                        "those frames; markers rarely found are left out. auto: when the "
+                        "template finds nothing in a few probe frames (default auto)")
     _label_arguments(p)
     _pointcloud_options(p)
     p.set_defaults(func=_label)

@@ -252,6 +252,65 @@ def label_metrics(res: LabelResult, truth: np.ndarray) -> dict:
     }
 
 
+def rescaled_subject(trial: Trial, template: Template, scale: float) -> Trial:
+    """Another subject: the trial's body scaled by ``scale`` about the origin, each rigid
+    group of ``template`` moved rigidly with its scaled centroid (plates keep their shape).
+
+    Parameters
+    ----------
+    trial : Trial
+        Labeled with the template's marker names.
+    template : Template
+    scale : float
+
+    Returns
+    -------
+    Trial
+        A copy, (F, N, 3) positions changed.
+    """
+    out = trial.copy()
+    pos = out.positions * scale
+    for group in template.rigid_groups:
+        cols = [trial.labels.index(n) for n in group if n in trial.labels]
+        block = trial.positions[:, cols]
+        seen = np.isfinite(block).all(axis=2, keepdims=True)
+        # of the visible markers: the plate moves as one whatever is hidden
+        centre = np.where(seen, block, 0.0).sum(axis=1, keepdims=True) / np.maximum(
+            seen.sum(axis=1, keepdims=True), 1)
+        pos[:, cols] = block + (scale - 1.0) * centre
+    out.positions = pos
+    return out
+
+
+def truth_names(case: LabelingCase, template: Template) -> np.ndarray:
+    """(N,) object array: the true marker name of every point of ``case`` (one instance
+    of ``template``), None for ghosts."""
+    names = np.array(template.marker_names + [None], dtype=object)
+    return names[np.where(case.truth >= 0, case.truth, len(names) - 1)]
+
+
+def name_metrics(res: LabelResult, names: np.ndarray) -> dict:
+    """Score labels by marker name against ``names`` (:func:`truth_names`): for results
+    whose markers are not the truth's slots (a template adapted to another subject leaves
+    markers out).
+
+    Returns
+    -------
+    dict
+        ``accuracy`` and ``wrong_rate`` per observed marker-frame as in
+        :func:`label_metrics`, ``labeled_points``.
+    """
+    slot_names = np.array(list(res.names) + [None], dtype=object)
+    got = slot_names[np.where(res.labels >= 0, res.labels, len(res.names))]
+    observed = np.array([n is not None for n in names])
+    labeled = res.labels >= 0
+    n = max(int(observed.sum()), 1)
+    return {"marker_frames": int(observed.sum()),
+            "accuracy": float((observed & labeled & (got == names)).sum() / n),
+            "wrong_rate": float((labeled & (got != names)).sum() / n),
+            "labeled_points": int(labeled.sum())}
+
+
 def evaluate_labeling(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3,
                       drop: int = 5, mode: str = "shuffle", noise: float = 0.0,
                       seed: int = 0, **options) -> dict:

@@ -9,6 +9,7 @@ gives identical results.
 """
 
 from mocapkit.identify._compile import CompiledTemplate, compile_template, default_max_missing
+from mocapkit.identify._hierarchy import identify_by_parts
 from mocapkit.identify._output import (
     identification_report,
     identify_frames,
@@ -28,6 +29,7 @@ from mocapkit.identify._search import (
 
 __all__ = ["CompiledTemplate", "DEFAULT_BUDGET", "Identification", "InstanceMatch",
            "Matcher", "SequenceIdentification", "compile_template", "default_max_missing",
-           "estimate_reference", "identification_report", "identify", "identify_frames",
+           "estimate_reference", "identification_report", "identify", "identify_by_parts",
+           "identify_frames",
            "matcher_for", "rigid_align", "to_trial",
            "trajectory_labels"]

@@ -1,6 +1,7 @@
 """Marker-set templates: the model, its file formats, learning one from a labeled trial,
 validation and near-symmetries."""
 
+from mocapkit.template._adapt import adapt_template
 from mocapkit.template._build import build_template
 from mocapkit.template._io import link_pairs, read_template, write_template
 from mocapkit.template._lengths import acceptance, raw_marker_columns, template_columns
@@ -11,7 +12,8 @@ from mocapkit.template._validate import Issue, check_template, validate_template
 from mocapkit.template.model import ABSOLUTE, RELATIVE, Link, Marker, Template
 
 __all__ = ["ABSOLUTE", "RELATIVE", "Issue", "Link", "Marker", "Symmetry", "Template",
-           "acceptance", "build_template", "check_template", "find_symmetries", "link_pairs",
+           "acceptance", "adapt_template", "build_template", "check_template",
+           "find_symmetries", "link_pairs",
            "plot_template", "raw_marker_columns",
            "read_seed_links", "read_template", "template_columns", "validate_template",
            "write_seed_links", "write_template"]

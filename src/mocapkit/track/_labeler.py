@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.template._adapt import adapt_templates
 from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
@@ -308,7 +309,7 @@ def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, 
 def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
           instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
           fragments: bool | None = None, progress: bool = False,
-          learn_reference: bool = True, **options) -> LabelResult:
+          learn_reference: bool = True, adapt: bool | None = None, **options) -> LabelResult:
     """Label a whole trial.
 
     Parameters
@@ -344,6 +345,12 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         found too. The learned templates are in ``result.templates`` and
         ``result.stats["reference_learned"]`` (name -> frames used); a :class:`Labeler`
         given them labels as the forward pass did.
+    adapt : bool, optional
+        Calibrate templates with rigid groups that were learned on another subject
+        (:func:`mocapkit.template.adapt_template`: plates found alone, links between them
+        taken loosely, link ranges re-learned from those frames; markers it rarely finds
+        are left out). ``None``: only the templates that find no instance in a few probe
+        frames. ``result.stats["adapted"]`` says which.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -359,6 +366,9 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     fragments = fragmented if fragments is None else fragments
     t0 = time.perf_counter()
     learned: dict[str, int] = {}
+    adapted: dict[str, dict] = {}
+    if adapt is not False:
+        templates, adapted = adapt_templates(seq, templates, force=bool(adapt))
     if learn_reference:
         templates, learned = learn_references(seq, templates)
     fwd = Labeler(templates, instances, rate=seq.rate, units=seq.units, **options)
@@ -371,6 +381,8 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     stats = dict(fwd.stats)
     if learned:
         stats["reference_learned"] = learned
+    if adapted:
+        stats["adapted"] = adapted
     T = fwd.n_slots
     if repair and fwd.exchanges:
         # a relabeling by the checks was wrong from where each track took its point (not
