@@ -165,7 +165,10 @@ def test_label_command_adapts(template, tmp_path):
         else:
             assert template.name in report["stats"]["adapted"]
             assert report["labeled_points"] > 0.8 * np.count_nonzero(case.truth >= 0)
-            assert read(out).log[-1]["params"]["adapted"]
+            written = read(out)
+            assert written.log[-1]["params"]["adapted"]
+            # markers calibration left out still have their (empty) trajectories
+            assert set(template.marker_names) <= set(written.labels)
 
 
 @pytest.mark.skipif(not (DATA / "S09_KneeltoRun02.c3d").exists(),

@@ -17,7 +17,7 @@ from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._rigid import learn_references
 from mocapkit.track._shape import repair_by_shape
-from mocapkit.track._stream import Labeler
+from mocapkit.track._stream import Labeler, instance_names
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
 from mocapkit.trial import PointCloudSequence, Trial
 
@@ -49,6 +49,9 @@ class LabelResult:
         Label exchanges repaired.
     templates : list of Template
         The templates used (in the data's units, with learned reference poses).
+    left_out : list of str
+        Markers of the given templates that calibration to the subject left out
+        (``adapt``); :meth:`to_trial` still writes an empty trajectory for each.
     """
 
     names: list[str]
@@ -62,6 +65,7 @@ class LabelResult:
     seconds: float = 0.0
     stats: dict = field(default_factory=dict)
     templates: list[Template] = field(default_factory=list)
+    left_out: list[str] = field(default_factory=list)
 
     @property
     def assigned(self) -> np.ndarray:
@@ -141,11 +145,13 @@ class LabelResult:
             start = np.searchsorted(fr, np.arange(F))
             col_of = np.arange(free.size) - start[fr]
             extra = [f"*{k}" for k in range(int(col_of.max()) + 1 if free.size else 0)]
-        T = len(self.names)
+        # the template markers, then those calibration left out (empty: one trajectory
+        # per marker of the templates given), then the unlabeled points
+        T = len(self.names) + len(self.left_out)
         pos = np.full((F, T + len(extra), 3), np.nan)
-        pos[:, :T] = self.positions
+        pos[:, :len(self.names)] = self.positions
         pos[frame_of[free], T + col_of] = seq.points[free]
-        labels = _unique_names(self.names + extra)
+        labels = _unique_names(self.names + self.left_out + extra)
         if like is not None:
             out = like.copy()
             out.positions, out.labels = pos, labels
@@ -440,8 +446,13 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
                                                       fwd.link_lo, fwd.link_hi)
     labels = _labels_of(assigned, len(seq.points))
     seconds = time.perf_counter() - t0
+    left_out = []  # "Name:" prefixed as the slots of each instance are
+    for inst, prefix in zip(fwd.instances, instance_names(templates, fwd.counts),
+                            strict=True):
+        for m in templates[inst.template].extra.get("adapted", {}).get("left_out", []):
+            left_out.append(f"{prefix}:{m}" if prefix else m)
     return LabelResult(fwd.names, groups, seq, labels, flags, swaps, spikes, splits,
-                       seconds, stats, templates)
+                       seconds, stats, templates, left_out)
 
 
 def _slot_reference(labeler: Labeler) -> np.ndarray:
