@@ -277,6 +277,20 @@ using OutVector = nb::ndarray<double, nb::shape<-1>, nb::c_contig, nb::device::c
 using OutPoints = nb::ndarray<double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 using State = nb::ndarray<double, nb::shape<-1, -1, 3>, nb::c_contig, nb::device::cpu>;
 using Gain = nb::ndarray<const double, nb::shape<-1, -1>, nb::c_contig, nb::device::cpu>;
+using OutFlags = nb::ndarray<bool, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using Covariance = nb::ndarray<double, nb::shape<-1, -1, -1>, nb::c_contig, nb::device::cpu>;
+
+// The links of a tracking step, their previous lengths and the lengths' output, checked
+// to be of one length.
+mocapkit::TrackLinks track_links(const Indices& a, const Indices& b, const Vector& mid,
+                                 const Vector& half, const Vector& step,
+                                 const Vector& prev_len, const OutVector& d) {
+    const size_t L = a.shape(0);
+    if (b.shape(0) != L || mid.shape(0) != L || half.shape(0) != L || step.shape(0) != L ||
+        prev_len.shape(0) != L || d.shape(0) != L)
+        throw nb::value_error("link arrays must have the same length");
+    return {a.data(), b.data(), mid.data(), half.data(), step.data(), static_cast<int64_t>(L)};
+}
 
 }  // namespace
 
@@ -290,17 +304,12 @@ void bind_track(nb::module_& m) {
         [](double gate, Indices link_a, Indices link_b, Vector mid, Vector half, Vector step,
            Points pred, Vector S, Points points, Vector prev_len, OutIndices best,
            OutIndices labels, OutPoints z, OutVector d) {
-            const size_t T = pred.shape(0), L = link_a.shape(0);
+            const size_t T = pred.shape(0);
             if (S.shape(0) != T || best.shape(0) != T || z.shape(0) != T)
                 throw nb::value_error("S, best and z must have one row per track");
             if (labels.shape(0) != points.shape(0))
                 throw nb::value_error("labels must have one entry per point");
-            if (link_b.shape(0) != L || mid.shape(0) != L || half.shape(0) != L ||
-                step.shape(0) != L || prev_len.shape(0) != L || d.shape(0) != L)
-                throw nb::value_error("link arrays must have the same length");
-            const mocapkit::TrackLinks links{link_a.data(), link_b.data(), mid.data(),
-                                             half.data(), step.data(),
-                                             static_cast<int64_t>(L)};
+            const auto links = track_links(link_a, link_b, mid, half, step, prev_len, d);
             try {
                 return mocapkit::track_step(pred.data(), S.data(), static_cast<int64_t>(T),
                                             points.data(),
@@ -318,6 +327,33 @@ void bind_track(nb::module_& m) {
         "z"_a.noconvert(), "d"_a.noconvert());
 
     m.def(
+        "nearest_step",
+        [](double gate, Indices link_a, Indices link_b, Vector mid, Vector half, Vector step,
+           Points pred, Vector S, Indices act, Vector cap2, Points points, Vector prev_len,
+           OutIndices assigned, OutVector d, OutIndices taken) {
+            const size_t T = pred.shape(0), K = act.shape(0);
+            if (S.shape(0) != T || assigned.shape(0) != T)
+                throw nb::value_error("S and assigned must have one entry per track");
+            if (cap2.shape(0) != K)
+                throw nb::value_error("cap2 must have one entry per tracked marker");
+            if (taken.shape(0) != points.shape(0))
+                throw nb::value_error("taken must have one entry per point");
+            const auto links = track_links(link_a, link_b, mid, half, step, prev_len, d);
+            try {
+                return mocapkit::nearest_step(
+                    pred.data(), S.data(), static_cast<int64_t>(T), act.data(), cap2.data(),
+                    static_cast<int64_t>(K), points.data(),
+                    static_cast<int64_t>(points.shape(0)), gate, links, prev_len.data(),
+                    assigned.data(), d.data(), taken.data());
+            } catch (const std::invalid_argument& e) {
+                throw nb::value_error(e.what());
+            }
+        },
+        "gate"_a, "link_a"_a, "link_b"_a, "mid"_a, "half"_a, "step"_a, "pred"_a, "S"_a,
+        "act"_a, "cap2"_a, "points"_a, "prev_len"_a, "assigned"_a.noconvert(),
+        "d"_a.noconvert(), "taken"_a.noconvert());
+
+    m.def(
         "steady_update",
         [](State x, Gain K, Points z) {
             const size_t n = x.shape(0), T = x.shape(1);
@@ -327,4 +363,53 @@ void bind_track(nb::module_& m) {
                                     static_cast<int64_t>(T), z.data());
         },
         "x"_a.noconvert(), "K"_a, "z"_a);
+
+    m.def(
+        "partial_update",
+        [](State x, Covariance P, double r, Indices tracks, Points z) {
+            const size_t n = x.shape(0), T = x.shape(1);
+            if (P.shape(0) != n || P.shape(1) != n || P.shape(2) != T)
+                throw nb::value_error("P must be (n, n, T) for x of (n, T, 3)");
+            if (z.shape(0) != tracks.shape(0))
+                throw nb::value_error("z must have one row per corrected track");
+            try {
+                mocapkit::partial_update(x.data(), P.data(), static_cast<int64_t>(n),
+                                         static_cast<int64_t>(T), r, tracks.data(),
+                                         static_cast<int64_t>(tracks.shape(0)), z.data());
+            } catch (const std::invalid_argument& e) {
+                throw nb::value_error(e.what());
+            }
+        },
+        "x"_a.noconvert(), "P"_a.noconvert(), "r"_a, "tracks"_a, "z"_a);
+
+    m.def(
+        "advance",
+        [](Indices assigned, Points points, Vector d, int64_t frame, int64_t keep,
+           int64_t max_coast, OutFlags active, OutIndices miss, OutPoints last, State snapshot,
+           OutVector prev_len, OutIndices len_frame, OutIndices try_wait,
+           OutIndices next_try) {
+            const size_t T = assigned.shape(0), L = d.shape(0);
+            if (active.shape(0) != T || miss.shape(0) != T || last.shape(0) != T ||
+                try_wait.shape(0) != T || next_try.shape(0) != T)
+                throw nb::value_error("slot arrays must have the same length");
+            if (prev_len.shape(0) != L || len_frame.shape(0) != L)
+                throw nb::value_error("link arrays must have the same length");
+            const bool snap = snapshot.shape(0) != 0;
+            if (snap && (snapshot.shape(0) != T || snapshot.shape(1) != T))
+                throw nb::value_error("snapshot must be (T, T, 3), or empty for none");
+            try {
+                return mocapkit::advance(
+                    static_cast<int64_t>(T), static_cast<int64_t>(points.shape(0)),
+                    static_cast<int64_t>(L), assigned.data(), points.data(), d.data(), frame,
+                    keep, max_coast, active.data(), miss.data(), last.data(),
+                    snap ? snapshot.data() : nullptr, prev_len.data(), len_frame.data(),
+                    try_wait.data(), next_try.data());
+            } catch (const std::invalid_argument& e) {
+                throw nb::value_error(e.what());
+            }
+        },
+        "assigned"_a, "points"_a, "d"_a, "frame"_a, "keep"_a, "max_coast"_a,
+        "active"_a.noconvert(), "miss"_a.noconvert(), "last"_a.noconvert(),
+        "snapshot"_a.noconvert(), "prev_len"_a.noconvert(), "len_frame"_a.noconvert(),
+        "try_wait"_a.noconvert(), "next_try"_a.noconvert());
 }

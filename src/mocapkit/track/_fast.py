@@ -1,7 +1,8 @@
 """The test of the common tracking frame (:meth:`Labeler._push_tracked`): every marker
-nearest to its own point. ``mocapkit._core.track_step`` runs it in C++ when the extension
-is built; :func:`track_step` here is its NumPy reference, with the same arguments and
-results.
+nearest to its own point, and of the frame with some markers lost
+(:meth:`Labeler._nearest_tracked`). ``mocapkit._core.track_step`` and ``nearest_step`` run
+them in C++ when the extension is built; :func:`track_step` and :func:`nearest_step` here
+are their NumPy references, with the same arguments and results.
 """
 
 from __future__ import annotations
@@ -71,14 +72,74 @@ def track_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndar
     return not ((np.abs(d - mid) > half).any() or (np.abs(d - prev_len) > step).any())
 
 
+def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
+                 half: np.ndarray, step: np.ndarray, pred: np.ndarray, S: np.ndarray,
+                 act: np.ndarray, cap2: np.ndarray, points: np.ndarray,
+                 prev_len: np.ndarray, assigned: np.ndarray, d: np.ndarray,
+                 taken: np.ndarray) -> bool:
+    """Whether the nearest points of the tracked markers ``act`` are their assignment,
+    written into the outputs (the lost markers are looked for afterwards).
+
+    Parameters
+    ----------
+    gate, link_a, link_b, mid, half, step, pred, S, points, prev_len
+        As in :func:`track_step` (``pred`` and ``S`` of every slot).
+    act : (K,) ndarray of int64
+        The tracked markers.
+    cap2 : (K,) ndarray
+        Squared reach of each (``+inf``: none): a point farther from a coasting marker's
+        prediction is not its own (see :meth:`Labeler._cap_coasting`).
+    assigned : (T,) ndarray of int64
+        Out: the point of every slot, -1 for none (the slots not in ``act``).
+    d : (L,) ndarray
+        Out: the link lengths, NaN where an end has no point.
+    taken : (N,) ndarray of int64
+        Scratch.
+
+    Returns
+    -------
+    bool
+        Every marker of ``act`` inside its gate on its nearest point under the Mahalanobis
+        cost ``c = d^2 / S`` (infinite where ``c S > cap2``), no two on one point and every
+        link with both ends assigned in range. When ``False`` the outputs are partly
+        written, not to be used.
+    """
+    if len(points) < act.size:
+        return False
+    cost = cdist(pred[act], points, "sqeuclidean") / S[act][:, None]  # mahalanobis2
+    capped = cost * S[act][:, None] > cap2[:, None]
+    cost[capped] = np.inf
+    near = cost.argmin(axis=1)
+    if not (cost[np.arange(act.size), near] < gate).all():
+        return False
+    if np.bincount(near, minlength=len(points)).max(initial=0) > 1:
+        return False
+    assigned.fill(-1)
+    assigned[act] = near
+    if len(points) == 0:  # (then no track either)
+        d.fill(np.nan)
+        return True
+    a, b = assigned[link_a], assigned[link_b]
+    # all links at once (an unassigned end, -1, indexes some point: masked after)
+    vec = points[a]
+    vec -= points[b]
+    d[:] = np.sqrt(np.einsum("ld,ld->l", vec, vec))
+    d[(a < 0) | (b < 0)] = np.nan
+    return not ((np.abs(d - mid) > half) | (np.abs(d - prev_len) > step)).any()
+
+
 def bound_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
-               half: np.ndarray, step: np.ndarray):
-    """:func:`track_step`, or its C++ version when the extension is built, with a
-    labeler's constants bound: called with ``pred, S, points, prev_len, best, labels, z,
-    d``."""
+               half: np.ndarray, step: np.ndarray, name: str = "track_step"):
+    """:func:`track_step` (or :func:`nearest_step`, by ``name``), or its C++ version when
+    the extension is built, with a labeler's constants bound: called with ``pred, S,
+    points, prev_len, best, labels, z, d`` (``pred, S, act, cap2, points, prev_len,
+    assigned, d, taken``)."""
     ext = core()
-    fn = track_step if ext is None else ext.track_step
+    fn = _REFERENCE[name] if ext is None else getattr(ext, name)
     # contiguous int64 and float64 once, so that the C++ call converts nothing
     ints = [np.ascontiguousarray(a, dtype=np.int64) for a in (link_a, link_b)]
     reals = [np.ascontiguousarray(a, dtype=np.float64) for a in (mid, half, step)]
     return partial(fn, float(gate), *ints, *reals)
+
+
+_REFERENCE = {"track_step": track_step, "nearest_step": nearest_step}

@@ -197,6 +197,12 @@ class KalmanBank:
                 self._steady = (K, prior, self.P.copy(), prior[0, 0] + self.r)
             return
         self._unsteady()
+        if self._ext is not None and self.x.flags.c_contiguous and self.P.flags.c_contiguous:
+            # the same correction in C++, without the passes over the other tracks
+            self._ext.partial_update(self.x, self.P, self.r,
+                                     np.ascontiguousarray(tracks, dtype=np.int64),
+                                     np.ascontiguousarray(z, dtype=np.float64))
+            return
         # all tracks at once with a zero gain for the others (x + 0 y = x, P - 0 P = P
         # exactly): cheaper than gathering and scattering the chosen tracks' states
         P, T = self.P, self.x.shape[1]

@@ -25,6 +25,19 @@ def _identify(points: np.ndarray, templates: list[Template], **kwargs):
     return identify(points, templates, **kwargs)
 
 
+def _median0(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=0)`` of a (K, 3) array without NaN, with the same result (the
+    middle value, or the mean of the two middle ones as ``(lo + hi) / 2``), at a fraction
+    of the cost for the few rows of a marker's neighbours."""
+    k = len(a)
+    if k == 1:
+        return a[0].copy()
+    srt = np.sort(a, axis=0)
+    if k % 2:
+        return srt[k // 2]
+    return (srt[k // 2 - 1] + srt[k // 2]) / 2.0
+
+
 def _clear_pairs(slots: np.ndarray, points: np.ndarray, dist: np.ndarray,
                  ratio: float = 0.5) -> list[tuple[int, int]]:
     """Candidate (slot, point) pairs with distances: keep those where the point is the
@@ -177,7 +190,7 @@ class Recovery:
             ok = (assigned[mates] >= 0) & ~np.isnan(ref).any(axis=1)
             if ok.any():
                 shift = pts[assigned[mates[ok]]] - ref[ok]
-                return self.last[s] + np.median(shift, axis=0)
+                return self.last[s] + _median0(shift)
         return None
 
     def _reacquire(self, assigned: np.ndarray, pts: np.ndarray) -> None:
@@ -191,24 +204,28 @@ class Recovery:
             return
         # a marker away for over half a second is looked for less often (bounded work)
         away = lost[self.miss[lost] > 0.5 * self.rate]
-        self._try_wait[away] = np.minimum(self._try_wait[away] * 2, self.max_coast)
-        self._next_try[away] = self.frame + self._try_wait[away]
+        if away.size:
+            self._try_wait[away] = np.minimum(self._try_wait[away] * 2, self.max_coast)
+            self._next_try[away] = self.frame + self._try_wait[away]
         taken = self._contested(assigned, pts)
         taken[assigned[assigned >= 0]] = True
         free = np.flatnonzero(~taken)
         if free.size == 0:
             return
+        at = pts[free][:, None, :]  # (F, 1, 3), against each lost marker's neighbours
         rows, cols, dists = [], [], []
         for s in lost:
-            links = self._slot_links[s]
-            other = np.where(self.link[links, 0] == s, self.link[links, 1],
-                             self.link[links, 0])
+            other = self._slot_other[s]
             known = assigned[other] >= 0
-            if links.size == 0 or np.count_nonzero(known) < min(2, links.size):
+            n_known = np.count_nonzero(known)
+            if other.size == 0 or n_known < min(2, other.size):
                 continue
-            links, other = links[known], other[known]
-            d = np.linalg.norm(pts[free][:, None, :] - pts[assigned[other]][None], axis=2)
-            ok = ((d >= self.link_lo[links]) & (d <= self.link_hi[links])).all(axis=1)
+            lo, hi = self._slot_lo[s], self._slot_hi[s]
+            if n_known < other.size:
+                other, lo, hi = other[known], lo[known], hi[known]
+            vec = at - pts[assigned[other]][None]
+            d = np.sqrt(np.add.reduce(vec * vec, axis=2))  # np.linalg.norm(vec, axis=2)
+            ok = ((d >= lo) & (d <= hi)).all(axis=1)
             cand = free[ok]
             if cand.size == 0:
                 continue
@@ -219,7 +236,8 @@ class Recovery:
                 # the estimate drifts while the marker is away (no rotation model)
                 t_lost = (self.miss[s] + 1) / self.rate
                 reach = min(self.reach, self.reach / 8.0 + 2.0 * self.scale * t_lost)
-                dist = np.linalg.norm(pts[cand] - guess, axis=1)
+                vec = pts[cand] - guess
+                dist = np.sqrt(np.add.reduce(vec * vec, axis=1))
                 keep = dist <= reach
                 cand, dist = cand[keep], dist[keep]
             rows += [s] * cand.size

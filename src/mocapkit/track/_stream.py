@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocapkit._backend import core
 from mocapkit.errors import MocapkitError
 from mocapkit.template.model import Template
 from mocapkit.track._assign import assign, gate_threshold, mahalanobis2
@@ -31,6 +32,7 @@ from mocapkit.track._rigid import is_rigid, tracking_links
 
 MAX_POINTS = 2000  # a frame with more points is a reconstruction failure, not a body
 RIGID_SLACK = 15.0  # mm, see Labeler's rigid_slack
+_NO_SNAPSHOT = np.empty((0, 0, 3))  # (for the C++ _advance: no snapshots kept)
 
 
 @dataclass
@@ -197,6 +199,12 @@ class Labeler(Recovery):
                                              for k, i in enumerate(self.instances)])
         # links of each slot, for re-acquisition from labeled neighbours
         self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
+        # the other end of each of them, and their ranges (re-acquisition gathers these
+        # for every lost marker in every frame)
+        self._slot_other = [np.where(self.link[k, 0] == s, self.link[k, 1], self.link[k, 0])
+                            for s, k in enumerate(self._slot_links)]
+        self._slot_lo = [self.link_lo[k] for k in self._slot_links]
+        self._slot_hi = [self.link_hi[k] for k in self._slot_links]
         # how far a coasting marker may be found from its prediction: half its shortest
         # link (the nearest neighbour it could be mistaken for), 1 cm at least
         self._coast_reach = np.array([max(0.5 * self.link_lo[k].min(initial=np.inf),
@@ -210,6 +218,11 @@ class Labeler(Recovery):
         # into these, and the last positions and link lengths trade places with them
         self._step = bound_step(self.gate, self._link_a, self._link_b, self._link_mid,
                                 self._link_half, self.link_step)
+        # the same when some markers are lost (see _nearest_tracked), with its scratch
+        self._nearest = bound_step(self.gate, self._link_a, self._link_b, self._link_mid,
+                                   self._link_half, self.link_step, "nearest_step")
+        self._taken = np.empty(64, dtype=np.int64)
+        self._ext = core()  # the frame's bookkeeping in C++ when built (see _advance)
         self._best = np.empty(T, dtype=np.int64)
         self._spare_last = np.empty((T, 3))
         self._spare_len = np.empty(len(self.link))
@@ -334,9 +347,9 @@ class Labeler(Recovery):
         lengths, if known)."""
         if len(pts) > np.count_nonzero(assigned >= 0) and self._recover(assigned, pts):
             lengths = None  # markers found: more links measured
-        self._advance(assigned, pts, lengths)
-        labels = np.full(len(pts), -1, dtype=np.int64)
         have = np.flatnonzero(assigned >= 0)
+        self._advance(assigned, pts, lengths, have)
+        labels = np.full(len(pts), -1, dtype=np.int64)
         labels[assigned[have]] = have
         self.frame += 1
         return labels
@@ -348,19 +361,19 @@ class Labeler(Recovery):
         act = np.flatnonzero(self.active)
         if len(pts) < act.size:
             return None
-        cost = mahalanobis2(self.kf.position[act], self.kf.innovation_var(act), pts)
-        self._cap_coasting(cost, act)
-        best = cost.argmin(axis=1)
-        if not (cost[np.arange(act.size), best] < self.gate).all():
+        # the gates of coasting markers closed beyond their reach, as in _cap_coasting
+        cap2 = np.full(act.size, np.inf)
+        rows = np.flatnonzero(self.miss[act] > 0)
+        if rows.size:
+            cap2[rows] = self._reach(act[rows]) ** 2
+        assigned = np.empty(self.n_slots, dtype=np.int64)
+        d = np.empty(len(self.link))
+        if len(self._taken) < len(pts):
+            self._taken = np.empty(2 * len(pts), dtype=np.int64)
+        if not self._nearest(self.kf.position, self.kf.innovation_var(), act, cap2, pts,
+                             self.prev_len, assigned, d, self._taken[:len(pts)]):
             return None
-        if np.bincount(best, minlength=len(pts)).max() > 1:
-            return None
-        assigned = np.full(self.n_slots, -1, dtype=np.int64)
-        assigned[act] = best
-        d = self._link_lengths(assigned, pts)
-        if self._out_of_range(d).any():
-            return None
-        self.kf.update(pts[best], act)
+        self.kf.update(pts[assigned[act]], act)
         self.stats["fast_frames"] += 1
         return assigned, d
 
@@ -422,7 +435,8 @@ class Labeler(Recovery):
         :meth:`_cap_coasting`)."""
         # a fast marker (a serving hand at 50 Hz) needs its gate: it moves further in a
         # frame than its neighbours are apart
-        step = np.linalg.norm(self.kf.velocity[slots], axis=1) / self.rate
+        v = self.kf.velocity[slots]
+        step = np.sqrt(np.add.reduce(v * v, axis=1)) / self.rate  # as np.linalg.norm
         reach = np.maximum(self._coast_reach[slots], step)
         # a rigid template checks every pair of its markers within a few millimetres: a
         # neighbour's point fails them, and a board marker straying from its shape by
@@ -511,19 +525,44 @@ class Labeler(Recovery):
         self.miss[slots] = 0
 
     def _advance(self, assigned: np.ndarray, pts: np.ndarray,
-                 lengths: np.ndarray | None = None) -> None:
-        seen = assigned >= 0
-        newly_missing = np.flatnonzero(~seen & (self.miss == 0) & self.active)
-        if newly_missing.size and self.snapshot is not None:
+                 lengths: np.ndarray | None = None, have: np.ndarray | None = None) -> None:
+        """Carry the frame's assignment into the state: last positions, link lengths,
+        coasting counts, and losing markers that coasted too long (``have``: the slots
+        with a point, if known). In C++ when built (``mocapkit._core.advance``, a dozen
+        NumPy passes less); :meth:`_advance_reference` is the reference."""
+        d = self._link_lengths(assigned, pts) if lengths is None else lengths
+        if self._ext is not None:
+            snap = _NO_SNAPSHOT if self.snapshot is None else self.snapshot
+            try:
+                lost = self._ext.advance(assigned, pts, d, self.frame, self._len_keep,
+                                         self.max_coast, self.active, self.miss, self.last,
+                                         snap, self.prev_len, self._len_frame,
+                                         self._try_wait, self._next_try)
+            except TypeError:  # an array of another layout (nothing was changed)
+                pass
+            else:
+                if lost:
+                    self.flags.add("lost")
+                return
+        self._advance_reference(assigned, pts, d, have)
+
+    def _advance_reference(self, assigned: np.ndarray, pts: np.ndarray, d: np.ndarray,
+                           have: np.ndarray | None = None) -> None:
+        """:meth:`_advance` in NumPy, ``d`` the frame's link lengths."""
+        # slot numbers rather than a mask: a few of them, indexed several times
+        seen = np.flatnonzero(assigned >= 0) if have is None else have
+        newly = self.active & (self.miss == 0)  # seen last frame
+        newly[seen] = False  # and not in this one
+        if self.snapshot is not None and newly.any():
             # where every slot was when this one was last seen: lets it be looked for later
             # where its neighbours' motion since then puts it
-            self.snapshot[newly_missing] = self.last
+            self.snapshot[np.flatnonzero(newly)] = self.last
         self.last[seen] = pts[assigned[seen]]
-        d = self._link_lengths(assigned, pts) if lengths is None else lengths
         now = ~np.isnan(d)
         np.copyto(self.prev_len, d, where=now)
         self._len_frame[now] = self.frame
-        self.prev_len[self.frame - self._len_frame > self._len_keep] = np.nan
+        # kept _len_keep frames at most: frame - measured > keep
+        self.prev_len[self._len_frame < self.frame - self._len_keep] = np.nan
         self.miss += 1
         self.miss[seen] = 0
         self._try_wait[seen] = 1
