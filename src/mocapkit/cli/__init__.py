@@ -1,0 +1,113 @@
+"""The ``mocapkit`` command line: argument parsing and dispatch only.
+
+Bad input ends with one line on stderr naming the file and the problem, and exit code 2.
+Set ``MOCAPKIT_DEBUG=1`` to see a traceback instead.
+
+Each subcommand lives in a private module: ``_data`` (info, convert), ``_template``
+(template build|show|convert), ``_train`` (train), ``_fill`` (fill, eval fill) and
+``_label`` (label, eval label, identify); ``_common`` holds the JSON output and the
+shared arguments. This module builds the parser, checks the paths and turns bad input
+into one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable
+
+from mocapkit import __version__
+from mocapkit.cli._common import EXIT_BAD_INPUT, to_json, write_report
+from mocapkit.cli._data import _add_convert, _add_info
+from mocapkit.cli._fill import _add_eval_fill, _add_fill
+from mocapkit.cli._label import _add_eval_label, _add_identify, _add_label
+from mocapkit.cli._template import _add_template
+from mocapkit.cli._train import _add_train
+from mocapkit.errors import MocapkitError
+
+__all__ = ["EXIT_BAD_INPUT", "build_parser", "check_paths", "main", "to_json", "write_report"]
+
+
+# -- eval: `mocapkit eval label` and `mocapkit eval fill` ------------------------------------
+# each takes the eval subparsers and adds one command
+_EVAL_ADDERS: list[Callable] = [_add_eval_fill, _add_eval_label]
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="benchmark labeling or gap filling on ground truth")
+    evsub = p.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
+    for add in _EVAL_ADDERS:
+        add(evsub)
+
+
+# -- subcommands register here, in the order `mocapkit --help` lists them -----------------
+_ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval, _add_template, _add_train,
+                           _add_fill, _add_label, _add_identify]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mocapkit", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"mocapkit {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+    for add in _ADDERS:
+        add(sub)
+    return parser
+
+
+_OUTPUT_ARGS = ("output", "report", "json", "plot")
+
+
+def check_paths(args: argparse.Namespace) -> None:
+    """Before any work: outputs go to existing folders, never onto an input file, and no
+    two outputs share a name (a report written over the result would lose it)."""
+    from pathlib import Path
+
+    from mocapkit.io import check_output_path
+
+    inputs = set()
+    for key, value in vars(args).items():
+        if key in _OUTPUT_ARGS:
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and os.path.isfile(v):
+                inputs.add(Path(v).resolve())
+    seen: dict = {}
+    for key in _OUTPUT_ARGS:
+        value = getattr(args, key, None)
+        if not isinstance(value, str):
+            continue
+        out = Path(value)
+        if out.resolve() in inputs:
+            raise MocapkitError("refusing to overwrite an input file; choose another output",
+                                out)
+        if out.resolve() in seen:
+            raise MocapkitError(f"--{key} and --{seen[out.resolve()]} name the same file", out)
+        seen[out.resolve()] = key
+        if key != "output" or out.suffix:  # `train -o DIR` writes a folder
+            check_output_path(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        check_paths(args)
+        return int(args.func(args) or 0)
+    except MocapkitError as exc:
+        if os.environ.get("MOCAPKIT_DEBUG"):
+            raise
+        print(f"mocapkit {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file system refusal: permissions, full disk, a folder...
+        if os.environ.get("MOCAPKIT_DEBUG"):
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"mocapkit {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("mocapkit: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print(f"mocapkit {args.command}: out of memory", file=sys.stderr)
+        return EXIT_BAD_INPUT

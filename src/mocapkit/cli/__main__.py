@@ -1,0 +1,7 @@
+"""``python -m mocapkit.cli``."""
+
+import sys
+
+from mocapkit.cli import main
+
+sys.exit(main())

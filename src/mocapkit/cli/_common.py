@@ -1,0 +1,47 @@
+"""Shared pieces of the command line: the bad-input exit code, strict JSON output and
+reports, and argument groups several subcommands take."""
+
+from __future__ import annotations
+
+import json
+import math
+
+EXIT_BAD_INPUT = 2
+
+
+def _json_ready(obj):
+    """NaN and infinity have no JSON form: they become null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    if hasattr(obj, "tolist"):  # NumPy scalars and arrays
+        return _json_ready(obj.tolist())
+    return obj
+
+
+def to_json(obj) -> str:
+    """Strict JSON text of a result (no NaN, no Infinity)."""
+    return json.dumps(_json_ready(obj), indent=2, allow_nan=False, default=str)
+
+
+def _print_json(obj) -> None:
+    print(to_json(obj))
+
+
+def write_report(report: dict, path: str | None) -> None:
+    """Write a JSON report atomically (``None`` writes nothing)."""
+    if path is None:
+        return
+    from mocapkit.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(to_json(report))
+
+
+def _pointcloud_options(p) -> None:
+    p.add_argument("--rate", type=float, default=100.0,
+                   help="frame rate of a point-cloud text input (default 100)")
+    p.add_argument("--units", default="mm", help="units of a point-cloud text input")

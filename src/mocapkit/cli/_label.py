@@ -1,0 +1,171 @@
+"""`mocapkit label`, `mocapkit eval label` and `mocapkit identify`: labeling markers."""
+
+from __future__ import annotations
+
+import sys
+
+from mocapkit.cli._common import _pointcloud_options, _print_json, write_report
+
+
+# -- label: `mocapkit label` and `mocapkit eval label` -------------------------------------
+def _label_templates(paths: list[str], units: str | None = None) -> list:
+    """Templates of ``-t`` files; a labeled C3D/TRC trial gives templates learned from it."""
+    from mocapkit.errors import MocapkitError
+    from mocapkit.template import build_template, read_template
+
+    out = []
+    for path in paths:
+        if str(path).lower().endswith((".c3d", ".trc")):
+            from mocapkit.io import read
+
+            out += build_template(read(path))
+        else:
+            out += read_template(path)
+    for t in out:
+        if not t.links:
+            raise MocapkitError(f"template {t.name!r} has no links: labeling needs link "
+                                "lengths (build one with `mocapkit template build`)")
+    return out
+
+
+def _label_options(args) -> dict:
+    opts = {"model": args.model}
+    if args.acceleration is not None:
+        opts["acceleration"] = args.acceleration
+    if args.budget is not None:
+        opts["identify_options"] = {"budget": args.budget}
+    return opts
+
+
+def _label(args) -> int:
+    from mocapkit.io import read, write
+    from mocapkit.track import label
+
+    trial = read(args.input, rate=args.rate, units=args.units)
+    templates = _label_templates(args.template)
+    adapt = {"auto": None, "yes": True, "no": False}[args.adapt]
+    res = label(trial, templates, args.subjects, backward=not args.forward_only,
+                progress=True, adapt=adapt, **_label_options(args))
+    out = res.to_trial(like=trial)
+    out.add_log("label", input=str(args.input), templates=[t.name for t in templates],
+                instances=args.subjects, rf=res.rf, swaps_repaired=len(res.swaps),
+                # rigid templates given a reference pose learned from this trial
+                reference_learned=res.stats.get("reference_learned", {}),
+                # templates of another subject calibrated to this one
+                adapted=res.stats.get("adapted", {}))
+    write(out, args.output)
+    report = res.report()
+    report.update(input=str(args.input), output=str(args.output))
+    write_report(report, args.report)
+    print(f"labeled {report['labeled_points']}/{report['points']} points in "
+          f"{report['frames']} frames; RF {res.rf:.4f}; {len(res.swaps)} swaps repaired; "
+          f"{res.fps:.0f} frames/s", file=sys.stderr)
+    return 0
+
+
+def _label_arguments(p) -> None:
+    p.add_argument("--model", choices=("cv", "ca"), default="cv",
+                   help="Kalman motion model: constant velocity or acceleration (cv)")
+    p.add_argument("--acceleration", type=float, default=None, metavar="M_S2",
+                   help="1-sigma reachable acceleration in m/s^2 (120)")
+    p.add_argument("--budget", type=int, default=None,
+                   help="search nodes per identification (default of mocapkit.identify)")
+
+
+def _add_label(sub) -> None:
+    p = sub.add_parser("label", help="label markers over time (tracking + identification)")
+    p.add_argument("input", help="C3D/TRC trajectories (labeled or not) or point-cloud text")
+    p.add_argument("-t", "--template", action="append", required=True,
+                   help="template file (repeat for several); a labeled C3D/TRC is learned")
+    p.add_argument("--subjects", type=int, default=1,
+                   help="instances of each template (subjects wearing it), default 1")
+    p.add_argument("-o", "--output", required=True, help="labeled C3D/TRC")
+    p.add_argument("--report", default=None, help="write a JSON report here")
+    p.add_argument("--forward-only", action="store_true",
+                   help="no backward pass (what the streaming Labeler gives)")
+    p.add_argument("--adapt", choices=("auto", "yes", "no"), default="auto",
+                   help="calibrate a template learned on another subject to this one: "
+                        "its marker plates (rigid groups) are found alone, the links "
+                        "between them taken loosely, and the link ranges re-learned from "
+                        "those frames; markers rarely found are left out. auto: when the "
+                        "template finds nothing in a few probe frames (default auto)")
+    _label_arguments(p)
+    _pointcloud_options(p)
+    p.set_defaults(func=_label)
+
+
+def _eval_label(args) -> int:
+    from mocapkit.evaluate.labeling import evaluate_labeling, rf_vs_points, rf_vs_tolerance
+    from mocapkit.io import read
+    from mocapkit.template import build_template
+
+    truth = read(args.truth)
+    templates = _label_templates(args.template) if args.template else build_template(truth)
+    mode = "fragment" if args.fragment else "shuffle"
+    result = evaluate_labeling(truth, templates, ghosts=args.ghosts, drop=args.drop,
+                               mode=mode, noise=args.noise, seed=args.seed,
+                               **_label_options(args))
+    result.update(truth=str(args.truth), templates=[t.name for t in templates])
+    if args.tolerance_sweep:
+        result["rf_vs_tolerance"] = rf_vs_tolerance(truth, templates[0], seed=args.seed)
+    if args.points_sweep:
+        result["rf_vs_points"] = rf_vs_points(truth, templates[0], seed=args.seed)
+    _print_json(result)
+    write_report(result, args.json)
+    return 0
+
+
+def _add_eval_label(evsub) -> None:
+    p = evsub.add_parser("label", help="strip labels, corrupt, relabel and score")
+    p.add_argument("truth", metavar="TRUTH", help="labeled C3D/TRC")
+    p.add_argument("-t", "--template", action="append", default=None,
+                   help="template file (default: learned from TRUTH)")
+    p.add_argument("--ghosts", type=int, default=3, help="ghost points per frame (3)")
+    p.add_argument("--drop", type=int, default=5, help="markers occluded per frame (5)")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--shuffle", action="store_true",
+                     help="shuffle the points of every frame (default)")
+    how.add_argument("--fragment", action="store_true",
+                     help="cut trajectories into unlabeled fragments instead")
+    p.add_argument("--noise", type=float, default=0.0, metavar="MM",
+                   help="Gaussian noise added to every coordinate, mm")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tolerance-sweep", action="store_true",
+                   help="also RF against link tolerance 2-40 mm (seed Fig. 11)")
+    p.add_argument("--points-sweep", action="store_true",
+                   help="also RF against 40-200 points with several instances (Table 12)")
+    p.add_argument("--json", default=None, help="write the results here too")
+    _label_arguments(p)
+    p.set_defaults(func=_eval_label)
+
+
+# -- identify: `mocapkit identify FRAMES -t TEMPLATE -o OUT` (every frame alone) -----------
+def _identify(args) -> int:
+    from mocapkit.identify import identify_frames
+    from mocapkit.io import read_frames, write
+    from mocapkit.template import read_template
+
+    frames = read_frames(args.frames, rate=args.rate, units=args.units)
+    templates = [t for path in args.template for t in read_template(path)]
+    trial, report = identify_frames(frames, templates, instances=args.instances,
+                                    tolerance=args.tolerance,
+                                    learn_reference=args.learn_reference, progress=True)
+    write(trial, args.output)
+    report.update(input=str(args.frames), output=str(args.output))
+    write_report(report, args.report)
+    return 0
+
+
+def _add_identify(sub) -> None:
+    p = sub.add_parser("identify", help="label every frame alone by template graph matching")
+    p.add_argument("frames", metavar="FRAMES", help="points of each frame (labels ignored)")
+    p.add_argument("-t", "--template", action="append", required=True,
+                   help="template file (repeat for several)")
+    p.add_argument("-o", "--output", required=True, help="labeled output (.c3d, .trc)")
+    p.add_argument("--report", help="JSON: per-frame flags, identified share, timing")
+    p.add_argument("--tolerance", type=float, help="absolute link tolerance in mm")
+    p.add_argument("--instances", type=int, default=1, help="most instances per template")
+    p.add_argument("--learn-reference", type=int, default=0, metavar="N",
+                   help="learn reference poses from the first N frames first")
+    _pointcloud_options(p)
+    p.set_defaults(func=_identify)
