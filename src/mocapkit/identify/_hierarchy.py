@@ -32,7 +32,9 @@ PLATE_SLACK_MM = 6.0
 TURN_MARGIN = 0.015
 MIN_PLATE = 3  # a plate match of fewer markers fixes no pose and is ambiguous
 MIN_VOLUME = 0.05  # of a regular tetrahedron: flatter plates have no reliable handedness
-SCALE_DIGITS = 2
+# subject scales are rounded to this step, well inside the completion's 10 % slack:
+# frames of one subject then share a few completion templates (and compiled matchers)
+SCALE_STEP = 0.05
 TIE_WEIGHT = 1e-3
 PLATE_INSTANCES = 3  # plates of one shape on a body (e.g. left and right, a spare)
 
@@ -66,8 +68,8 @@ def subject_scale(points: np.ndarray, found: np.ndarray, template: Template) -> 
     mid = np.array([0.5 * (l.min + l.max) for l, k in zip(template.links, keep, strict=True)
                     if k])
     ratio = np.linalg.norm(points[a] - points[b], axis=1) / np.maximum(mid, 1e-9)
-    # rounded: frames of one subject share the completion template (and its matcher)
-    return round(float(np.median(ratio)), SCALE_DIGITS)
+    # rounded (SCALE_STEP)
+    return round(float(np.median(ratio)) / SCALE_STEP) * SCALE_STEP
 
 
 def plate_template(template: Template, group: list[str]) -> Template:
@@ -302,9 +304,11 @@ def identify_by_parts(points, template: Template, *, stretch: float = 0.25,
 def complete(points: np.ndarray, template: Template, found: np.ndarray,
              budget: int) -> np.ndarray:
     """``found`` (M,) with markers added by the whole-template search anchored on it."""
-    # any marker not found yet may be hidden: the anchors are the instance already
+    # any marker not found yet may be hidden: the anchors are the instance already (as
+    # many as the template has, not the frame's count: anchors are never missing, so the
+    # search is the same, and every frame reuses one compiled matcher)
     res = identify(points, [template], anchors=[(0, found)], budget=budget, relax=None,
-                   max_missing=int((found < 0).sum()))
+                   max_missing=template.n_markers)
     if not res.instances:
         return found
     # the anchored search keeps the anchors; it only adds markers

@@ -354,7 +354,10 @@ def _as_points(points) -> np.ndarray:
     return pts
 
 
+# compiled matchers kept (least recently used dropped): enough for a labeling by parts
+# (a dozen plate templates plus the completions at a few subject scales) not to thrash
 _CACHE: OrderedDict = OrderedDict()
+CACHE_SIZE = 64
 
 
 def _fingerprint(t: Template) -> tuple:
@@ -380,7 +383,7 @@ def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX,
     if hit is None:
         hit = Matcher(templates, instances, max_missing, relax=relax, ambiguity=ambiguity)
         _CACHE[key] = hit
-        while len(_CACHE) > 16:
+        while len(_CACHE) > CACHE_SIZE:
             _CACHE.popitem(last=False)
     else:
         _CACHE.move_to_end(key)
