@@ -6,13 +6,33 @@
 #include <vector>
 
 namespace mocapkit {
+namespace {
+
+void check_link_ends(const TrackLinks& links, int64_t T) {
+    for (int64_t k = 0; k < links.n; ++k)
+        if (links.a[k] < 0 || links.a[k] >= T || links.b[k] < 0 || links.b[k] >= T)
+            throw std::invalid_argument("link end out of range");
+}
+
+// Link k between points p and q: its length into d[k], and whether it fails its range
+// or moved too far since prev_len[k]. Summed in the order of NumPy's einsum over 3
+// coordinates (x + z first), which the references use: the lengths are then identical,
+// not within a rounding. Written as "out of range" so that a NaN previous length
+// compares false: passes.
+bool link_fails(const double* p, const double* q, int64_t k, const TrackLinks& links,
+                const double* prev_len, double* d) {
+    const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+    d[k] = std::sqrt((dx * dx + dz * dz) + dy * dy);
+    return std::abs(d[k] - links.mid[k]) > links.half[k] ||
+           std::abs(d[k] - prev_len[k]) > links.step[k];
+}
+
+}  // namespace
 
 bool track_step(const double* pred, const double* S, int64_t T, const double* points,
                 int64_t N, double gate, const TrackLinks& links, const double* prev_len,
                 int64_t* best, int64_t* labels, double* z, double* d) {
-    for (int64_t k = 0; k < links.n; ++k)
-        if (links.a[k] < 0 || links.a[k] >= T || links.b[k] < 0 || links.b[k] >= T)
-            throw std::invalid_argument("link end out of range");
+    check_link_ends(links, T);
     if (N == 0) return T == 0;
     std::fill(labels, labels + N, int64_t{-1});
     for (int64_t t = 0; t < T; ++t) {
@@ -37,18 +57,9 @@ bool track_step(const double* pred, const double* S, int64_t T, const double* po
         z[3 * t + 1] = q[1];
         z[3 * t + 2] = q[2];
     }
-    for (int64_t k = 0; k < links.n; ++k) {
-        const double* p = z + 3 * links.a[k];
-        const double* q = z + 3 * links.b[k];
-        const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-        // summed in the order of NumPy's einsum over 3 coordinates (x + z first), which
-        // the reference uses: the lengths are then identical, not within a rounding
-        d[k] = std::sqrt((dx * dx + dz * dz) + dy * dy);
-        // written as "out of range" so that a NaN previous length compares false: passes
-        if (std::abs(d[k] - links.mid[k]) > links.half[k] ||
-            std::abs(d[k] - prev_len[k]) > links.step[k])
+    for (int64_t k = 0; k < links.n; ++k)
+        if (link_fails(z + 3 * links.a[k], z + 3 * links.b[k], k, links, prev_len, d))
             return false;
-    }
     return true;
 }
 
@@ -56,9 +67,7 @@ bool nearest_step(const double* pred, const double* S, int64_t T, const int64_t*
                   const double* cap2, int64_t K, const double* points, int64_t N,
                   double gate, const TrackLinks& links, const double* prev_len,
                   int64_t* assigned, double* d, int64_t* taken) {
-    for (int64_t k = 0; k < links.n; ++k)
-        if (links.a[k] < 0 || links.a[k] >= T || links.b[k] < 0 || links.b[k] >= T)
-            throw std::invalid_argument("link end out of range");
+    check_link_ends(links, T);
     for (int64_t i = 0; i < K; ++i)
         if (act[i] < 0 || act[i] >= T) throw std::invalid_argument("track out of range");
     if (N < K) return false;  // (N == 0 then means K == 0: nothing to assign)
@@ -91,13 +100,7 @@ bool nearest_step(const double* pred, const double* S, int64_t T, const int64_t*
             d[k] = NAN;  // an end unlabeled: no length, and no test
             continue;
         }
-        const double* p = points + 3 * ia;
-        const double* q = points + 3 * ib;
-        const double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-        d[k] = std::sqrt((dx * dx + dz * dz) + dy * dy);  // einsum's order, see track_step
-        if (std::abs(d[k] - links.mid[k]) > links.half[k] ||
-            std::abs(d[k] - prev_len[k]) > links.step[k])
-            return false;
+        if (link_fails(points + 3 * ia, points + 3 * ib, k, links, prev_len, d)) return false;
     }
     return true;
 }

@@ -13,6 +13,33 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from mocapkit._backend import core
+from mocapkit.track._assign import mahalanobis2
+
+
+def link_lengths(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(L,) distances between points ``a`` and ``b`` (L,) (point indices; NaN where either
+    is -1), summed as the C++ steps sum them (NumPy's einsum order)."""
+    if len(points) == 0:
+        return np.full(len(a), np.nan)
+    # all links at once (a -1 end indexes some point: masked after)
+    vec = points[a]
+    vec -= points[b]
+    d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
+    d[(a < 0) | (b < 0)] = np.nan
+    return d
+
+
+def out_of_range(d: np.ndarray, mid: np.ndarray, half: np.ndarray, prev_len: np.ndarray,
+                 step: np.ndarray) -> np.ndarray:
+    """(L,) bool: lengths ``d`` out of their range (``|d - mid| > half``) or changed by more
+    than ``step`` since ``prev_len`` (a NaN length or previous length compares False)."""
+    return (np.abs(d - mid) > half) | (np.abs(d - prev_len) > step)
+
+
+def cap_costs(cost: np.ndarray, S: np.ndarray, cap2: np.ndarray) -> None:
+    """Close, in place, the (K, N) Mahalanobis ``cost`` of each row beyond its squared
+    reach ``cap2`` (K,) (``+inf``: none): ``c S > reach^2`` is ``|z - p|^2 > reach^2``."""
+    cost[cost * S[:, None] > cap2[:, None]] = np.inf
 
 
 def track_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
@@ -65,11 +92,8 @@ def track_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndar
         return False
     best[:] = near
     np.take(points, near, axis=0, out=z)
-    vec = z[link_a]
-    vec -= z[link_b]
-    d[:] = np.sqrt(np.einsum("ld,ld->l", vec, vec))
-    # lo <= d <= hi as |d - mid| <= half; a NaN previous length compares False
-    return not ((np.abs(d - mid) > half).any() or (np.abs(d - prev_len) > step).any())
+    d[:] = link_lengths(z, link_a, link_b)
+    return not out_of_range(d, mid, half, prev_len, step).any()
 
 
 def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
@@ -106,9 +130,8 @@ def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.nd
     """
     if len(points) < act.size:
         return False
-    cost = cdist(pred[act], points, "sqeuclidean") / S[act][:, None]  # mahalanobis2
-    capped = cost * S[act][:, None] > cap2[:, None]
-    cost[capped] = np.inf
+    cost = mahalanobis2(pred[act], S[act], points)
+    cap_costs(cost, S[act], cap2)
     near = cost.argmin(axis=1)
     if not (cost[np.arange(act.size), near] < gate).all():
         return False
@@ -116,16 +139,8 @@ def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.nd
         return False
     assigned.fill(-1)
     assigned[act] = near
-    if len(points) == 0:  # (then no track either)
-        d.fill(np.nan)
-        return True
-    a, b = assigned[link_a], assigned[link_b]
-    # all links at once (an unassigned end, -1, indexes some point: masked after)
-    vec = points[a]
-    vec -= points[b]
-    d[:] = np.sqrt(np.einsum("ld,ld->l", vec, vec))
-    d[(a < 0) | (b < 0)] = np.nan
-    return not ((np.abs(d - mid) > half) | (np.abs(d - prev_len) > step)).any()
+    d[:] = link_lengths(points, assigned[link_a], assigned[link_b])
+    return not out_of_range(d, mid, half, prev_len, step).any()
 
 
 def bound_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,

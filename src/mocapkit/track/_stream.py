@@ -19,7 +19,7 @@ from mocapkit._backend import core
 from mocapkit.errors import MocapkitError
 from mocapkit.template.model import Template
 from mocapkit.track._assign import assign, gate_threshold, mahalanobis2
-from mocapkit.track._fast import bound_step
+from mocapkit.track._fast import bound_step, cap_costs, link_lengths, out_of_range
 from mocapkit.track._kalman import (
     DEFAULT_ACCELERATION,
     DEFAULT_NOISE,
@@ -361,11 +361,7 @@ class Labeler(Recovery):
         act = np.flatnonzero(self.active)
         if len(pts) < act.size:
             return None
-        # the gates of coasting markers closed beyond their reach, as in _cap_coasting
-        cap2 = np.full(act.size, np.inf)
-        rows = np.flatnonzero(self.miss[act] > 0)
-        if rows.size:
-            cap2[rows] = self._reach(act[rows]) ** 2
+        cap2 = self._coasting_reach2(act)  # the gates of coasting markers, as below
         assigned = np.empty(self.n_slots, dtype=np.int64)
         d = np.empty(len(self.link))
         if len(self._taken) < len(pts):
@@ -421,14 +417,17 @@ class Labeler(Recovery):
         several frames with the accelerations a body can reach, a marker's gate grows
         over its neighbours' points (a lost toe marker's over the fifth metatarsal's),
         and a point that far is as likely theirs."""
+        if (self.miss[tracks] > 0).any():
+            cap_costs(cost, self.kf.innovation_var(tracks), self._coasting_reach2(tracks))
+
+    def _coasting_reach2(self, tracks: np.ndarray) -> np.ndarray:
+        """(K,) squared reach of each of ``tracks`` that is coasting, ``+inf`` for the
+        others (see :meth:`_cap_coasting`)."""
+        cap2 = np.full(tracks.size, np.inf)
         rows = np.flatnonzero(self.miss[tracks] > 0)
-        if rows.size == 0:
-            return
-        k = tracks[rows]
-        S = self.kf.innovation_var(k)
-        sub = cost[rows]
-        sub[sub * S[:, None] > self._reach(k)[:, None] ** 2] = np.inf
-        cost[rows] = sub
+        if rows.size:
+            cap2[rows] = self._reach(tracks[rows]) ** 2
+        return cap2
 
     def _reach(self, slots: np.ndarray) -> np.ndarray:
         """(K,) how far from its prediction each coasting marker may take a point (see
@@ -459,20 +458,11 @@ class Labeler(Recovery):
     def _out_of_range(self, d: np.ndarray) -> np.ndarray:
         """(L,) bool: link lengths ``d`` (L,) out of range or changed too much since the
         last frame (NaN, an end unlabeled or no previous length, compares False)."""
-        return (np.abs(d - self._link_mid) > self._link_half) | \
-            (np.abs(d - self.prev_len) > self.link_step)
+        return out_of_range(d, self._link_mid, self._link_half, self.prev_len, self.link_step)
 
     def _link_lengths(self, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """(L,) length of every link with both ends labeled, NaN elsewhere."""
-        a, b = assigned[self._link_a], assigned[self._link_b]
-        if len(pts) == 0:
-            return np.full(len(a), np.nan)
-        # all links at once (an unlabeled end, -1, indexes some point: masked after)
-        vec = pts[a]
-        vec -= pts[b]
-        d = np.sqrt(np.einsum("ld,ld->l", vec, vec))
-        d[(a < 0) | (b < 0)] = np.nan
-        return d
+        return link_lengths(pts, assigned[self._link_a], assigned[self._link_b])
 
     def _reject_links(self, assigned: np.ndarray, pts: np.ndarray, forced: np.ndarray,
                       score: np.ndarray) -> np.ndarray | None:
