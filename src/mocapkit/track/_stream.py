@@ -393,7 +393,7 @@ class Labeler(Recovery):
         return labels
 
     def _check(self, points) -> np.ndarray:
-        pts = np.asarray(points, dtype=np.float64)
+        pts = np.ascontiguousarray(points, dtype=np.float64)  # (the C++ steps take this)
         if pts.size == 0:
             return np.empty((0, 3))
         if pts.ndim != 2 or pts.shape[1] != 3:
@@ -522,18 +522,14 @@ class Labeler(Recovery):
         NumPy passes less); :meth:`_advance_reference` is the reference."""
         d = self._link_lengths(assigned, pts) if lengths is None else lengths
         if self._ext is not None:
+            # (the state arrays are the Labeler's own, of the layout the binding takes)
             snap = _NO_SNAPSHOT if self.snapshot is None else self.snapshot
-            try:
-                lost = self._ext.advance(assigned, pts, d, self.frame, self._len_keep,
-                                         self.max_coast, self.active, self.miss, self.last,
-                                         snap, self.prev_len, self._len_frame,
-                                         self._try_wait, self._next_try)
-            except TypeError:  # an array of another layout (nothing was changed)
-                pass
-            else:
-                if lost:
-                    self.flags.add("lost")
-                return
+            if self._ext.advance(assigned, pts, d, self.frame, self._len_keep,
+                                 self.max_coast, self.active, self.miss, self.last, snap,
+                                 self.prev_len, self._len_frame, self._try_wait,
+                                 self._next_try):
+                self.flags.add("lost")
+            return
         self._advance_reference(assigned, pts, d, have)
 
     def _advance_reference(self, assigned: np.ndarray, pts: np.ndarray, d: np.ndarray,
