@@ -305,7 +305,6 @@ class Featurizer:
         out[rows[inside]] = (fit + shift)[inside]
         return out
 
-
     def _with_edge_poses(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
                          observed: np.ndarray, near: list[int], rows: np.ndarray,
                          lo: np.ndarray, hi: np.ndarray, gap_of: np.ndarray,
@@ -333,8 +332,7 @@ class Featurizer:
             np.tile(allowed, (3, 1)), pose=np.concatenate(poses), residual=True,
             spread=distance_spread(k, near, Y, observed))
         ests, weights = [fits[:n]], [1.0 / (res[:n] ** 2 + 1.0)]
-        edge_fits = [(fits[n:2 * n], res[n:2 * n]), (fits[2 * n:], res[2 * n:])]
-        (fa, ra), (fb, rb) = edge_fits
+        (fa, ra), (fb, rb) = (fits[n:2 * n], res[n:2 * n]), (fits[2 * n:], res[2 * n:])
         good_a, good_b = np.isfinite(fa).all(axis=1), np.isfinite(fb).all(axis=1)
         t = (rows - lo[gap_of]) / np.maximum(hi - lo, 1)[gap_of]
         ta = np.where(good_a & good_b, 1.0 - t, good_a.astype(float))  # weight of edge a

@@ -55,11 +55,12 @@ def predicted_pose(k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree,
     """(R, S, 3) offsets from ``k`` of its :func:`neighbourhood` at frames ``rows``: the
     (N, M, 3) unit bone directions ``F1`` at ``lengths``, chained outward from ``k``."""
     F1r = F1[rows]
+    reach = neighbourhood(tree, k, radius)
     P = {k: np.zeros((len(rows), 3))}
-    for j, via, down in neighbourhood(tree, k, radius):
+    for j, via, down in reach:
         # bone j hangs from its parent; parent = child - bone
         P[j] = P[via] + F1r[:, j] * lengths[j] if down else P[via] - F1r[:, via] * lengths[via]
-    return np.stack([P[j] for j, _, _ in neighbourhood(tree, k, radius)], axis=1)
+    return np.stack([P[j] for j, _, _ in reach], axis=1)
 
 
 def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
