@@ -115,6 +115,11 @@ def test_label_adapts_automatically_to_a_scaled_subject(template):
     assert template.name in res.stats["adapted"]
     assert scores["accuracy"] > 0.85
     assert scores["wrong_rate"] < 0.005
+    # the markers calibration left out keep an empty trajectory each in the output
+    out = res.to_trial()
+    assert res.left_out and set(template.marker_names) <= set(out.labels)
+    for name in res.left_out:
+        assert np.isnan(out.positions[:, out.labels.index(name)]).all()
 
 
 def test_same_subject_is_not_adapted(template):
