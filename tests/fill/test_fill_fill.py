@@ -141,3 +141,18 @@ def test_nothing_to_fill_and_absurd_coordinates_are_refused(body_trial):
         fill(huge)
     with pytest.raises(MocapkitError, match="smoothing"):
         fill(body_trial, method="woltring", smoothing=float("nan"))
+
+
+def test_short_gaps_pick_the_spline_from_tests_over_the_whole_trial(body_trial):
+    """Short gaps get the cubic spline unless the Woltring spline wins clearly on hidden
+    samples spread over the trial (also where dropouts leave no long whole stretch)."""
+    from mocapkit.fill._fill import Problem, _short_method
+
+    rng = np.random.default_rng(0)
+    clean = body_trial.copy()
+    clean.positions[rng.random(clean.missing.shape) < 0.3] = np.nan
+    assert _short_method(Problem(clean), 3, 1) == "spline"
+    noisy = body_trial.copy()
+    noisy.positions += rng.normal(0.0, 5.0, noisy.positions.shape)  # 5 mm of noise
+    noisy.positions[rng.random(noisy.missing.shape) < 0.1] = np.nan
+    assert _short_method(Problem(noisy), 3, 1) == "woltring"

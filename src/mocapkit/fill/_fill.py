@@ -232,11 +232,17 @@ def _test_intervals(w: Window, ok: np.ndarray, n: int = 2) -> list[tuple[int, in
     return out[:n]
 
 
+def _absent(w: Window) -> np.ndarray:
+    """(M,) bool: ``w.m`` and every marker that is not visible through the real gap."""
+    absent = ~np.isfinite(w.x[w.s - 1:w.e + 1]).all(axis=(0, 2))
+    absent[w.m] = True
+    return absent
+
+
 def _hide(w: Window, a: int, b: int) -> Window:
     """The window with rows ``a .. b - 1`` hidden for ``w.m`` and for every marker that is
     not visible through the real gap: the test stretch copies the gap's visibility."""
-    absent = ~np.isfinite(w.x[w.s - 1:w.e + 1]).all(axis=(0, 2))
-    absent[w.m] = True
+    absent = _absent(w)
     x = w.x.copy()
     x[a:b, absent] = np.nan
     return Window(x, w.offset, w.m, a, b)
@@ -493,19 +499,22 @@ def _interpolate(p: Problem, name: str, x: np.ndarray, rows: np.ndarray, m: int)
     return woltring_fill(x, rows, p.lam(m))
 
 
-def _short_method(p: Problem, m: int, length: int, n_tests: int = 4) -> str:
+def _short_method(p: Problem, m: int, length: int, n_tests: int = 32) -> str:
     """Cubic or Woltring spline for short gaps of marker ``m``: whichever reconstructs
-    ``n_tests`` hidden observed stretches of about this length better (ties: the cubic).
-    Lengths are tested in powers of 2."""
+    ``n_tests`` hidden observed stretches of about this length, spread evenly over the
+    trial, better (the Woltring spline must win by 30 %: the cubic one keeps fast
+    movements that the smoothing takes off). Lengths are tested in powers of 2."""
     length = 1 << max(int(length) - 1, 0).bit_length()
     key = (m, length)
     if key not in p.short_choice:
         ctx = max(2 * length, 12)
         ok = p.observed[:, m]
         n = len(ok)
-        span = length + 2 * ctx
+        # any observed stretch with observed edges, other gaps around it or not: fully
+        # observed spans cluster where the motion is calm, and would test only there
+        span = length + 2
         csum = np.concatenate([[0], np.cumsum(ok)])
-        starts = np.flatnonzero(csum[span:] - csum[:-span] == span) + ctx  # gap starts
+        starts = np.flatnonzero(csum[span:] - csum[:-span] == span) + 1  # gap starts
         choice = "spline"
         if starts.size:
             picks = starts[np.linspace(0, starts.size - 1, min(n_tests, starts.size))
@@ -519,7 +528,7 @@ def _short_method(p: Problem, m: int, length: int, n_tests: int = 4) -> str:
                 rows = np.arange(s - a, s - a + length)
                 for name in err:
                     err[name] += float(np.sum((_interpolate(p, name, x, rows, m) - truth) ** 2))
-            choice = "woltring" if err["woltring"] < err["spline"] else "spline"
+            choice = "woltring" if err["woltring"] < 0.7 * err["spline"] else "spline"
         p.short_choice[key] = choice
     return p.short_choice[key]
 
@@ -576,9 +585,10 @@ def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
     tests = {}
     for g in long:
         w = p.window(g.marker, g.start, g.stop, _context(p, g.length, "average"))
+        absent = _absent(w)  # the test stretch copies the gap's visibility, as in _hide
         for a, b in _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), g.marker]):
             tests[(g.marker, w.offset + a, w.offset + b)] = True
-            hidden.positions[w.offset + a:w.offset + b, g.marker] = np.nan
+            hidden.positions[w.offset + a:w.offset + b, absent] = np.nan
     if not tests:
         return {}
     vmask = np.zeros(p.observed.shape, dtype=bool)
