@@ -22,11 +22,13 @@ nb::ndarray<nb::numpy, T, nb::ndim<1>> to_numpy(std::vector<T>&& v) {
 
 void bind_identify(nb::module_& m);  // defined in the identify section below
 void bind_track(nb::module_& m);     // defined in the track section below
+void bind_fit(nb::module_& m);       // defined in the fit section below
 
 NB_MODULE(_core, m) {
     m.doc() = "mocapkit C++ core";
     bind_identify(m);
     bind_track(m);
+    bind_fit(m);
 
     m.def(
         "sorted_pairs",
@@ -412,4 +414,67 @@ void bind_track(nb::module_& m) {
         "active"_a.noconvert(), "miss"_a.noconvert(), "last"_a.noconvert(),
         "snapshot"_a.noconvert(), "prev_len"_a.noconvert(), "len_frame"_a.noconvert(),
         "try_wait"_a.noconvert(), "next_try"_a.noconvert());
+}
+
+// -- fit: the LSTM decode's placement from the neighbourhood (mocapkit.fill.lstm._fit) ----
+#include "mocapkit/fit.hpp"
+
+void bind_fit(nb::module_& m) {
+    using Stack = nb::ndarray<const double, nb::shape<-1, -1, 3>, nb::c_contig, nb::device::cpu>;
+    using Weights = nb::ndarray<const double, nb::shape<-1, -1>, nb::c_contig, nb::device::cpu>;
+    using OutPoints = nb::ndarray<double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+    using OutVector = nb::ndarray<double, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+    using OutFlags = nb::ndarray<bool, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+    m.def(
+        "rigid_fits",
+        [](Stack P, Stack Y, Weights w, int iterations, double tol, OutPoints out,
+           OutVector res, OutFlags slow) {
+            const size_t R = P.shape(0), S = P.shape(1);
+            if (Y.shape(0) != R || Y.shape(1) != S || w.shape(0) != R || w.shape(1) != S)
+                throw nb::value_error("P and Y must be (R, S, 3) and w (R, S)");
+            if (out.shape(0) != R || res.shape(0) != R || slow.shape(0) != R)
+                throw nb::value_error("out, res and slow must have one row per fit");
+            nb::gil_scoped_release release;
+            mocapkit::rigid_fits(P.data(), Y.data(), w.data(), static_cast<int64_t>(R),
+                                 static_cast<int64_t>(S), iterations, tol, out.data(),
+                                 res.data(), slow.data());
+        },
+        "P"_a, "Y"_a, "w"_a, "iterations"_a, "tol"_a, "out"_a.noconvert(),
+        "res"_a.noconvert(), "slow"_a.noconvert());
+
+    using Positions = nb::ndarray<const double, nb::shape<-1, -1, 3>, nb::c_contig,
+                                  nb::device::cpu>;
+    using Seen = nb::ndarray<const bool, nb::shape<-1, -1>, nb::c_contig, nb::device::cpu>;
+    using Indices = nb::ndarray<const int64_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+    m.def(
+        "distance_spread",
+        [](Positions Y, Seen observed, int64_t k, Indices near, int64_t step, OutVector sd) {
+            const size_t N = Y.shape(0), M = Y.shape(1), S = near.shape(0);
+            if (observed.shape(0) != N || observed.shape(1) != M)
+                throw nb::value_error("observed must be (N, M) for Y of (N, M, 3)");
+            if (sd.shape(0) != S || step < 1)
+                throw nb::value_error("sd needs one entry per neighbour, and step >= 1");
+            try {
+                nb::gil_scoped_release release;
+                mocapkit::distance_spread(Y.data(), observed.data(), static_cast<int64_t>(N),
+                                          static_cast<int64_t>(M), k, near.data(),
+                                          static_cast<int64_t>(S), step, sd.data());
+            } catch (const std::invalid_argument& e) {
+                throw nb::value_error(e.what());
+            }
+        },
+        "Y"_a, "observed"_a, "k"_a, "near"_a, "step"_a, "sd"_a.noconvert());
+
+    using Vector = nb::ndarray<const double, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+    m.def(
+        "onto_bones",
+        [](OutPoints x, Positions A, Vector L, int iterations, double tol) {
+            const size_t N = x.shape(0), E = A.shape(0);
+            if (A.shape(1) != N || L.shape(0) != E)
+                throw nb::value_error("A must be (E, N, 3) and L (E,) for x of (N, 3)");
+            nb::gil_scoped_release release;
+            mocapkit::onto_bones(x.data(), static_cast<int64_t>(N), A.data(), L.data(),
+                                 static_cast<int64_t>(E), iterations, tol);
+        },
+        "x"_a.noconvert(), "A"_a, "L"_a, "iterations"_a, "tol"_a);
 }

@@ -161,3 +161,41 @@ def test_fast_path_skips_the_fit(tiny_model):
     fitted = fill_lstm(trial, model=tiny_model)
     assert not np.array_equal(fitted.positions, fast.positions)
     assert fitted.log[-1]["params"]["fit"] and not fast.log[-1]["params"]["fit"]
+
+
+@pytest.mark.parametrize("widen", [{"max_segment": 3}, {"rigid_partner": 1.0}])
+def test_a_thin_neighbourhood_widens_or_takes_rigid_partners(body_trial, widen):
+    """S1M3 ends its chain: one bone away it has one neighbour, too few to fit. Widening
+    the radius while fewer than 3 are seen, or taking the markers that move rigidly with
+    it (its segment's), gives the fit its neighbours back."""
+    import dataclasses
+
+    plain, Y = _setup(body_trial, segment=1)
+    wide = dataclasses.replace(plain, **widen)
+    centre = plain.centre(Y)
+    X_turned, _ = plain.features(_turned(Y - centre[:, None]), np.zeros_like(centre))
+    fill = np.zeros(Y.shape[:2], dtype=bool)
+    k = body_trial.index("S1M3")
+    fill[80:200, k] = True
+    hidden = np.where(fill[..., None], np.nan, Y)
+    a = plain.positions(X_turned, hidden, centre, fill, match_edges=False)
+    b = wide.positions(X_turned, hidden, centre, fill, match_edges=False)
+    assert np.abs(a[fill] - Y[fill]).max() > 10.0
+    np.testing.assert_allclose(b[fill], Y[fill], atol=1e-6)
+    np.testing.assert_array_equal(b[~fill], Y[~fill])
+
+
+def test_the_radius_widens_only_for_the_gaps_that_need_it(body_trial):
+    plain, Y = _setup(body_trial, segment=1)
+    import dataclasses
+
+    wide = dataclasses.replace(plain, max_segment=4, min_neighbours=3)
+    observed = np.ones(Y.shape[:2], dtype=bool)
+    k = body_trial.index("S1M1")  # one bone away: S1M0 and S1M2; two: S1M3, S0M0, S2M0
+    observed[10:20, k] = observed[50:60, k] = False
+    for name in ("S1M0", "S1M3", "S0M0"):  # hidden around the second gap
+        observed[45:65, body_trial.index(name)] = False
+    gaps = np.array([[10, 20], [50, 60]])
+    unseen = np.vstack([np.zeros((1, observed.shape[1]), int), np.cumsum(~observed, axis=0)])
+    np.testing.assert_array_equal(wide._gap_radius(k, unseen, gaps, []), [2, 3])
+    np.testing.assert_array_equal(plain._gap_radius(k, unseen, gaps, []), [1, 1])

@@ -24,11 +24,14 @@ MODELS: dict[str, tuple[str, bool, float, str]] = {
 # option of every model; on the CMU data it helped 0.1 s gaps and hurt 100-600-frame ones.
 DEFAULT_DIR = Path(__file__).resolve().parent / "default"
 # how bone models place a missing marker (config "decode"): by fitting the predicted
-# neighbourhood within 3 bones onto its observed markers, then onto its bone lengths, the
-# gap-edge shift fading over 0.3 s, for gaps of 0.05 s or more (see Featurizer); models
-# without the key place it from its parent and children
+# neighbourhood within 3 bones (up to 6 while fewer than 4 are seen, plus the markers
+# rigid with it to 5 mm) and the observed edge poses onto its observed markers, then onto
+# its bone lengths, the gap-edge shift fading over 0.3 s, for gaps of 0.05 s or more (see
+# Featurizer); models without the key place it from its parent and children
 DECODE = {"segment_radius": 3, "rigid_floor_mm": 10.0, "bone_iterations": 20,
-          "edge_decay_s": 0.3, "fit_min_gap_s": 0.05}
+          "edge_decay_s": 0.3, "fit_min_gap_s": 0.05, "edge_poses": True,
+          "edge_floor_mm": 3.0, "max_radius": 6, "min_neighbours": 4,
+          "rigid_partner_mm": 5.0}
 
 
 def _torch():
@@ -97,7 +100,10 @@ def make_model(config: dict, state_dict: dict | None = None) -> LstmModel:
                       edge_decay=float(decode.get("edge_decay_s", 0.0)),
                       fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)),
                       edge_poses=bool(decode.get("edge_poses", False)),
-                      edge_floor=float(decode.get("edge_floor_mm", 3.0)))
+                      edge_floor=float(decode.get("edge_floor_mm", 3.0)),
+                      max_segment=int(decode.get("max_radius", 0)),
+                      min_neighbours=int(decode.get("min_neighbours", 3)),
+                      rigid_partner=float(decode.get("rigid_partner_mm", 0.0)))
     net = GapLSTM(NetConfig(**config["net"]))
     if state_dict is not None:
         try:

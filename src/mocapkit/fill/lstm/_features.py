@@ -108,6 +108,21 @@ class Featurizer:
         Seconds; with the rate known, gaps shorter than this are not fitted: over a few
         frames the parent and children estimates, shifted linearly to meet the gap's
         ends, are all but exact (single-frame dropouts: 0.28 cm against 1.0 cm fitted).
+    edge_poses : bool
+        Also fit the neighbourhood's observed poses at the gap's two edge frames
+        (:meth:`_with_edge_poses`).
+    edge_floor : float
+        Millimetres, the ``floor`` of the neighbour weights of those edge-pose fits.
+    max_segment, min_neighbours : int
+        A gap with fewer than ``min_neighbours`` markers seen through it within
+        ``segment`` bones is fitted with a radius widened one bone at a time, up to
+        ``max_segment``, until it has them (a limb hidden with the marker: on the CMU
+        test parts, 100-frame gaps of 15 and 30 markers, one marker set per file, 5.7 ->
+        3.6 cm and 14.5 -> 9.3 cm with ``rigid_partner`` 5).
+    rigid_partner : float
+        Millimetres; when > 0, markers whose distance to the marker varies by less (s.d.
+        over the trial) join its neighbourhood however many bones away (a head's four
+        markers: a back-head marker fitted to the other three).
     """
 
     kind: str
@@ -122,6 +137,9 @@ class Featurizer:
     fit_min_gap: float = 0.0   # s; shorter gaps are not fitted
     edge_poses: bool = False   # also fit the observed poses at the gap's edges
     edge_floor: float = 3.0    # mm, the floor of the neighbour weights of those fits
+    max_segment: int = 0       # the radius may widen up to this for a gap ...
+    min_neighbours: int = 3    # ... while fewer neighbours than this are seen through it
+    rigid_partner: float = 0.0  # mm; markers whose distance to k varies less also fit
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -186,6 +204,7 @@ class Featurizer:
         (N, M, 3) ndarray
             ``Y`` with the ``fill`` samples replaced.
         """
+        Y = np.ascontiguousarray(Y, dtype=np.float64)  # once, for the C++ routines
         observed = ~np.isnan(Y).any(axis=2)
         if self.kind == "bone":
             F1, _ = unit_bones(pred, self.tree)
@@ -196,6 +215,7 @@ class Featurizer:
         # that a missing child can hang from a parent that is itself missing
         est = np.where(observed[..., None], Y, np.nan)
         out = Y.copy()
+        unseen = None  # built when a first gap is fitted
         for k in self.tree.order:
             miss = ~observed[:, k]
             if not miss.any():
@@ -227,8 +247,11 @@ class Featurizer:
                 anchors = [a(W) for a in anchors]
             guess = _nanmean(anchors)
             if self.kind == "bone" and self.segment > 0:  # the gaps the fit can be made for
+                if unseen is None:  # (N + 1, M) unseen frames counted so far, for all k
+                    unseen = np.vstack([np.zeros((1, observed.shape[1]), int),
+                                        np.cumsum(~observed, axis=0)])
                 fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate,
-                                        every)[W]
+                                        every, unseen)[W]
                 guess = np.where(np.isfinite(fitted), fitted, guess)
             est[W[~seen], k] = guess[~seen]
             todo = fill[W, k]
@@ -237,7 +260,7 @@ class Featurizer:
 
     def _fit_gaps(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
                   observed: np.ndarray, est: np.ndarray, match_edges: bool,
-                  rate: float | None, every: int = 1) -> np.ndarray:
+                  rate: float | None, every: int, unseen: np.ndarray) -> np.ndarray:
         """(N, 3) marker ``k`` in each of its gaps the neighbourhood fit can be made for
         (:func:`~mocapkit.fill.lstm._fit.neighbourhood_fit`), moved onto its bone lengths
         and shifted to meet its observations at the gap's ends; NaN in the other frames.
@@ -255,14 +278,55 @@ class Featurizer:
         out = np.full((n, 3), np.nan)
         if not len(gaps):
             return out
+        spread = distance_spread(k, list(range(self.tree.n_markers)), Y, observed)
+        partners = []
+        if self.rigid_partner > 0:  # markers that move rigidly with k, however far in bones
+            partners = [j for j in np.flatnonzero(spread < self.rigid_partner) if j != k]
+        radius = self._gap_radius(k, unseen, gaps, partners)
+        for r in np.unique(radius):
+            self._fit_runs(k, F1, lengths, Y, observed, est, match_edges, rate, every,
+                           gaps[radius == r], int(r), partners, spread, unseen, out)
+        return out
+
+    def _seen_throughout(self, k: int, unseen: np.ndarray, gaps: np.ndarray,
+                         radius: int, partners: list[int]) -> tuple[list[int], np.ndarray]:
+        """The markers within ``radius`` bones of ``k`` or among its rigid ``partners``
+        and, per gap, which of them are seen all through it and at its edge frames:
+        (G, S) bool (``unseen``: the running count of unseen frames, (N + 1, M))."""
+        n = len(unseen) - 1
+        lo, hi = np.maximum(gaps[:, 0] - 1, 0), np.minimum(gaps[:, 1], n - 1)  # edges
+        near = [j for j, _, _ in neighbourhood(self.tree, k, radius)]
+        near += [j for j in partners if j not in near]
+        return near, (unseen[hi + 1][:, near] - unseen[lo][:, near]) == 0
+
+    def _gap_radius(self, k: int, unseen: np.ndarray, gaps: np.ndarray,
+                    partners: list[int]) -> np.ndarray:
+        """(G,) neighbourhood radius per gap: ``segment`` bones, widened (up to
+        ``max_segment``) while fewer than ``min_neighbours`` markers are seen all through
+        the gap, as when a whole limb is hidden with the marker."""
+        radius = np.full(len(gaps), self.segment)
+        short = np.ones(len(gaps), dtype=bool)
+        for r in range(self.segment, max(self.max_segment, self.segment) + 1):
+            _, whole = self._seen_throughout(k, unseen, gaps[short], r, partners)
+            radius[short] = r
+            short[short] = whole.sum(axis=1) < self.min_neighbours
+            if not short.any():
+                break
+        return radius
+
+    def _fit_runs(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
+                  observed: np.ndarray, est: np.ndarray, match_edges: bool,
+                  rate: float | None, every: int, gaps: np.ndarray, radius: int,
+                  partners: list[int], spread: np.ndarray, unseen: np.ndarray,
+                  out: np.ndarray) -> None:
+        """:meth:`_fit_gaps` for ``gaps`` with a neighbourhood of ``radius`` bones,
+        written into ``out``."""
+        n = len(Y)
         lo, hi = np.maximum(gaps[:, 0] - 1, 0), np.minimum(gaps[:, 1], n - 1)  # edges
         size = hi - lo + 1
         gap_of = np.repeat(np.arange(len(gaps)), size)
         rows = lo[gap_of] + np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
-        near = [j for j, _, _ in neighbourhood(self.tree, k, self.segment)]
-        unseen = np.vstack([np.zeros((1, len(near)), int),
-                            np.cumsum(~observed[:, near], axis=0)])
-        whole = (unseen[hi + 1] - unseen[lo]) == 0            # (gaps, S) seen throughout
+        near, whole = self._seen_throughout(k, unseen, gaps, radius, partners)
         # fitted rows: every `every`-th of each gap and its last (its edges stay exact);
         # in between linear (never across gaps: each one's ends are fitted), before the
         # bone projection so that every frame meets its bone lengths
@@ -271,10 +335,11 @@ class Featurizer:
         sub = at[(pos % max(every, 1) == 0) | (rows == hi[gap_of])]
         if self.edge_poses and len(near) >= 3:
             fit = self._with_edge_poses(k, F1, lengths, Y, observed, near, rows[sub], lo,
-                                        hi, gap_of[sub], whole[gap_of[sub]])
+                                        hi, gap_of[sub], whole[gap_of[sub]], spread[near])
         else:
-            fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, self.segment,
-                                    self.rigid_floor, rows[sub], whole[gap_of[sub]])
+            fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, near,
+                                    self.rigid_floor, rows[sub], whole[gap_of[sub]],
+                                    spread=spread[near])
         if len(sub) < len(rows):
             fit = np.stack([np.interp(at, sub, fit[:, i]) for i in range(3)], axis=1)
         if self.bone_iterations > 0:  # back onto the bones to its parent and seen children
@@ -303,12 +368,11 @@ class Featurizer:
                                np.where(has_b[gap_of], hi[gap_of] - rows, n))
                 shift *= np.exp(-d / (self.edge_decay * rate))[:, None]
         out[rows[inside]] = (fit + shift)[inside]
-        return out
 
     def _with_edge_poses(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
                          observed: np.ndarray, near: list[int], rows: np.ndarray,
                          lo: np.ndarray, hi: np.ndarray, gap_of: np.ndarray,
-                         allowed: np.ndarray) -> np.ndarray:
+                         allowed: np.ndarray, spread: np.ndarray) -> np.ndarray:
         """(R, 3) marker ``k`` at gap rows ``rows``: the fit of the predicted pose
         averaged with the fits of the neighbourhood's observed poses at the gap's two
         edges, each weighted by ``1 / (residual^2 + (1 mm)^2)``.
@@ -320,7 +384,7 @@ class Featurizer:
         neighbourhood bends (wrist against elbow) the network's pose explains the
         neighbours better and takes over.  The three fits run as one batch.
         """
-        poses = [predicted_pose(k, F1, lengths, self.tree, self.segment, rows)]
+        poses = [predicted_pose(k, F1, lengths, self.tree, near, rows)]
         for edge in (lo[gap_of], hi[gap_of]):
             seen = observed[edge][:, near] & observed[edge, k][:, None]
             poses.append(np.where(seen[..., None], Y[edge][:, near] - Y[edge, k][:, None],
@@ -328,9 +392,9 @@ class Featurizer:
         n = len(rows)
         floor = np.repeat([self.rigid_floor, self.edge_floor, self.edge_floor], n)
         fits, res = neighbourhood_fit(
-            k, F1, lengths, Y, observed, self.tree, self.segment, floor, np.tile(rows, 3),
+            k, F1, lengths, Y, observed, self.tree, near, floor, np.tile(rows, 3),
             np.tile(allowed, (3, 1)), pose=np.concatenate(poses), residual=True,
-            spread=distance_spread(k, near, Y, observed))
+            spread=spread)
         ests, weights = [fits[:n]], [1.0 / (res[:n] ** 2 + 1.0)]
         (fa, ra), (fb, rb) = (fits[n:2 * n], res[n:2 * n]), (fits[2 * n:], res[2 * n:])
         good_a, good_b = np.isfinite(fa).all(axis=1), np.isfinite(fb).all(axis=1)

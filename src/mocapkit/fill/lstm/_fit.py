@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocapkit import _backend
 from mocapkit.fill.lstm._skeleton import BoneTree
 
 
@@ -17,7 +18,15 @@ def gap_runs(flags: np.ndarray) -> np.ndarray:
 
 def neighbourhood(tree: BoneTree, k: int, radius: int) -> list[tuple[int, int, bool]]:
     """Markers within ``radius`` bones of ``k``, outward from it: ``(marker, reached
-    from, down)``, ``down`` when the marker is a child of the one it is reached from."""
+    from, down)``, ``down`` when the marker is a child of the one it is reached from
+    (walked once per tree, marker and radius: do not modify the list)."""
+    key = (int(k), int(radius))
+    if key not in tree._walks:
+        tree._walks[key] = _walk(tree, k, radius)
+    return tree._walks[key]
+
+
+def _walk(tree: BoneTree, k: int, radius: int) -> list[tuple[int, int, bool]]:
     seen, frontier, out = {k}, [k], []
     for _ in range(radius):
         nxt = []
@@ -37,9 +46,27 @@ def neighbourhood(tree: BoneTree, k: int, radius: int) -> list[tuple[int, int, b
 def distance_spread(k: int, near: list[int], Y: np.ndarray,
                     observed: np.ndarray) -> np.ndarray:
     """(S,) standard deviation (mm) of the distance from ``k`` to each of ``near`` over
-    the frames both are seen (inf where under 2): how rigidly they move together."""
-    # over at most ~2000 evenly spread frames: a statistic, not worth a long trial's time
-    every = slice(None, None, max(1, len(Y) // 2000))
+    the frames both are seen (inf where under 2): how rigidly they move together
+    (``mocapkit._core.distance_spread``, or its reference :func:`distance_spread_numpy`)."""
+    core = _backend.core()
+    if core is None:
+        return distance_spread_numpy(k, near, Y, observed)
+    sd = np.empty(len(near))
+    core.distance_spread(np.ascontiguousarray(Y, dtype=np.float64),
+                         np.ascontiguousarray(observed, dtype=bool), int(k),
+                         np.asarray(near, dtype=np.int64), _spread_step(len(Y)), sd)
+    return sd
+
+
+def _spread_step(n: int) -> int:
+    # over at most ~1000 evenly spread frames: a statistic, not worth a long trial's time
+    return max(1, n // 1000)
+
+
+def distance_spread_numpy(k: int, near: list[int], Y: np.ndarray,
+                          observed: np.ndarray) -> np.ndarray:
+    """The NumPy reference of :func:`distance_spread`."""
+    every = slice(None, None, _spread_step(len(Y)))
     both = observed[every][:, near] & observed[every][:, [k]]
     diff = np.where(both[..., None], Y[every][:, near] - Y[every][:, [k]], 0.0)
     dist = np.sqrt(np.einsum("nsi,nsi->ns", diff, diff))
@@ -51,30 +78,33 @@ def distance_spread(k: int, near: list[int], Y: np.ndarray,
 
 
 def predicted_pose(k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree,
-                   radius: int, rows: np.ndarray) -> np.ndarray:
-    """(R, S, 3) offsets from ``k`` of its :func:`neighbourhood` at frames ``rows``: the
+                   near: list[int], rows: np.ndarray) -> np.ndarray:
+    """(R, S, 3) offsets from ``k`` of the markers ``near`` at frames ``rows``: the
     (N, M, 3) unit bone directions ``F1`` at ``lengths``, chained outward from ``k``."""
     F1r = F1[rows]
-    reach = neighbourhood(tree, k, radius)
     P = {k: np.zeros((len(rows), 3))}
-    for j, via, down in reach:
+    todo = set(near) - {k}
+    for j, via, down in neighbourhood(tree, k, tree.n_markers):
+        if not todo:
+            break
         # bone j hangs from its parent; parent = child - bone
         P[j] = P[via] + F1r[:, j] * lengths[j] if down else P[via] - F1r[:, via] * lengths[via]
-    return np.stack([P[j] for j, _, _ in reach], axis=1)
+        todo.discard(j)
+    return np.stack([P[j] for j in near], axis=1)
 
 
 def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
-                    observed: np.ndarray, tree: BoneTree, radius: int,
+                    observed: np.ndarray, tree: BoneTree, near: list[int],
                     floor: float | np.ndarray = 10.0, rows: np.ndarray | None = None,
                     allowed: np.ndarray | None = None, pose: np.ndarray | None = None,
                     residual: bool = False, spread: np.ndarray | None = None):
     """(R, 3) marker ``k`` at frames ``rows`` (all when omitted) placed by fitting the
     predicted neighbourhood to the observed one, NaN where fewer than 3 neighbours are
-    seen (and ``allowed``, an (R, S) mask over the neighbours of
-    :func:`neighbourhood`, when given).
+    seen (and ``allowed``, an (R, S) mask over the neighbours ``near``, when given).
 
     The predicted local pose (the network's bone directions at the subject's lengths,
-    chained outward from ``k`` over ``radius`` bones) is moved rigidly onto the neighbours
+    chained outward from ``k`` to the markers ``near``, e.g. its :func:`neighbourhood`)
+    is moved rigidly onto the neighbours
     seen in each frame (weighted Kabsch) and carries ``k`` with it.  A neighbour weighs
     ``1 / (sd^2 + floor^2)``, ``sd`` the spread (mm) of its observed distance to ``k``:
     markers on ``k``'s own segment, whose predicted offsets the fit can trust, count most.
@@ -87,35 +117,55 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
     also returns the (R,) weighted RMS distance (mm) of the fitted neighbours from the
     observed ones: how well the pose explains the frame.
     """
-    reach = neighbourhood(tree, k, radius)
     rows = np.arange(len(Y)) if rows is None else np.asarray(rows)
     out = np.full((len(rows), 3), np.nan)
-    if len(reach) < 3:
+    if len(near) < 3:
         return out
-    near = [j for j, _, _ in reach]
     sd = distance_spread(k, near, Y, observed) if spread is None else spread
     seen = observed[rows[:, None], near] & (True if allowed is None else allowed)
     floor = np.maximum(np.broadcast_to(floor, rows.shape), 1e-6)[:, None]
     w = seen / (sd ** 2 + floor ** 2)                                    # (R, S)
-    Pn = predicted_pose(k, F1, lengths, tree, radius, rows) if pose is None else pose
+    Pn = predicted_pose(k, F1, lengths, tree, near, rows) if pose is None else pose
     w = np.where(np.isfinite(Pn).all(axis=2), w, 0.0)
     ok = ((w > 0).sum(axis=1) >= 3) & (pose is not None or np.isfinite(Pn).all(axis=(1, 2)))
     res = np.full(len(rows), np.inf)
     if ok.any():
         Pn, w = np.nan_to_num(Pn[ok]), w[ok]
         Yn = np.nan_to_num(Y[rows[ok][:, None], near])
-        w = w / w.sum(axis=1, keepdims=True)                 # normalised weights
-        # (batched matmuls, not einsum: 3-6x faster on these small last axes)
-        cp = (w[:, None] @ Pn)[:, 0]                         # cp = sum_s w_s p_s
-        cy = (w[:, None] @ Yn)[:, 0]
-        Pc, Yc = Pn - cp[:, None], Yn - cy[:, None]
-        # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
-        R = kabsch_rotations(np.swapaxes(w[..., None] * Pc, 1, 2) @ Yc)
-        out[ok] = np.einsum("rij,rj->ri", R, -cp) + cy       # k itself sits at p = 0
-        if residual:  # e^2 = sum_s w_s |R (p_s - cp) - (y_s - cy)|^2 (w normalised)
-            e = Pc @ np.swapaxes(R, 1, 2) - Yc
-            res[ok] = np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
+        out[ok], res[ok] = rigid_fits(Pn, Yn, w / w.sum(axis=1, keepdims=True))
     return (out, res) if residual else out
+
+
+def rigid_fits(P: np.ndarray, Y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, 3) marker positions and (R,) weighted RMS residuals of R weighted Kabsch fits
+    of offsets ``P`` (R, S, 3) onto neighbours ``Y`` (R, S, 3), weights ``w`` (R, S)
+    summing to 1 per fit: ``mocapkit._core.rigid_fits``, or its reference
+    :func:`rigid_fits_numpy` without the extension (and for the fits it leaves to the
+    SVD)."""
+    core = _backend.core()
+    if core is None:
+        return rigid_fits_numpy(P, Y, w)
+    n = len(P)
+    out, res, slow = np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=bool)
+    P, Y, w = (np.ascontiguousarray(a, dtype=np.float64) for a in (P, Y, w))
+    core.rigid_fits(P, Y, w, POLAR_ITERATIONS, POLAR_TOL, out, res, slow)
+    if slow.any():  # near planar or reflected: the SVD with the reflection fix
+        out[slow], res[slow] = rigid_fits_numpy(P[slow], Y[slow], w[slow])
+    return out, res
+
+
+def rigid_fits_numpy(P: np.ndarray, Y: np.ndarray,
+                     w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The NumPy reference of :func:`rigid_fits`."""
+    # (batched matmuls, not einsum: 3-6x faster on these small last axes)
+    cp = (w[:, None] @ P)[:, 0]                              # cp = sum_s w_s p_s
+    cy = (w[:, None] @ Y)[:, 0]
+    Pc, Yc = P - cp[:, None], Y - cy[:, None]
+    # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
+    R = kabsch_rotations(np.swapaxes(w[..., None] * Pc, 1, 2) @ Yc)
+    out = np.einsum("rij,rj->ri", R, -cp) + cy               # k itself sits at p = 0
+    e = Pc @ np.swapaxes(R, 1, 2) - Yc  # e^2 = sum_s w_s |R (p_s - cp) - (y_s - cy)|^2
+    return out, np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
 
 
 def _kabsch_svd(H: np.ndarray) -> np.ndarray:
@@ -139,7 +189,11 @@ def _cofactors(X: np.ndarray) -> np.ndarray:
     return a[:, :, _NEXT] * b[:, :, _LAST] - a[:, :, _LAST] * b[:, :, _NEXT]
 
 
-def kabsch_rotations(H: np.ndarray, iterations: int = 20, tol: float = 1e-7) -> np.ndarray:
+POLAR_ITERATIONS, POLAR_TOL = 20, 1e-7  # of the Newton iteration for the polar factor
+
+
+def kabsch_rotations(H: np.ndarray, iterations: int = POLAR_ITERATIONS,
+                     tol: float = POLAR_TOL) -> np.ndarray:
     """(R, 3, 3) rotations ``R`` maximising ``trace(R H)`` for (R, 3, 3) covariances ``H``
     (Kabsch: ``p -> R p`` maps the centred ``p`` of ``H = sum p y^T`` onto the ``y``).
 
@@ -183,6 +237,19 @@ def kabsch_rotations(H: np.ndarray, iterations: int = 20, tol: float = 1e-7) -> 
 
 def onto_bones(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
                 iterations: int, tol: float = 1e-4) -> np.ndarray:
+    """:func:`onto_bones_numpy` by ``mocapkit._core.onto_bones`` where it is built."""
+    core = _backend.core()
+    if core is None or not ends or iterations < 1:
+        return onto_bones_numpy(x, ends, iterations, tol)
+    out = np.array(x, dtype=np.float64, order="C")
+    A = np.ascontiguousarray(np.stack([a for a, _ in ends]), dtype=np.float64)
+    core.onto_bones(out, A, np.array([length for _, length in ends], dtype=np.float64),
+                    int(iterations), float(tol))
+    return out
+
+
+def onto_bones_numpy(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
+                     iterations: int, tol: float = 1e-4) -> np.ndarray:
     """(N, 3) positions moved towards distance ``L`` from each end ``(a, L)`` (an (N, 3)
     position, NaN in frames it is unknown): each round averages the projections
     ``a + L (x - a) / |x - a|`` of ``x`` onto the spheres of the ends seen in the frame

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -72,7 +73,16 @@ class BoneTree:
         return self.parent >= 0
 
     def children(self, row: int) -> np.ndarray:
-        return np.flatnonzero(self.parent == row)
+        return self._children[row]
+
+    # built on first use (the decode walks the tree for every gap)
+    @cached_property
+    def _children(self) -> list[np.ndarray]:
+        return [np.flatnonzero(self.parent == r) for r in range(len(self.parent))]
+
+    @cached_property
+    def _walks(self) -> dict:
+        return {}  # neighbourhood walks by (marker, radius), see _fit.neighbourhood
 
     def chains(self) -> list[list[str]]:
         """Each bone as a two-marker chain (enough to rebuild the tree)."""
