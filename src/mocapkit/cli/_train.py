@@ -18,7 +18,8 @@ def _train(args) -> int:
                         max_steps=args.steps,
                         max_minutes=args.minutes, eval_every=args.eval_every,
                         patience=args.patience, val_fraction=args.val_fraction,
-                        test_fraction=args.test_fraction, seed=args.seed,
+                        test_fraction=args.test_fraction, group=args.group,
+                        seed=args.seed,
                         device=args.device, threads=args.threads)
     model = train(args.data, args.output, chains, markers, centre, opts, resume=args.resume,
                   log=(lambda line: print(line, file=sys.stderr)) if args.verbose else None)
@@ -58,6 +59,8 @@ def _add_train(sub) -> None:
     p.add_argument("--patience", type=int, default=6)
     p.add_argument("--val-fraction", type=float, default=0.1)
     p.add_argument("--test-fraction", type=float, default=0.2)
+    p.add_argument("--group", type=float, default=0.0,
+                   help="share of training chunks that also lose 3-30 markers together")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="auto (GPU if present), cpu or cuda")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")

@@ -201,3 +201,33 @@ def test_interpolated_inputs_option(tmp_path):
     with pytest.raises(MocapkitError, match="unknown inputs"):
         train(trials, tmp_path / "x", body_chains(),
               options=TrainOptions(inputs="hold", **TINY), progress=False)
+
+
+def test_group_occlusions_hide_several_markers_together():
+    """``group``: that share of training chunks also loses 3 or more markers over the same
+    frames; with 0 (the default) the masks are those of the plain sampler, draw for draw."""
+    from mocapkit.fill.lstm import bone_tree
+    from mocapkit.fill.lstm._features import Featurizer
+    from mocapkit.fill.lstm._skeleton import occlusion_weights
+    from mocapkit.fill.lstm._train import _Sampler, _Sequence
+
+    chains = body_chains(5, 4)
+    trial = make_body_trial(300, rate=100.0, seed=3, n_segments=5, markers_per_segment=4)
+    tree = bone_tree(trial.labels, chains)
+    feat = Featurizer("bone", tree, np.ones(tree.n_markers), [0])
+    weights = occlusion_weights(trial.labels)
+
+    def masks(group):
+        opts = TrainOptions(**{**TINY, "group": group})
+        sampler = _Sampler([_Sequence(trial.positions, "t")], feat, opts, 2, weights)
+        return sampler.masks(np.random.default_rng(0), 200)
+
+    plain, grouped = masks(0.0), masks(1.0)
+    # per chunk, the most markers hidden in one frame: at most 2 per plain gap (a marker
+    # and a neighbour), up to 30 (here 19) with a group
+    most = lambda m: m.sum(axis=2).max(axis=1)  # noqa: E731
+    assert most(grouped).min() >= 3 and most(grouped).max() > 8
+    assert grouped.mean() > 1.5 * plain.mean()
+    np.testing.assert_array_equal(masks(0.0), plain)
+    with pytest.raises(MocapkitError, match="share of chunks"):
+        train([trial], "unused", chains, options=TrainOptions(group=1.5), progress=False)

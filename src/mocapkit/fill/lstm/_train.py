@@ -3,9 +3,10 @@
 Each step draws chunks of hips-centred poses at the model's frame rate, turns them about the
 vertical by a random angle (the captures face every way), hides markers the way real
 occlusions do (distal markers more often, gaps from 0.1 s to a few seconds, sometimes two
-neighbours at once), adds Gaussian noise of ``alpha`` standard deviations to what stays
-visible (Eq. 7) and asks the network for the clean features.  Training stops early when the
-loss on the held-out validation part stops improving, or at the step or time limit.
+neighbours at once; optionally 3-30 markers together), adds Gaussian noise of ``alpha``
+standard deviations to what stays visible (Eq. 7) and asks the network for the clean
+features.  Training stops early when the loss on the held-out validation part stops
+improving, or at the step or time limit.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ class TrainOptions:
     test_fraction: float = 0.2
     min_gap_s: float = 0.1
     max_gap_s: float = 3.0
+    group: float = 0.0            # share of chunks that also lose 3-30 markers at once
     seed: int = 0
     device: str = "auto"
     threads: int | None = None
@@ -155,6 +157,11 @@ class _Sampler:
                 length = int(np.exp(rng.uniform(np.log(lo), np.log(hi))))
                 s = rng.integers(0, T - length + 1)
                 mask[b, s:s + length, ks] = True
+            if o.group > 0 and rng.random() < o.group:  # a limb or more behind something
+                k = int(np.exp(rng.uniform(np.log(3), np.log(min(30, M - 1)))))
+                length = int(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+                s = rng.integers(0, T - length + 1)
+                mask[b, s:s + length, rng.choice(M, size=k, replace=False)] = True
         return mask
 
     def batch(self, rng: np.random.Generator, n: int):
@@ -219,6 +226,8 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
     if not (o.rate > 0 and o.noise >= 0 and 0 <= o.val_fraction + o.test_fraction < 0.9):
         raise MocapkitError("training options: rate > 0, noise >= 0 and val + test "
                             "fractions below 0.9 are required")
+    if not 0 <= o.group <= 1:
+        raise MocapkitError("training option group is a share of chunks, from 0 to 1")
     if o.chunk < 8:
         raise MocapkitError("training chunks need at least 8 frames")
     rep, bidir, default_bone, default_inputs = MODELS[o.model]
