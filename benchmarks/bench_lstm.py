@@ -52,18 +52,27 @@ def bone_deviation(truth, filled, mask, tree_cols) -> float:
 
 
 def scenarios(truth, protocol, repeats):
-    """The protocol's scenarios, leaving out gaps too long for a short test part."""
+    """The protocol's scenarios, ``repeats`` placements each, leaving out gaps too long
+    for a short test part."""
     from mocapkit.errors import MocapkitError
     from mocapkit.evaluate.protocols import SEED_LONG_GAPS, build_scenarios, seed_scenarios
 
-    if protocol != "seed":
-        return build_scenarios(truth, protocol, seed=0, repeats=repeats)
+    if protocol != "seed":  # another random marker set (and dropout) per repeat
+        return [sc for seed in range(repeats)
+                for sc in build_scenarios(truth, protocol, seed=seed, repeats=repeats)]
     out = seed_scenarios(truth, 0, long_gaps=(), repeats=repeats)
     for g in SEED_LONG_GAPS:
-        try:
-            out += seed_scenarios(truth, 0, long_gaps=(g,), repeats=repeats)[2:]
-        except MocapkitError:
-            pass  # the test part is too short for this gap with context
+        # a gap length of context on each side where the test part allows, else 2/3 of it
+        # (300 frames need 1050 of the 1040 and 900 frames of the two long test parts)
+        for context in (1.0, 2 / 3):
+            try:
+                more = seed_scenarios(truth, 0, long_gaps=(g,), repeats=repeats,
+                                      context=context)[2:]
+            except MocapkitError:
+                more = []
+            if more:
+                out += more
+                break
     return out
 
 
@@ -87,8 +96,9 @@ def run(truth, protocol, methods, tree_cols, repeats=6):
     return rows
 
 
-def speed(methods_available) -> dict:
-    """Seconds to fill one minute of 41-marker 120 Hz data (135_02 tiled), 10 % hidden."""
+def speed(repeats: int = 5) -> dict:
+    """Seconds to fill one minute of 41-marker 120 Hz data (135_02 tiled), 10 % hidden
+    (medians of ``repeats`` runs)."""
     import torch
 
     from mocapkit.evaluate.corruption import random_gap_mask
@@ -107,26 +117,28 @@ def speed(methods_available) -> dict:
     model = load_model()
     fill_lstm(trial, model=model)  # warm up
     out = {"frames": 7200, "markers": 41, "rate": 120.0, "torch_threads":
-           torch.get_num_threads(), "hidden_fraction": round(float(mask.mean()), 3)}
-    t0 = time.perf_counter()
-    fill_lstm(trial, model=model)
-    out["bilstm_seconds"] = round(time.perf_counter() - t0, 3)
-    t0 = time.perf_counter()
-    fill_lstm(trial, model=model, phases=None)
-    out["bilstm_all_phases_seconds"] = round(time.perf_counter() - t0, 3)
-    t0 = time.perf_counter()
-    fill_lstm(trial, model=model, fit=False)  # the fast path: no neighbourhood fit
-    out["bilstm_no_fit_seconds"] = round(time.perf_counter() - t0, 3)
-    t0 = time.perf_counter()
-    REGISTRY["linear"](trial)
-    out["linear_seconds"] = round(time.perf_counter() - t0, 3)
+           torch.get_num_threads(), "hidden_fraction": round(float(mask.mean()), 3),
+           "repeats": repeats}
+
+    def timed(run) -> float:  # the median of `repeats` runs: the machine is shared
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - t0)
+        return round(float(np.median(times)), 3)
+
+    out["bilstm_seconds"] = timed(lambda: fill_lstm(trial, model=model))
+    out["bilstm_all_phases_seconds"] = timed(lambda: fill_lstm(trial, model=model,
+                                                               phases=None))
+    # the fast path: no neighbourhood fit
+    out["bilstm_no_fit_seconds"] = timed(lambda: fill_lstm(trial, model=model, fit=False))
+    out["linear_seconds"] = timed(lambda: REGISTRY["linear"](trial))
     out["x_real_time"] = round(60.0 / out["bilstm_seconds"], 1)
     for key in ("bilstm", "bilstm_no_fit"):
         out[f"{key}_vs_linear"] = round(out[f"{key}_seconds"] / max(out["linear_seconds"],
                                                                      1e-9), 1)
-    t0 = time.perf_counter()
-    fill_lstm(trial)  # including loading the shipped model
-    out["bilstm_seconds_with_load"] = round(time.perf_counter() - t0, 3)
+    out["bilstm_seconds_with_load"] = timed(lambda: fill_lstm(trial))  # loading the model
     return out
 
 
@@ -169,7 +181,7 @@ def main(argv=None) -> int:
     methods = args.methods.split(",")
     report = {"data": "last 20 % of each file (the default model's test split)",
               "methods": methods, "protocols": {}}
-    for protocol in args.protocols.split(","):
+    for protocol in filter(None, args.protocols.split(",")):  # "": the speed alone
         per_file = {}
         for key in args.files.split(","):
             truth = test_part(read(DATA / FILES[key]))
@@ -179,7 +191,7 @@ def main(argv=None) -> int:
         report["protocols"][protocol] = {"mean_rmse_cm": summarize(per_file, methods),
                                          "per_file": per_file}
     if not args.no_speed:
-        report["speed"] = speed(methods)
+        report["speed"] = speed()
     print(json.dumps(report, indent=1))
     return 0
 

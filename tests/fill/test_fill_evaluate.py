@@ -99,3 +99,16 @@ def test_registry_is_extensible(fill_cmu_like):
         protocols.run_protocol(fill_cmu_like, "random", methods=["nope"])
     with pytest.raises(MocapkitError, match="unknown protocol"):
         protocols.run_protocol(fill_cmu_like, "other", methods=["linear"])
+
+
+def test_seed_long_gaps_fit_shorter_trials_with_less_context(fill_cmu_like):
+    """600 frames hold a 150-frame gap with 150 frames of context on each side (3.5 gap
+    lengths), not a 200-frame one; with 2/3 of a gap length of context they do."""
+    full = protocols.seed_scenarios(fill_cmu_like, long_gaps=(150, 200), repeats=2)
+    assert [s.gap_frames for s in full[2:]] == [150]
+    less = protocols.seed_scenarios(fill_cmu_like, long_gaps=(200,), repeats=2,
+                                    context=2 / 3)
+    mask = less[2].mask
+    rows = np.flatnonzero(mask.any(axis=1))
+    assert less[2].gap_frames == 200 and rows.size == 200 * (len(rows) // 200)
+    assert rows.min() >= 133 and rows.max() < 600 - 133  # the context on both sides

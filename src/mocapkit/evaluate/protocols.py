@@ -100,9 +100,10 @@ def _find(trial: Trial, names: Sequence[str]) -> list[int] | None:
 
 def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
                    long_gaps: Sequence[int] = SEED_LONG_GAPS,
-                   repeats: int = 6) -> list[Scenario]:
+                   repeats: int = 6, context: float = 1.0) -> list[Scenario]:
     """The seed paper's masks: 2 and 4 markers for 0.1 s (``gap_frames``), then the
-    wrist and ankle for each of ``long_gaps`` frames; each at ``repeats`` random places."""
+    wrist and ankle for each of ``long_gaps`` frames; each at ``repeats`` random places,
+    with at least ``context`` gap lengths of observed frames around each long gap."""
     short = gap_frames or max(int(round(0.1 * trial.rate)), 1)
     out = []
     for n, names in SEED_REMOVED.items():
@@ -117,10 +118,11 @@ def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
                             list(names)))
     cols = _find(trial, SEED_REMOVED[2])
     for length in long_gaps:
-        if 3.5 * length > trial.n_frames:  # no room for a gap with context on both sides
+        margin = int(round(context * length))
+        if length + 2 * margin + margin // 2 > trial.n_frames:  # no room for the context
             continue
         rng = np.random.default_rng([seed, 2, length])
-        starts = spaced_starts(trial.n_frames, length, repeats, rng)
+        starts = spaced_starts(trial.n_frames, length, repeats, rng, margin)
         out.append(Scenario(f"2 markers, {length} frames", "long",
                             gap_mask(trial.missing.shape, cols, starts, length), length,
                             list(SEED_REMOVED[2])))
