@@ -94,7 +94,8 @@ def _eval_fill(args) -> int:
     truth = read(args.truth)
     if args.gap_seconds is not None:
         args.gap_frames = max(int(round(args.gap_seconds * truth.rate)), 1)
-    methods = args.methods or list(DEFAULT_METHODS) + learned_methods(truth)
+    learned = learned_methods(truth)  # (also registers them for a --methods list)
+    methods = args.methods or list(DEFAULT_METHODS) + learned
     probe = prepare_truth(truth, args.protocol, args.markers)
     total = len(methods) * len(build_scenarios(probe, args.protocol, args.seed,
                                                args.gap_frames, args.repeats))

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -75,3 +77,29 @@ def test_train_cmu_default_marker_set_on_real_data(data, tmp_path, capsys):
     split = model.config["training"]["split"][0]
     assert split["frames"] == 1854 and split["test"] == [1483, 1854]
     assert np.isfinite(model.config["training"]["val_rmse_mm"])
+
+
+def test_eval_fill_takes_the_learned_models_in_a_method_list(data, tmp_path):
+    """`--methods ... bilstm` names a shipped model: it is registered like the default
+    list's learned methods (it used to be an unknown method)."""
+    from mocapkit.io import read, write
+
+    trial = read(data("nimblephysics/data/c3d/cmu_02_05.c3d"))
+    clip = trial.copy()
+    clip.positions = np.ascontiguousarray(trial.positions[:600])
+    clip.filled = trial.filled[:600].copy()
+    clip.residuals = None
+    write(clip, tmp_path / "clip.trc")
+    report = tmp_path / "eval.json"
+    # a fresh process: in this one the LSTM module is imported (and registered) already
+    run = subprocess.run([sys.executable, "-m", "mocapkit.cli", "eval", "fill",
+                          str(tmp_path / "clip.trc"), "--methods", "spline", "bilstm",
+                          "--repeats", "2", "--json", str(report)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(report.read_text())
+    assert result["methods"] == ["spline", "bilstm"]
+    long = [sc for sc in result["scenarios"] if sc["gap_frames"] >= 100]
+    assert long and all(sc["results"]["bilstm"]["rmse_cm"] < sc["results"]["spline"]["rmse_cm"]
+                        for sc in long)
+    assert "bilstm" in run.stdout
