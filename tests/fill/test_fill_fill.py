@@ -156,3 +156,29 @@ def test_short_gaps_pick_the_spline_from_tests_over_the_whole_trial(body_trial):
     noisy.positions += rng.normal(0.0, 5.0, noisy.positions.shape)  # 5 mm of noise
     noisy.positions[rng.random(noisy.missing.shape) < 0.1] = np.nan
     assert _short_method(Problem(noisy), 3, 1) == "woltring"
+
+
+def test_averaging_trusts_the_learned_model_where_the_tests_are_too_short(body_trial):
+    """A gap whose observed stretches beside it are under half its length cannot be judged
+    on them: with the learned model first in line, it is taken alone; a gap with long
+    enough stretches is averaged as before."""
+    from mocapkit.fill._fill import Problem, average_fill
+
+    def case(start, length):
+        trial = body_trial.copy()
+        m = trial.index("S2M1")
+        trial.positions[start:start + length, m] = np.nan
+        p = Problem(trial)
+        truth = body_trial.positions[start:start + length, m]
+        p.external["lstm"] = {(m, start, start + length): truth + 1.0}  # 1 mm off
+        w = p.window(m, start, start + length, 2 * length + 30)
+        return average_fill(p, w, ("lstm", "pattern", "rigid", "pca"))
+
+    # 300 frames: a 150-frame gap at 40 leaves one 37-frame test stretch after it
+    est, info = case(40, 150)
+    assert info["weights"] == {"lstm": 1.0} and not info["errors"]
+    np.testing.assert_allclose(est, body_trial.positions[40:190, body_trial.index("S2M1")] + 1.0)
+    # a 60-frame gap at 120: 60-frame stretches on both sides; the model, which has no
+    # estimate on them here, is left out of the average
+    est, info = case(120, 60)
+    assert info["errors"] and "lstm" not in info["weights"]

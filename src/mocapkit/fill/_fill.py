@@ -277,6 +277,12 @@ def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CAND
     if not est:
         return None, {}
     tests = _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), w.m])
+    if candidates[0] in p.external and 2 * sum(b - a for a, b in tests) < w.e - w.s:
+        # stretches shorter than half the gap cannot judge a gap this long: the
+        # frame-wise candidates look as good as the network there and are not over the
+        # gap (bench_lstm, 600-frame gaps tested on 150 frames: 6.0 cm against 3.5 cm
+        # for the network alone); the learned model first in line is trusted
+        tests = []
     trials = []  # per test stretch: (window, truth, {name: estimate})
     for a, b in tests:
         hw = _hide(w, a, b)
