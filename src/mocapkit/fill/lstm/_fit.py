@@ -104,8 +104,8 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
 
     The predicted local pose (the network's bone directions at the subject's lengths,
     chained outward from ``k`` to the markers ``near``, e.g. its :func:`neighbourhood`)
-    is moved rigidly onto the neighbours
-    seen in each frame (weighted Kabsch) and carries ``k`` with it.  A neighbour weighs
+    is moved rigidly onto the neighbours seen in each frame (weighted Kabsch,
+    :func:`rigid_fits`) and carries ``k`` with it.  A neighbour weighs
     ``1 / (sd^2 + floor^2)``, ``sd`` the spread (mm) of its observed distance to ``k``:
     markers on ``k``'s own segment, whose predicted offsets the fit can trust, count most.
     Beyond the seed: on the CMU test parts it cuts the error of 100-250-frame gaps by a
@@ -113,9 +113,9 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
 
     ``floor`` may be an (R,) array, one per row.  ``pose``, an (R, S, 3) array of the
     neighbours' offsets from ``k`` (NaN: not used), replaces the :func:`predicted_pose`
-    (e.g. with the observed one at a gap's edge).  With ``residual``
-    also returns the (R,) weighted RMS distance (mm) of the fitted neighbours from the
-    observed ones: how well the pose explains the frame.
+    (e.g. with the observed one at a gap's edge).  With ``residual`` also returns the
+    (R,) weighted RMS distance (mm) of the fitted neighbours from the observed ones: how
+    well the pose explains the frame.
     """
     rows = np.arange(len(Y)) if rows is None else np.asarray(rows)
     out = np.full((len(rows), 3), np.nan)
