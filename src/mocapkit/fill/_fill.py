@@ -232,6 +232,19 @@ def _test_intervals(w: Window, ok: np.ndarray, n: int = 2) -> list[tuple[int, in
     return out[:n]
 
 
+def _judging_intervals(p: Problem, w: Window, learned_first: bool) -> list[tuple[int, int]]:
+    """The :func:`_test_intervals` of gap ``w`` that model averaging scores candidates on;
+    none when the learned model is first in line and they are under half the gap's
+    length: stretches that short cannot judge a gap this long (the frame-wise candidates
+    look as good as the network there and are not over the gap; bench_lstm, 600-frame
+    gaps tested on 150 frames: 6.0 cm against 3.5 cm for the network alone), so the
+    model is trusted."""
+    tests = _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), w.m])
+    if learned_first and 2 * sum(b - a for a, b in tests) < w.e - w.s:
+        return []
+    return tests
+
+
 def _absent(w: Window) -> np.ndarray:
     """(M,) bool: ``w.m`` and every marker that is not visible through the real gap."""
     absent = ~np.isfinite(w.x[w.s - 1:w.e + 1]).all(axis=(0, 2))
@@ -276,13 +289,7 @@ def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CAND
             est[name] = e
     if not est:
         return None, {}
-    tests = _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), w.m])
-    if candidates[0] in p.external and 2 * sum(b - a for a, b in tests) < w.e - w.s:
-        # stretches shorter than half the gap cannot judge a gap this long: the
-        # frame-wise candidates look as good as the network there and are not over the
-        # gap (bench_lstm, 600-frame gaps tested on 150 frames: 6.0 cm against 3.5 cm
-        # for the network alone); the learned model first in line is trusted
-        tests = []
+    tests = _judging_intervals(p, w, candidates[0] in p.external)
     trials = []  # per test stretch: (window, truth, {name: estimate})
     for a, b in tests:
         hw = _hide(w, a, b)
@@ -592,7 +599,7 @@ def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
     for g in long:
         w = p.window(g.marker, g.start, g.stop, _context(p, g.length, "average"))
         absent = _absent(w)  # the test stretch copies the gap's visibility, as in _hide
-        for a, b in _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), g.marker]):
+        for a, b in _judging_intervals(p, w, cands[0] == "lstm"):
             tests[(g.marker, w.offset + a, w.offset + b)] = True
             hidden.positions[w.offset + a:w.offset + b, absent] = np.nan
     if not tests:

@@ -205,7 +205,8 @@ def test_interpolated_inputs_option(tmp_path):
 
 def test_group_occlusions_hide_several_markers_together():
     """``group``: that share of training chunks also loses 3 or more markers over the same
-    frames; with 0 (the default) the masks are those of the plain sampler, draw for draw."""
+    frames; with 0 (the default) it draws nothing, so the shipped model's recipe gives the
+    masks it was trained on."""
     from mocapkit.fill.lstm import bone_tree
     from mocapkit.fill.lstm._features import Featurizer
     from mocapkit.fill.lstm._skeleton import occlusion_weights
@@ -224,10 +225,13 @@ def test_group_occlusions_hide_several_markers_together():
 
     plain, grouped = masks(0.0), masks(1.0)
     # per chunk, the most markers hidden in one frame: at most 2 per plain gap (a marker
-    # and a neighbour), up to 30 (here 19) with a group
+    # and a neighbour) and 4 gaps, up to 30 (here 19) with a group
     most = lambda m: m.sum(axis=2).max(axis=1)  # noqa: E731
+    assert most(plain).max() <= 8
     assert most(grouped).min() >= 3 and most(grouped).max() > 8
     assert grouped.mean() > 1.5 * plain.mean()
-    np.testing.assert_array_equal(masks(0.0), plain)
+    # a share that never comes up still draws a number per chunk: other masks follow;
+    # with 0 nothing is drawn
+    assert not np.array_equal(masks(1e-12), plain)
     with pytest.raises(MocapkitError, match="share of chunks"):
         train([trial], "unused", chains, options=TrainOptions(group=1.5), progress=False)
