@@ -41,6 +41,22 @@ def write_report(report: dict, path: str | None) -> None:
         tmp.write_text(to_json(report))
 
 
+def step_options(func, args, **renamed) -> dict:
+    """The arguments in ``args`` that ``func`` takes as keywords, by name (``--max-gap``
+    is ``max_gap``); ``renamed`` maps a keyword to another argument's name. How `label`,
+    `fill` and `batch` pass their options through to the library."""
+    import inspect
+
+    params = inspect.signature(func).parameters
+    names = [n for n, p in params.items() if p.kind is p.KEYWORD_ONLY or n == "template"]
+    out = {}
+    for name in names:
+        key = renamed.get(name, name)
+        if hasattr(args, key):
+            out[name] = getattr(args, key)
+    return out
+
+
 def _pointcloud_options(p) -> None:
     p.add_argument("--rate", type=float, default=100.0,
                    help="frame rate of a point-cloud text input (default 100)")

@@ -5,77 +5,47 @@ from __future__ import annotations
 import os
 import sys
 
-from mocapkit.cli._common import _pointcloud_options, write_report
+from mocapkit.cli._common import _pointcloud_options, step_options, write_report
 from mocapkit.errors import MocapkitError
 
 
 # -- fill -------------------------------------------------------------------------------
 def _fill(args) -> int:
-    from tqdm import tqdm
+    from mocapkit.fill import fill_file
 
-    from mocapkit.fill import fill
-    from mocapkit.gaps import find_gaps
-    from mocapkit.io import read, write
-
-    _check_fill_arguments(args)
-    trial = read(args.input, rate=args.rate, units=args.units)
-    template = None
-    if args.template:
-        from mocapkit.template import read_template
-
-        template = read_template(args.template)
-        names = {n for t in template for n in t.marker_names}
-        if not names & (set(trial.labels) | set(trial.stripped_labels)):
-            raise MocapkitError(f"none of the template's markers are in {args.input}",
-                                args.template)
-    n_gaps = len(find_gaps(trial.missing, interior=True))
-    with tqdm(total=n_gaps, desc="fill", unit="gap", file=sys.stderr, disable=None) as bar:
-        filled, report = fill(trial, method=args.method, max_gap=args.max_gap,
-                              template=template, smoothing=args.smoothing,
-                              progress=bar.update)
-    report["input"], report["output"] = str(args.input), str(args.output)
-    write(filled, args.output)
+    report = fill_file(args.input, args.output, **step_options(fill_file, args))
     write_report(report, args.report)
     print(f"filled {report['gaps_filled']} gaps ({report['samples_filled']} samples), "
           f"left {report['gaps_left']}", file=sys.stderr)
     return 0
 
 
-def _check_fill_arguments(args) -> None:
-    """Before any work: a finite positive smoothing and an output type that can be written."""
-    import math
-    from pathlib import Path
-
-    from mocapkit.io import POINTCLOUD_SUFFIXES
-
-    if args.smoothing is not None and not (math.isfinite(args.smoothing)
-                                           and args.smoothing > 0):
-        raise MocapkitError(f"--smoothing must be a finite number > 0, got {args.smoothing}")
-    out = Path(args.output)
-    if out.suffix.lower() not in (".c3d", ".trc", *POINTCLOUD_SUFFIXES):
-        raise MocapkitError(f"unknown output type {out.suffix!r} (use .c3d, .trc, .txt or "
-                            ".csv)", out)
-
-
 def _add_fill(sub) -> None:
-    from mocapkit.fill import METHOD_NAMES
-
     p = sub.add_parser("fill", help="fill gaps: spline, Woltring, pattern, rigid body, PCA, "
                        "model averaging, LSTM or auto")
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="filled file (.c3d, .trc...)")
+    p.add_argument("-t", "--template", help="template file: rigid groups give segments, "
+                   "links give bone lengths")
+    p.add_argument("--report", help="write the per-gap report as JSON")
+    _fill_step_arguments(p)
+    _pointcloud_options(p)
+    p.set_defaults(func=_fill)
+
+
+def _fill_step_arguments(p) -> None:
+    """The options of the filling step (all but input, -t, -o, --report and the point-cloud
+    options): `mocapkit batch` takes them too and passes them, by name, to
+    :func:`mocapkit.fill.fill_file`."""
+    from mocapkit.fill import METHOD_NAMES
+
     p.add_argument("--method", choices=METHOD_NAMES, default="auto",
                    help="auto (default): cubic/Woltring spline up to 0.2 s, model averaging "
                    "(with the LSTM when its model matches) beyond")
     p.add_argument("--max-gap", type=int, default=None, metavar="N",
                    help="leave gaps longer than N frames empty (they are reported)")
-    p.add_argument("-t", "--template", help="template file: rigid groups give segments, "
-                   "links give bone lengths")
     p.add_argument("--smoothing", type=float, default=None,
                    help="Woltring spline penalty (default: generalised cross-validation)")
-    p.add_argument("--report", help="write the per-gap report as JSON")
-    _pointcloud_options(p)
-    p.set_defaults(func=_fill)
 
 
 def _eval_fill(args) -> int:

@@ -4,62 +4,32 @@ from __future__ import annotations
 
 import sys
 
-from mocapkit.cli._common import _pointcloud_options, _print_json, write_report
+from mocapkit.cli._common import _pointcloud_options, _print_json, step_options, write_report
 
 
 # -- label: `mocapkit label` and `mocapkit eval label` -------------------------------------
 def _label_templates(paths: list[str], units: str | None = None) -> list:
     """Templates of ``-t`` files; a labeled C3D/TRC trial gives templates learned from it."""
-    from mocapkit.errors import MocapkitError
-    from mocapkit.template import build_template, read_template
+    from mocapkit.track import read_label_templates
 
-    out = []
-    for path in paths:
-        if str(path).lower().endswith((".c3d", ".trc")):
-            from mocapkit.io import read
-
-            out += build_template(read(path))
-        else:
-            out += read_template(path)
-    for t in out:
-        if not t.links:
-            raise MocapkitError(f"template {t.name!r} has no links: labeling needs link "
-                                "lengths (build one with `mocapkit template build`)")
-    return out
+    return read_label_templates(paths)
 
 
 def _label_options(args) -> dict:
-    opts = {"model": args.model}
-    if args.acceleration is not None:
-        opts["acceleration"] = args.acceleration
-    if args.budget is not None:
-        opts["identify_options"] = {"budget": args.budget}
-    return opts
+    from mocapkit.track._file import labeler_options
+
+    return labeler_options(args.model, args.acceleration, args.budget)
 
 
 def _label(args) -> int:
-    from mocapkit.io import read, write
-    from mocapkit.track import label
+    from mocapkit.track import label_file
 
-    trial = read(args.input, rate=args.rate, units=args.units)
-    templates = _label_templates(args.template)
-    adapt = {"auto": None, "yes": True, "no": False}[args.adapt]
-    res = label(trial, templates, args.subjects, backward=not args.forward_only,
-                progress=True, adapt=adapt, **_label_options(args))
-    out = res.to_trial(like=trial)
-    out.add_log("label", input=str(args.input), templates=[t.name for t in templates],
-                instances=args.subjects, rf=res.rf, swaps_repaired=len(res.swaps),
-                # rigid templates given a reference pose learned from this trial
-                reference_learned=res.stats.get("reference_learned", {}),
-                # templates of another subject calibrated to this one
-                adapted=res.stats.get("adapted", {}))
-    write(out, args.output)
-    report = res.report()
-    report.update(input=str(args.input), output=str(args.output))
+    report = label_file(args.input, args.output, **step_options(label_file, args))
     write_report(report, args.report)
     print(f"labeled {report['labeled_points']}/{report['points']} points in "
-          f"{report['frames']} frames; RF {res.rf:.4f}; {len(res.swaps)} swaps repaired; "
-          f"{res.fps:.0f} frames/s", file=sys.stderr)
+          f"{report['frames']} frames; RF {report['rf']:.4f}; "
+          f"{report['swaps_repaired']} swaps repaired; {report['fps']:.0f} frames/s",
+          file=sys.stderr)
     return 0
 
 
@@ -77,10 +47,17 @@ def _add_label(sub) -> None:
     p.add_argument("input", help="C3D/TRC trajectories (labeled or not) or point-cloud text")
     p.add_argument("-t", "--template", action="append", required=True,
                    help="template file (repeat for several); a labeled C3D/TRC is learned")
-    p.add_argument("--subjects", type=int, default=1,
-                   help="instances of each template (subjects wearing it), default 1")
     p.add_argument("-o", "--output", required=True, help="labeled C3D/TRC")
     p.add_argument("--report", default=None, help="write a JSON report here")
+    _label_step_arguments(p)
+    p.set_defaults(func=_label)
+
+
+def _label_step_arguments(p) -> None:
+    """The options of the labeling step (all but input, -t, -o, --report): `mocapkit
+    batch` takes them too and passes them, by name, to :func:`mocapkit.track.label_file`."""
+    p.add_argument("--subjects", type=int, default=1,
+                   help="instances of each template (subjects wearing it), default 1")
     p.add_argument("--forward-only", action="store_true",
                    help="no backward pass (what the streaming Labeler gives)")
     p.add_argument("--adapt", choices=("auto", "yes", "no"), default="auto",
@@ -91,7 +68,6 @@ def _add_label(sub) -> None:
                         "template finds nothing in a few probe frames (default auto)")
     _label_arguments(p)
     _pointcloud_options(p)
-    p.set_defaults(func=_label)
 
 
 def _eval_label(args) -> int:

@@ -10,6 +10,7 @@ long gaps when a model matching the trial's markers is installed.
 
 from mocapkit.fill._analysis import GapInfo, analyze_gaps
 from mocapkit.fill._bones import learned_links, project_bones
+from mocapkit.fill._file import check_fill_options, fill_file
 from mocapkit.fill._fill import (
                                  AVERAGE_CANDIDATES,
                                  GAP_METHODS,
@@ -30,7 +31,8 @@ from mocapkit.fill._segments import (
 
 __all__ = ["AVERAGE_CANDIDATES", "GAP_METHODS", "METHOD_NAMES", "SHORT_GAP_SECONDS",
            "GapInfo", "PCAFiller", "PCAModel", "analyze_gaps", "average_fill",
-           "distance_spread", "fill", "kabsch", "learn_segments", "learned_links",
+           "check_fill_options", "distance_spread", "fill", "fill_file", "kabsch",
+           "learn_segments", "learned_links",
            "linear_fill", "pattern_fill", "project_bones", "rigid_fill",
            "segments_from_template", "spline_fill", "template_links", "train_pca",
            "woltring_fill", "woltring_gcv"]

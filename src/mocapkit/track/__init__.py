@@ -7,6 +7,7 @@ fragments=False)``.
 """
 
 from mocapkit.track._assign import assign, gate_threshold, mahalanobis2
+from mocapkit.track._file import label_file, read_label_templates
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import KalmanBank, process_noise, transition, unit_scale
 from mocapkit.track._labeler import LabelResult, check_links, label, scaled_template
@@ -16,6 +17,7 @@ from mocapkit.track._swaps import Swap, detect_swaps, drop_spikes, repair_swaps
 
 __all__ = ["KalmanBank", "LabelResult", "Labeler", "Swap", "assign", "check_links",
            "detect_swaps", "drop_spikes", "fragment_ids", "gate_threshold", "instance_names",
-           "is_rigid", "label", "learn_references", "mahalanobis2", "process_noise",
-           "repair_swaps", "scaled_template",
+           "is_rigid", "label", "label_file", "learn_references", "mahalanobis2",
+           "process_noise",
+           "read_label_templates", "repair_swaps", "scaled_template",
            "tracking_links", "transition", "unit_scale", "vote_fragments"]
