@@ -1,0 +1,161 @@
+"""`mocapkit live` (label a running capture as it streams) and `mocapkit replay` (serve
+a recorded capture over Qualisys' real-time protocol)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from mocapkit.cli._common import write_report
+from mocapkit.cli._label import _label_arguments, _label_options, _label_templates
+
+
+# -- live: `mocapkit live SOURCE -t TEMPLATE [-o OUT] [--publish ws://...]` ---------------
+def _live(args) -> int:
+    from mocapkit.errors import MocapkitError
+    from mocapkit.live import FileSource, Publisher, open_source, run_live
+
+    templates = _label_templates(args.template)
+    source = open_source(args.source, timeout=args.timeout)
+    if args.output and isinstance(source, FileSource) and \
+            Path(args.output).resolve() == Path(source.data).resolve():
+        raise MocapkitError("refusing to overwrite the input file; choose another output",
+                            args.output)
+    publisher = Publisher(args.publish).start() if args.publish else None
+    if publisher is not None:
+        print(f"mocapkit live: publishing on {publisher.url}", file=sys.stderr)
+    print(f"mocapkit live: labeling {source.url}; Ctrl-C stops", file=sys.stderr)
+    try:
+        res = run_live(source, templates, args.subjects, max_frames=args.frames,
+                       publisher=publisher, queue_size=args.queue,
+                       record=args.output is not None, **_label_options(args))
+    finally:
+        if publisher is not None:
+            publisher.close()
+    kept = _write_outputs(res, args)
+    _say(res)
+    if res.error:
+        raise MocapkitError(res.error + kept)
+    return 0
+
+
+def _write_outputs(res, args) -> str:
+    """Write -o and --report; returns what the error line should add about -o."""
+    from mocapkit.io import write
+
+    kept = ""
+    if args.output:
+        if res.frames_labeled:
+            out = res.to_trial()
+            out.add_log("live-command", output=str(args.output))
+            write(out, args.output)
+            kept = f"; the {res.frames_labeled} frames labeled are in {args.output}"
+        else:
+            print(f"mocapkit live: no frame came, {args.output} not written",
+                  file=sys.stderr)
+    report = res.report()
+    report.update(output=args.output, templates=[t.name for t in res.templates])
+    write_report(report, args.report)
+    return kept
+
+
+def _say(res) -> None:
+    lat = res.latency.summary()
+    timing = f"; latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms" \
+        if lat["frames"] else ""
+    end = {"interrupted": " (stopped by Ctrl-C)", "frames": " (--frames reached)"}
+    print(f"mocapkit live: labeled {res.frames_labeled} of {res.frames_received} frames "
+          f"({res.frames_dropped} dropped) at {res.info.rate:g} Hz{end.get(res.reason, '')}"
+          f"; RF {res.rf:.4f}{timing}", file=sys.stderr)
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def _add_live_parser(sub) -> None:
+    from mocapkit.live import DEFAULT_QUEUE
+
+    p = sub.add_parser("live", help="label a running capture as it streams (QTM real-time "
+                                    "protocol, or a file paced at its rate)")
+    p.add_argument("source", metavar="SOURCE",
+                   help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres] or "
+                        "file://PATH[?rate=HZ&speed=X]")
+    p.add_argument("-t", "--template", action="append", required=True,
+                   help="template file (repeat for several); a labeled C3D/TRC is learned")
+    p.add_argument("--subjects", type=int, default=1,
+                   help="instances of each template (subjects wearing it), default 1")
+    p.add_argument("-o", "--output", default=None,
+                   help="write the labeled stream here (C3D/TRC) when it ends or on Ctrl-C")
+    p.add_argument("--report", default=None,
+                   help="JSON: frames received/dropped, latency, labeler statistics")
+    p.add_argument("--frames", type=_positive_int, default=None, metavar="N",
+                   help="stop after labeling N frames")
+    p.add_argument("--publish", default=None, metavar="ws://HOST:PORT",
+                   help="send each labeled frame as JSON to websocket clients")
+    p.add_argument("--queue", type=_positive_int, default=DEFAULT_QUEUE, metavar="N",
+                   help=f"frames waiting for the labeler at most; the oldest are dropped "
+                        f"(and counted) beyond (default {DEFAULT_QUEUE})")
+    p.add_argument("--timeout", type=float, default=5.0, metavar="S",
+                   help="seconds to wait for the connection and each answer (5)")
+    _label_arguments(p)
+    p.set_defaults(func=_live)
+
+
+# -- replay: `mocapkit replay INPUT --port PORT` -------------------------------------------
+def _replay(args) -> int:
+    import asyncio
+
+    from mocapkit.errors import MocapkitError
+    from mocapkit.io import read
+    from mocapkit.live import ReplayServer
+
+    path = Path(args.input)
+    if path.suffix.lower() in (".txt", ".csv") and args.rate is None:
+        raise MocapkitError("a point-cloud text file has no frame rate: give --rate", path)
+    trial = read(path, rate=args.rate or 100.0, units=args.units)
+    server = ReplayServer(trial, rate=args.rate, host=args.host, port=args.port,
+                          loop=args.loop)
+
+    async def serve() -> None:
+        await server.open()
+        print(f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
+              f"{server.rate:g} Hz, {len(server.labels)} labeled markers) on "
+              f"qtm://{server.host}:{server.port}; Ctrl-C stops", file=sys.stderr,
+              flush=True)
+        await server.serve_forever()
+
+    try:
+        asyncio.run(serve())
+    except KeyboardInterrupt:
+        print("mocapkit replay: stopped", file=sys.stderr)
+    return 0
+
+
+def _add_replay_parser(sub) -> None:
+    p = sub.add_parser("replay", help="serve a recorded capture over the QTM real-time "
+                                      "protocol (to test live labeling without a system)")
+    p.add_argument("input", help="C3D/TRC trajectories or point-cloud text")
+    p.add_argument("--port", type=int, default=22223,
+                   help="TCP port (default 22223, QTM's; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="frames per second (default the file's; required for point-cloud "
+                        "text)")
+    p.add_argument("--loop", action="store_true", help="start over at the end, forever")
+    p.add_argument("--units", default="mm", help="units of a point-cloud text input")
+    p.set_defaults(func=_replay)
+
+
+def _add_live(sub) -> None:
+    """Add `live` and `replay`."""
+    _add_live_parser(sub)
+    _add_replay_parser(sub)
