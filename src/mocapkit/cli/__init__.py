@@ -18,6 +18,7 @@ import sys
 from collections.abc import Callable
 
 from mocapkit import __version__
+from mocapkit.cli._batch import _add_batch
 from mocapkit.cli._common import EXIT_BAD_INPUT, to_json, write_report
 from mocapkit.cli._data import _add_convert, _add_info
 from mocapkit.cli._fill import _add_eval_fill, _add_fill
@@ -44,7 +45,8 @@ def _add_eval(sub) -> None:
 
 # -- subcommands register here, in the order `mocapkit --help` lists them -----------------
 _ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval, _add_template, _add_train,
-                           _add_fill, _add_label, _add_identify, _add_view, _add_report]
+                           _add_fill, _add_label, _add_identify, _add_view, _add_report,
+                           _add_batch]
 
 
 def build_parser() -> argparse.ArgumentParser:
