@@ -267,7 +267,8 @@ def suspected_swaps(trial: Trial, links: TrialLinks, status: np.ndarray) -> list
     median over the observed frames (robust spread, at least ``SWAP_FLOOR_MM``). A frame is
     suspect for markers ``a`` and ``b`` when their links fit badly as labeled (mean
     squared z-score above ``SWAP_BAD``) and well with the two exchanged (below
-    ``SWAP_RATIO`` of that); runs of ``SWAP_MIN_RUN`` frames or more are reported."""
+    ``SWAP_RATIO`` of that); suspect frames joined by frames where the exchange fits no
+    worse are one run, reported when it holds ``SWAP_MIN_RUN`` suspect frames or more."""
     if not links.n_links:
         return []
     x = np.where((status == 1)[..., None], trial.positions, np.nan)
@@ -283,9 +284,13 @@ def suspected_swaps(trial: Trial, links: TrialLinks, status: np.ndarray) -> list
         now, alt, n = _swap_scores(x, links.pairs, mu, sd, a, b)
         with np.errstate(invalid="ignore"):
             bad = (n > 0) & (now > SWAP_BAD * n) & (alt < SWAP_RATIO * now)
-        for start, length in zip(*missing_runs(bad), strict=True):
-            if length >= SWAP_MIN_RUN:
-                out.append(SuspectedSwap(int(start), int(length),
+            # frames where the exchange fits no worse (the two markers pass close by)
+            # join the suspect frames on either side into one run
+            either = bad | ((n > 0) & (alt <= now))
+        for start, length in zip(*missing_runs(either), strict=True):
+            hit = np.flatnonzero(bad[start:start + length])
+            if hit.size >= SWAP_MIN_RUN:
+                out.append(SuspectedSwap(int(start + hit[0]), int(hit[-1] - hit[0] + 1),
                                          (trial.labels[a], trial.labels[b])))
     return sorted(out, key=lambda s: (s.frame, s.markers))
 
