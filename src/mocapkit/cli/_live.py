@@ -82,8 +82,6 @@ def _positive_int(text: str) -> int:
 
 
 def _add_live_parser(sub) -> None:
-    from mocapkit.live import DEFAULT_QUEUE
-
     p = sub.add_parser("live", help="label a running capture as it streams (QTM real-time "
                                     "protocol, or a file paced at its rate)")
     p.add_argument("source", metavar="SOURCE",
@@ -101,9 +99,9 @@ def _add_live_parser(sub) -> None:
                    help="stop after labeling N frames")
     p.add_argument("--publish", default=None, metavar="ws://HOST:PORT",
                    help="send each labeled frame as JSON to websocket clients")
-    p.add_argument("--queue", type=_positive_int, default=DEFAULT_QUEUE, metavar="N",
-                   help=f"frames waiting for the labeler at most; the oldest are dropped "
-                        f"(and counted) beyond (default {DEFAULT_QUEUE})")
+    p.add_argument("--queue", type=_positive_int, default=None, metavar="N",
+                   help="frames waiting for the labeler at most; the oldest are dropped "
+                        "(and counted) beyond (default: half a second of frames)")
     p.add_argument("--timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the connection and each answer (5)")
     _label_arguments(p)

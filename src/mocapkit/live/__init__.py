@@ -13,11 +13,19 @@ recorded capture over QTM's real-time protocol, to test without a system.
 
 from mocapkit.live._publish import Publisher, frame_message
 from mocapkit.live._qtm import QtmSource
-from mocapkit.live._queue import DEFAULT_QUEUE, Frame, FrameQueue, LatencyStats, LiveError
+from mocapkit.live._queue import (
+    DEFAULT_QUEUE,
+    DEFAULT_QUEUE_SECONDS,
+    Frame,
+    FrameQueue,
+    LatencyStats,
+    LiveError,
+)
 from mocapkit.live._replay import ReplayServer
 from mocapkit.live._session import LiveResult, run_live
 from mocapkit.live._source import FileSource, Source, SourceInfo, open_source
 
-__all__ = ["DEFAULT_QUEUE", "FileSource", "Frame", "FrameQueue", "LatencyStats",
-           "LiveError", "LiveResult", "Publisher", "QtmSource", "ReplayServer", "Source",
-           "SourceInfo", "frame_message", "open_source", "run_live"]
+__all__ = ["DEFAULT_QUEUE", "DEFAULT_QUEUE_SECONDS", "FileSource", "Frame", "FrameQueue",
+           "LatencyStats", "LiveError", "LiveResult", "Publisher", "QtmSource",
+           "ReplayServer", "Source", "SourceInfo", "frame_message", "open_source",
+           "run_live"]

@@ -13,7 +13,10 @@ import numpy as np
 
 from mocapkit.errors import MocapkitError
 
-DEFAULT_QUEUE = 32  # frames waiting for the labeler at most (a quarter second at 120 Hz)
+DEFAULT_QUEUE = 32  # frames waiting for the labeler at most, when no rate says more
+# seconds of frames that may wait for the labeler in a live session: the slowest frames
+# (a full identification with ghosts, ~0.1-0.2 s on a busy machine) pass without drops
+DEFAULT_QUEUE_SECONDS = 0.5
 
 
 class LiveError(MocapkitError):

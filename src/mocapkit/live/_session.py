@@ -11,7 +11,7 @@ import numpy as np
 
 from mocapkit.errors import MocapkitError
 from mocapkit.live._publish import Publisher, frame_message
-from mocapkit.live._queue import DEFAULT_QUEUE, Frame, FrameQueue, LatencyStats
+from mocapkit.live._queue import DEFAULT_QUEUE_SECONDS, Frame, FrameQueue, LatencyStats
 from mocapkit.live._source import Source, SourceInfo
 from mocapkit.template.model import Template
 from mocapkit.track import Labeler, LabelResult, scaled_template, unit_scale
@@ -52,6 +52,9 @@ class LiveResult:
         labeled, and refused by the labeler (absurd frames: labeled as nothing).
     latency : LatencyStats
         Packet received to labeled frame ready.
+    labeling : LatencyStats
+        The labeler's part of it (``push``); the rest is the wait in the queue and the
+        hand-over between threads.
     stats : dict
         The labeler's statistics.
     """
@@ -73,6 +76,7 @@ class LiveResult:
     published: int = 0
     publish_skipped: int = 0
     latency: LatencyStats = field(default_factory=LatencyStats)
+    labeling: LatencyStats = field(default_factory=LatencyStats)
     stats: dict = field(default_factory=dict)
     records: list[_Record] | None = None
 
@@ -138,6 +142,7 @@ class LiveResult:
             "frames_labeled": self.frames_labeled,
             "frames_rejected": self.frames_rejected,
             "latency_ms": self.latency.summary(),
+            "labeling_ms": self.labeling.summary(),
             "points": self.points, "labeled_points": self.labeled_points,
             "rf": self.rf, "seconds": self.seconds,
             "published": self.published, "publish_skipped": self.publish_skipped,
@@ -170,6 +175,7 @@ class _Loop:
 
     def frame(self, frame: Frame, dropped: int) -> None:
         res = self.result
+        start = time.perf_counter()
         try:
             labels = self.labeler.push(frame.points)
             flags = sorted(self.labeler.flags)
@@ -177,7 +183,9 @@ class _Loop:
             labels = np.full(len(frame.points), -1, dtype=np.int64)
             flags = ["rejected"]
             res.frames_rejected += 1
-        res.latency.add(time.perf_counter() - frame.received)
+        ready = time.perf_counter()
+        res.latency.add(ready - frame.received)
+        res.labeling.add(ready - start)
         res.frames_labeled += 1
         now = np.zeros(self.n_slots, dtype=bool)
         now[labels[labels >= 0]] = True
@@ -196,7 +204,7 @@ class _Loop:
 
 def run_live(source: Source, templates: Sequence[Template], instances=1, *,
              max_frames: int | None = None, publisher: Publisher | None = None,
-             queue_size: int = DEFAULT_QUEUE, record: bool = True,
+             queue_size: int | None = None, record: bool = True,
              **options) -> LiveResult:
     """Label a live stream frame by frame until it ends.
 
@@ -215,8 +223,9 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
         Stop after labeling this many frames.
     publisher : Publisher, optional
         Started; each labeled frame is published to it (:func:`frame_message`).
-    queue_size : int
-        Frames waiting for the labeler at most.
+    queue_size : int, optional
+        Frames waiting for the labeler at most (default: half a second of frames, 8 at
+        least).
     record : bool
         Keep every frame for :meth:`LiveResult.to_trial` (off: counts only).
     **options
@@ -239,6 +248,8 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     _warm_up(templates, instances, info, options)
     result = LiveResult(info, list(labeler.names), [i.slots for i in labeler.instances],
                         templates, records=[] if record else None)
+    if queue_size is None:
+        queue_size = max(8, round(DEFAULT_QUEUE_SECONDS * info.rate))
     queue = FrameQueue(queue_size, keep_dropped=record)
     loop = _Loop(labeler, result, record, publisher)
     t0 = time.perf_counter()
