@@ -9,7 +9,8 @@ labeled frame ready (p50, p95, p99, max in ms) and the labeler's part of it
 process, the labeler's time per frame on the same frames without network or threads
 (``push_ms``).
 
-    python benchmarks/bench_live.py [TRIAL] [--frames N] [--rates 120,240,480]
+    python benchmarks/bench_live.py [TRIAL] [--frames N] [--rates 120,240,480] [--ghosts 3]
+        [--drop 0]
 """
 
 from __future__ import annotations
@@ -103,8 +104,8 @@ def main() -> None:
     ap.add_argument("trial", nargs="?", default=str(DATA / TRIAL))
     ap.add_argument("--frames", type=int, default=1200, help="frames served (1200)")
     ap.add_argument("--rates", default="120,240,480")
-    ap.add_argument("--ghosts", type=int, default=3)
-    ap.add_argument("--drop", type=int, default=3)
+    ap.add_argument("--ghosts", type=int, default=3, help="ghost points per frame (3)")
+    ap.add_argument("--drop", type=int, default=0, help="markers occluded per frame (0)")
     args = ap.parse_args()
     full = read(args.trial)
     trial = Trial(full.positions[:args.frames], full.labels, rate=full.rate,
@@ -116,12 +117,13 @@ def main() -> None:
            else args.trial,
            "markers": templates[0].n_markers, "ghosts": args.ghosts,
            "occluded": args.drop, "frames": trial.n_frames,
-           "cpus": os.cpu_count(), "runs": []}
+           "cpus": os.cpu_count(), "load_average_before": os.getloadavg()[0], "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "capture.c3d"
         write(case.data, path)
         for rate in (float(r) for r in args.rates.split(",")):
             out["runs"].append(run_rate(path, templates, rate))
+    out["load_average_after"] = os.getloadavg()[0]  # other jobs on the machine
     print(json.dumps(out, indent=2))
 
 
