@@ -372,6 +372,7 @@
     resize();
     window.mocapkit = { setFrame: setFrame, play: setPlaying,
                         frame: function () { return state.frame; }, frames: F };
+    document.body.setAttribute("data-ready-ms", String(Math.round(performance.now())));
     document.body.setAttribute("data-ready", "1");
   }
 
