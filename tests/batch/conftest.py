@@ -3,7 +3,6 @@ small synthetic study: two good trials in two folders, one broken file, a templa
 
 from __future__ import annotations
 
-import logging
 import shutil
 from pathlib import Path
 
@@ -12,16 +11,15 @@ import pytest
 from batch_testutil import gappy_trial
 
 import mocapkit.io as mio
+from mocapkit.batch import local_cluster
 from mocapkit.template import build_template, write_template
 
 
 @pytest.fixture(scope="session")
 def client():
-    """A real LocalCluster shared by the tests that do not kill its workers."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None,
-                                  silence_logs=logging.ERROR) as cluster, \
-            distributed.Client(cluster) as c:
+    """A real LocalCluster (2 processes, one thread each, 127.0.0.1) shared by the tests
+    that do not kill its workers."""
+    with local_cluster(2) as cluster, distributed.Client(cluster) as c:
         yield c
 
 

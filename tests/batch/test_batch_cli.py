@@ -77,7 +77,7 @@ def external_cluster(tmp_path):
             [*cmd, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
              "--nworkers", "1", "--no-dashboard"], env=env, cwd=tmp_path,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
-        yield address
+        yield address, sched_file
     finally:
         for p in reversed(procs):
             os.killpg(p.pid, signal.SIGTERM)
@@ -93,7 +93,8 @@ def test_external_scheduler_rerun_skips_force_redoes(study, external_cluster, ca
                                                      tmp_path):
     raw, out, tpl = study / "raw", study / "out", study / "body.toml"
     good = [raw / "a.c3d", raw / "s1" / "b.trc"]
-    args = [*good, "-o", out, "-t", tpl, "--scheduler", external_cluster, *FAST]
+    address, sched_file = external_cluster
+    args = [*good, "-o", out, "-t", tpl, "--scheduler", address, *FAST]
     assert _batch(*args) == 0
     doc = json.loads((out / "batch.json").read_text())
     assert [t["status"] for t in doc["trials"]] == ["done", "done"]
@@ -108,6 +109,7 @@ def test_external_scheduler_rerun_skips_force_redoes(study, external_cluster, ca
     assert "2 skipped" in capsys.readouterr().err
     doc = json.loads((out / "batch.json").read_text())
     assert [t["status"] for t in doc["trials"]] == ["skipped", "skipped"]
+    args[args.index(address)] = sched_file  # the scheduler's file works as well
     assert _batch(*args, "--force", "--report", out / "report.json") == 0
     report = json.loads((out / "report.json").read_text())
     assert [t["status"] for t in report["trials"]] == ["done", "done"]

@@ -3,7 +3,6 @@ worker and the trial is done, with the output the single-file commands give."""
 
 from __future__ import annotations
 
-import logging
 import os
 import signal
 import threading
@@ -13,7 +12,7 @@ import distributed
 from batch_testutil import gappy_trial
 
 import mocapkit.io as mio
-from mocapkit.batch import run
+from mocapkit.batch import local_cluster, run
 
 
 def _kill_first_worker_running(client, key_prefix: str, killed: list, timeout=60.0):
@@ -35,10 +34,7 @@ def test_worker_killed_mid_task_is_retried(study, tmp_path):
     slow = study / "raw" / "slow.c3d"
     mio.write(gappy_trial(3000, 5), slow)
     killed: list = []
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None,
-                                  silence_logs=logging.CRITICAL) as cluster, \
-            distributed.Client(cluster) as client:
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
         killer = threading.Thread(target=_kill_first_worker_running,
                                   args=(client, "mocapkit-batch-", killed), daemon=True)
         killer.start()

@@ -10,7 +10,7 @@ commands'. ``OUTDIR/batch.json`` records every trial as it finishes; a rerun ski
 whose output exists and whose input and options are unchanged.
 """
 
-from mocapkit.batch._engine import open_client, plan, run
+from mocapkit.batch._engine import local_cluster, open_client, plan, run
 from mocapkit.batch._inputs import FOLDER_SUFFIXES, TrialPath, find_trials
 from mocapkit.batch._manifest import Manifest, read_manifest
 from mocapkit.batch._options import STEPS, StepOptions, parse_steps
@@ -28,5 +28,6 @@ from mocapkit.batch._task import TrialTask, process_trial
 
 __all__ = ["BATCH_JSON", "FOLDER_SUFFIXES", "STEPS", "BatchResult", "BatchSummary",
            "FillFigures", "LabelFigures", "Manifest", "StepOptions", "TrialPath",
-           "TrialRecord", "TrialTask", "find_trials", "open_client", "parse_steps", "plan",
-           "process_trial", "read_batch_json", "read_manifest", "run", "write_batch_json"]
+           "TrialRecord", "TrialTask", "find_trials", "local_cluster", "open_client",
+           "parse_steps", "plan", "process_trial", "read_batch_json", "read_manifest", "run",
+           "write_batch_json"]

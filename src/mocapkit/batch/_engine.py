@@ -34,7 +34,7 @@ from mocapkit.batch._records import (
 from mocapkit.batch._task import TrialTask, process_trial
 from mocapkit.errors import MocapkitError
 
-__all__ = ["run"]
+__all__ = ["local_cluster", "open_client", "plan", "run"]
 
 _WRITE_EVERY = 0.5  # s between two writes of batch.json while trials finish
 
@@ -43,29 +43,51 @@ _WRITE_EVERY = 0.5  # s between two writes of batch.json while trials finish
 def open_client(client=None, scheduler: str | None = None, workers: int | None = None,
                 memory_limit: str | float | None = "auto", dashboard: bool = False
                 ) -> Iterator:
-    """The Dask client to run on: ``client`` as given, one connected to ``scheduler``, or
+    """The Dask client to run on: ``client`` as given, one connected to ``scheduler`` (an
+    address, or the file ``dask scheduler --scheduler-file`` writes), or
     a :class:`~distributed.LocalCluster` of ``workers`` processes (default: the cores),
     one thread each, on 127.0.0.1, with a dashboard only if asked."""
     if client is not None:
         yield client
         return
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler:
+        kw = {"scheduler_file": scheduler} if os.path.isfile(scheduler) else \
+            {"address": scheduler}
         try:
-            c = Client(scheduler)  # waits distributed.comm.timeouts.connect (30 s)
+            c = Client(**kw)  # waits distributed.comm.timeouts.connect (30 s)
         except (OSError, TimeoutError) as exc:
             raise MocapkitError(f"cannot reach the Dask scheduler at {scheduler} "
                                 f"({exc})") from None
         with c:
             yield c
         return
-    n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":8787" if dashboard else None,
-                      memory_limit=memory_limit, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as c:
+    with local_cluster(workers, memory_limit, dashboard) as cluster, Client(cluster) as c:
         yield c
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int | None = None, memory_limit: str | float | None = "auto",
+                  dashboard: bool = False) -> Iterator:
+    """The :class:`~distributed.LocalCluster` of ``mocapkit batch``: ``workers`` processes
+    (default: the cores) of one thread each, all on 127.0.0.1, ``memory_limit`` per worker,
+    no dashboard (nor worker profiler) unless asked."""
+    import dask
+    from distributed import LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    # without a dashboard nobody reads the workers' statistical profiler (a stack sample
+    # every 10 ms of each task); the nannies pass this setting to their workers
+    profile = {"distributed.worker.profile.enabled": dashboard}
+    with (dask.config.set(profile),
+          LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                       # the scheduler's HTTP server (health, metrics) stays on 127.0.0.1
+                       # too, on a free port unless the dashboard is asked for
+                       dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+                       scheduler_kwargs={"dashboard": dashboard},
+                       memory_limit=memory_limit, silence_logs=logging.ERROR) as cluster):
+        yield cluster
 
 
 @dataclass
@@ -239,7 +261,8 @@ def run(inputs: Sequence[str | os.PathLike] | None, out_dir: str | os.PathLike,
     manifest : path or Manifest, optional
         Per-folder and per-trial options (:func:`read_manifest`).
     client : distributed.Client, optional
-        Run on it (it stays open). Else ``scheduler`` (``tcp://host:port``), else a
+        Run on it (it stays open). Else ``scheduler`` (``tcp://host:port`` or a
+        scheduler file), else a
         :class:`~distributed.LocalCluster` of ``workers`` processes (default: the
         cores), one thread each, on 127.0.0.1, with ``memory_limit`` per worker.
     dashboard : bool

@@ -94,7 +94,8 @@ def _add_batch(sub) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes, one thread each (default: the cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on this Dask scheduler (tcp://host:port) instead")
+                   help="run on this Dask scheduler instead: tcp://host:port, or the "
+                        "JSON file of `dask scheduler --scheduler-file`")
     p.add_argument("--memory-limit", default="auto",
                    help="per local worker, as Dask takes it: 4GB, 0.5 (of the memory), "
                         "auto (default)")
