@@ -12,6 +12,10 @@ For each subject prefix (``Subject:Marker``) of the trial:
 4. the tolerance is ``stretch`` when given, else ``min_tolerance`` (the measurement noise);
 5. reference pose: the most complete frame, ties broken by the frame closest to the
    median lengths; bone chains and rigid groups from the link graph.
+
+A static trial (:func:`is_static`: most markers stay within a few cm) shows every pair at a
+constant distance, so its rigid groups are not learned: they are the segments of the
+library marker set that matches the marker names (:mod:`._marker_sets`), or none.
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ from mocapkit.trial import Trial, log_entry, split_subject
 MAX_CHOICE_FRAMES = 2000  # frames sampled to choose links; ranges use every frame
 RIGID_MM = 3.0  # a pair whose distance varies less than this (or 2 %) is on one rigid body
 SPREAD = 0.05  # pairs are compared by the spread of their central 90 % of lengths
+STATIC_MM = 30.0  # a trial whose median marker moves less than this (central 95 %) is static
+STATIC_FRAMES = 4000  # frames sampled to tell a static trial
 
 
 def _spread(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -60,6 +66,41 @@ def _spread(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         spread[pairs[:, 0], pairs[:, 1]] = spread[pairs[:, 1], pairs[:, 0]] = s
         median[pairs[:, 0], pairs[:, 1]] = median[pairs[:, 1], pairs[:, 0]] = mid
     return spread, median
+
+
+def motion_extent(x: np.ndarray) -> np.ndarray:
+    """(M,) how far each marker of ``x`` : (F, M, 3) moves: the length of the diagonal of
+    the box holding the central 95 % of its positions on each axis (NaN if seen < twice)."""
+    x = x[::max(1, len(x) // STATIC_FRAMES)]
+    out = np.full(x.shape[1], np.nan)
+    seen = np.sum(~np.isnan(x[..., 0]), axis=0) >= 2
+    if seen.any():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, hi = np.nanpercentile(x[:, seen], [2.5, 97.5], axis=0)
+        out[seen] = np.linalg.norm(hi - lo, axis=1)
+    return out
+
+
+def is_static(x: np.ndarray, units: str = "mm") -> bool:
+    """Whether ``x`` : (F, M, 3) is a static trial: the median marker's
+    :func:`motion_extent` is under :data:`STATIC_MM` (standing trials measure 3-25 mm,
+    walking, running and range-of-motion trials 150 mm and more)."""
+    ext = motion_extent(x)
+    ext = ext[np.isfinite(ext)]
+    return bool(len(ext)) and float(np.median(ext)) < STATIC_MM * mm_to_units(units)
+
+
+def _library_groups(names: list[str]) -> tuple[list[list[str]], dict]:
+    """Rigid groups (and the ``extra`` naming them) of the library set matching ``names``."""
+    from mocapkit.template._marker_sets import match_marker_set
+
+    ms, _ = match_marker_set(names)
+    if ms is None:
+        return [], {}
+    groups = [(seg, g) for seg, g in ms.groups(names) if len(g) >= 2]
+    return [g for _, g in groups], {"group_names": [seg for seg, _ in groups],
+                                    "marker_set": ms.name}
 
 
 def _given_pairs(names: list[str], links: Template) -> np.ndarray:
@@ -115,10 +156,13 @@ def _reference(x: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
 def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
               pairs: np.ndarray | None = None, stretch: float | None = None,
               percentile: float = 0.05, target: float = 0.999, min_tolerance: float = 1.0,
-              degree: int = 3, source: Template | None = None) -> Template:
+              degree: int = 3, source: Template | None = None,
+              static: bool = False) -> Template:
     """Learn one template from ``x`` : (F, M, 3) positions of its markers.
 
-    ``stretch`` and ``min_tolerance`` are in mm; every length is in ``units``.
+    ``stretch`` and ``min_tolerance`` are in mm; every length is in ``units``. ``static``:
+    the rigid groups come from the marker-set library, not from ``x`` (unless ``source``
+    gives its own).
     """
     f, m, _ = x.shape
     if m < 2:
@@ -162,11 +206,20 @@ def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
     else:
         chains = [[names[k] for k in ch] for ch in chains]
         groups_named = [[names[k] for k in g] for g in groups]
+    extra = {}
+    if source is not None and source.rigid_groups:
+        names_of = source.extra.get("group_names", [])
+        if len(names_of) == len(source.rigid_groups):
+            kept = [(n, [g for g in gr if g in set(names)])
+                    for n, gr in zip(names_of, source.rigid_groups, strict=True)]
+            extra["group_names"] = [n for n, g in kept if len(g) >= 2]
+    elif static:
+        groups_named, extra = _library_groups(names)
     required = {mk.name: mk.required for mk in source.markers} if source else {}
     return Template(name, [Marker(s, required.get(s, True)) for s in names], links,
                     tolerance=tol, tolerance_mode=ABSOLUTE, chains=chains,
                     rigid_groups=groups_named, reference=_reference(x, d, lo, hi),
-                    units=units)
+                    units=units, extra=extra)
 
 
 def build_template(trial: Trial, links=None, stretch: float | None = None, *,
@@ -234,15 +287,21 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
             pairs = _given_pairs(names, source)
         if len(ks) < 2:
             continue
-        t = build_one(observed_positions(trial, ks), names, subject or stem, units=trial.units,
+        x = observed_positions(trial, ks)
+        static = is_static(x, trial.units)
+        t = build_one(x, names, subject or stem, units=trial.units,
                       pairs=pairs, stretch=stretch, percentile=percentile, target=target,
-                      min_tolerance=min_tolerance, degree=degree, source=source)
+                      min_tolerance=min_tolerance, degree=degree, source=source,
+                      static=static)
         t.extra["built"] = log_entry(
             "template build", trial=str(trial.source.get("path", "")), frames=trial.n_frames,
             links="auto" if pairs is None or not len(pairs) else "given",
             percentile=percentile, target=target,
             stretch_mm=-1.0 if stretch is None else float(stretch),
-            not_in_trial=absent)
+            not_in_trial=absent, static=static,
+            segments=("file" if source is not None and source.rigid_groups else
+                      "library" if static and t.rigid_groups else
+                      "none" if static else "learned"))
         out.append(t)
     if not out:
         raise MocapkitError("no subject of the trial matches the link file's markers"

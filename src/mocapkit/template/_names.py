@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from mocapkit.errors import InputFileError, MocapkitError
-from mocapkit.template._xml import local, parse_xml, write_xml
+from mocapkit.template._xml import local, opensim_body_frames, parse_xml, write_xml
 from mocapkit.template.model import Marker, Template
 from mocapkit.units import mm_per_unit
 
@@ -23,9 +23,34 @@ def _body(marker: ET.Element) -> str | None:
     return None
 
 
+def _model_reference(path: Path, names: list[str], body_of: dict[str, str],
+                     location: dict[str, np.ndarray]) -> tuple[np.ndarray | None, str | None]:
+    """(M, 3) marker positions in mm at the default pose of an OpenSim model (``.osim``)
+    beside the MarkerSet that holds all its bodies, and the model's file name; ``(None,
+    None)`` when there is none."""
+    needed = set(body_of.values())
+    for model in sorted(path.parent.glob("*.osim")):
+        try:
+            frames = opensim_body_frames(model)
+        except InputFileError:
+            continue
+        if not needed <= set(frames):
+            continue
+        ref = np.full((len(names), 3), np.nan)
+        for k, n in enumerate(names):
+            if n in body_of and n in location:
+                rot, origin = frames[body_of[n]]
+                ref[k] = (rot @ location[n] + origin) * 1000.0
+        return ref, model.name
+    return None, None
+
+
 def read_opensim(path: Path) -> list[Template]:
+    """Markers, their bodies (the rigid groups) and, when an OpenSim model (``.osim``) with
+    those bodies is beside the file, the reference pose: each marker's ``location`` (in its
+    body's frame, metres) taken through the model's default pose, in mm."""
     root = parse_xml(path, "OpenSim MarkerSet file")
-    markers, body_of = [], {}
+    markers, body_of, location = [], {}, {}
     for elem in (e for e in root.iter() if local(e.tag) == "Marker"):
         name = (elem.attrib.get("name") or "").strip()
         if not name:
@@ -34,6 +59,13 @@ def read_opensim(path: Path) -> list[Template]:
         body = _body(elem)
         if body:
             body_of[name] = body
+        loc = next((c for c in elem if local(c.tag) == "location"), None)
+        if loc is not None and loc.text and len(loc.text.split()) == 3:
+            try:
+                location[name] = np.array([float(v) for v in loc.text.split()])
+            except ValueError:
+                raise InputFileError(f"marker {name!r}: location must be 3 numbers, got "
+                                     f"{loc.text.strip()!r}", path) from None
     if not markers:
         raise InputFileError("no <Marker> elements: not an OpenSim MarkerSet file", path)
     bodies: dict[str, list[str]] = {}
@@ -42,8 +74,10 @@ def read_opensim(path: Path) -> list[Template]:
     groups = [(b, g) for b, g in bodies.items() if len(g) >= 2]
     marker_set = next((e for e in root.iter() if local(e.tag) == "MarkerSet"), None)
     name = (marker_set.attrib.get("name") if marker_set is not None else None) or path.stem
-    return [Template(name, markers, rigid_groups=[g for _, g in groups],
-                     extra={"opensim": {"bodies": body_of}, "group_names": [b for b, _ in groups]},
+    reference, model = _model_reference(path, [m.name for m in markers], body_of, location)
+    opensim = {"bodies": body_of} | ({"model": model} if model else {})
+    return [Template(name, markers, rigid_groups=[g for _, g in groups], reference=reference,
+                     extra={"opensim": opensim, "group_names": [b for b, _ in groups]},
                      origin=str(path))]
 
 

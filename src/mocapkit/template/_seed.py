@@ -1,5 +1,8 @@
 """The seed paper's link tables: ``name  marker_i  marker_j  min  max`` rows (tabs or
-spaces, ``#`` comments), one template per name. Markers are numbered from 1."""
+spaces, ``#`` comments), one template per name. Markers are numbered from 1 and named
+``{name}_{number}``. A table whose links all keep their length (``max - min`` within
+:data:`RIGID_MM` or :data:`RIGID_SHARE` of the length) and connect all its markers is one
+rigid board: its one segment is the rigid group."""
 
 from __future__ import annotations
 
@@ -7,6 +10,24 @@ from pathlib import Path
 
 from mocapkit.errors import InputFileError
 from mocapkit.template.model import ABSOLUTE, MAX_MARKERS, Link, Marker, Template
+
+RIGID_MM, RIGID_SHARE = 5.0, 0.03  # a range this narrow is one rigid body's distance
+
+
+def _rigid(n: int, links: list[Link]) -> bool:
+    """All ``n`` markers joined by links that keep their length."""
+    if not links or any(l.max - l.min > max(RIGID_MM, RIGID_SHARE * l.max) for l in links):
+        return False
+    parent = {l.a: l.a for l in links} | {l.b: l.b for l in links}
+
+    def root(x):
+        while parent[x] != x:
+            x = parent[x]
+        return x
+
+    for l in links:
+        parent[root(l.a)] = root(l.b)
+    return len(parent) == n and len({root(x) for x in parent}) == 1
 
 
 def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
@@ -46,10 +67,13 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
     for name, links in rows.items():
         n = max(max(i, j) for i, j, _, _, _ in links)
         markers = [Marker(f"{name}_{k}") for k in range(1, n + 1)]
+        board = [Link(f"{name}_{i}", f"{name}_{j}", lo, hi, line=k)
+                 for i, j, lo, hi, k in links]
+        rigid = _rigid(n, board)
         templates.append(Template(
-            name, markers,
-            [Link(f"{name}_{i}", f"{name}_{j}", lo, hi, line=k) for i, j, lo, hi, k in links],
-            tolerance=tolerance, tolerance_mode=ABSOLUTE, origin=str(path)))
+            name, markers, board, tolerance=tolerance, tolerance_mode=ABSOLUTE,
+            rigid_groups=[[m.name for m in markers]] if rigid else [],
+            extra={"group_names": [name]} if rigid else {}, origin=str(path)))
     return templates
 
 

@@ -1,5 +1,6 @@
-"""What ``mocapkit template show`` prints: markers, links with ranges, chains, the tolerance
-in force, validation findings and near-symmetries."""
+"""What ``mocapkit template show`` prints: markers, links with ranges, chains, segments (the
+rigid groups, named where the file or the marker-set library names them), the tolerance in
+force, validation findings and near-symmetries."""
 
 from __future__ import annotations
 
@@ -16,6 +17,15 @@ def tolerance_text(t: Template) -> str:
             f"max x (1 + {t.tolerance:g})]")
 
 
+def segments(t: Template) -> list[dict]:
+    """``[{"name", "markers"}]`` of each rigid group: its name from the file or the library
+    (``extra["group_names"]``), else ``segment K``."""
+    names = t.extra.get("group_names", [])
+    names = names if isinstance(names, list) and len(names) == len(t.rigid_groups) else []
+    return [{"name": str(names[k]) if names else f"segment {k + 1}", "markers": list(g)}
+            for k, g in enumerate(t.rigid_groups)]
+
+
 def template_summary(t: Template, symmetries: list | None = None) -> dict:
     """A JSON-ready description of one template (``symmetries``: those already found)."""
     symmetries = find_symmetries(t) if symmetries is None else symmetries
@@ -29,7 +39,8 @@ def template_summary(t: Template, symmetries: list | None = None) -> dict:
                    "tolerance": t.tolerance if l.tolerance is None else l.tolerance,
                    "accepts": [float(a), float(b)]}
                   for l, a, b in zip(t.links, lo, hi, strict=True)],
-        "chains": t.chains, "rigid_groups": t.rigid_groups,
+        "chains": t.chains, "rigid_groups": t.rigid_groups, "segments": segments(t),
+        "marker_set": t.extra.get("marker_set"),
         "reference_pose": t.reference is not None,
         "issues": [{"severity": i.severity, "where": i.where, "message": i.message,
                     "line": i.line} for i in validate_template(t)],
@@ -54,8 +65,11 @@ def format_template(t: Template) -> str:
                        f"[{l['accepts'][0]:.3f}, {l['accepts'][1]:.3f}]")
     for k, chain in enumerate(t.chains, start=1):
         out.append(f"  chain {k}: " + " - ".join(chain))
-    for k, group in enumerate(t.rigid_groups, start=1):
-        out.append(f"  rigid group {k}: " + ", ".join(group))
+    if t.rigid_groups:
+        where = f" (from marker set {t.extra['marker_set']})" if t.extra.get("marker_set") \
+            else ""
+        out.append(f"  segments ({len(t.rigid_groups)}, rigid groups){where}:")
+        out += [f"    {seg['name']}: " + ", ".join(seg["markers"]) for seg in segments(t)]
     if t.reference is not None:
         out.append("  reference pose: yes")
     for issue in validate_template(t):

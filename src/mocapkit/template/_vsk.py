@@ -7,6 +7,13 @@ links. A stick between two markers of one segment gets its length from their pos
 stick across a joint has no fixed length, so it is kept in ``extra["vsk"]["unmeasured"]``
 and :func:`~mocapkit.template.build_template` learns it from a trial. Segments become rigid
 groups, and the segment tree becomes bone chains.
+
+The reference pose is the skeleton at its default pose: each segment's frame is its
+parent's composed with its joint's ``PRE-POSITION``/``PRE-ORIENTATION`` (orientations are
+helical vectors, radians) and the inverse of ``POST-POSITION``/``POST-ORIENTATION`` (VSK 2.x)
+or ``INVERSE-POST-POSITION``/``INVERSE-POST-ORIENTATION`` (VSK 3.x), every degree of
+freedom at zero; a marker's position is its segment-frame position mapped through its
+segment's frame. Markers whose segment or position cannot be resolved are NaN.
 """
 
 from __future__ import annotations
@@ -75,6 +82,74 @@ def _segment_tree(root: ET.Element) -> tuple[list[str], dict[str, str | None]]:
     for skeleton in (e for e in root.iter() if local(e.tag) == "Skeleton"):
         walk(skeleton, None)
     return order, parent
+
+
+def _rotation(v: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a helical vector (axis times angle in radians; Rodrigues)."""
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
+
+
+def _joint_transform(joint: ET.Element, params: dict[str, float]):
+    """``(R, p)`` taking child-segment coordinates to parent-segment ones (``x_parent =
+    R x + p``) at the joint's zero pose, or ``None`` when a value cannot be resolved."""
+    def vec(key):
+        text = joint.attrib.get(key)
+        return np.zeros(3) if text is None else _position(text, params)
+
+    pre_p, pre_r = vec("PRE-POSITION"), vec("PRE-ORIENTATION")
+    if "INVERSE-POST-POSITION" in joint.attrib or "INVERSE-POST-ORIENTATION" in joint.attrib:
+        post_p, post_r, inverse = vec("INVERSE-POST-POSITION"), \
+            vec("INVERSE-POST-ORIENTATION"), False
+    else:
+        post_p, post_r, inverse = vec("POST-POSITION"), vec("POST-ORIENTATION"), True
+    if any(v is None for v in (pre_p, pre_r, post_p, post_r)):
+        return None
+    r_pre, r_post = _rotation(pre_r), _rotation(post_r)
+    if inverse:  # POST maps child to joint: apply its inverse
+        r_post, post_p = r_post.T, -r_post.T @ post_p
+    return r_pre @ r_post, r_pre @ post_p + pre_p
+
+
+def _segment_frames(root: ET.Element, params: dict[str, float]) -> dict[str, tuple]:
+    """Each segment's ``(R, p)`` in the skeleton's common frame at the default pose
+    (segments whose chain has an unresolved value are left out)."""
+    frames: dict[str, tuple] = {}
+
+    def walk(elem, up):
+        for child in elem:
+            if local(child.tag) != "Segment":
+                walk(child, up)
+                continue
+            joint = next((j for j in child if local(j.tag).startswith("Joint")
+                          and local(j.tag) != "JointTemplate"), None)
+            step = (np.eye(3), np.zeros(3)) if joint is None else \
+                _joint_transform(joint, params)
+            pose = None
+            if step is not None and up is not None:
+                pose = (up[0] @ step[0], up[0] @ step[1] + up[1])
+            if pose is not None:
+                frames[child.attrib.get("NAME", "")] = pose
+            walk(child, pose)
+
+    for skeleton in (e for e in root.iter() if local(e.tag) == "Skeleton"):
+        walk(skeleton, (np.eye(3), np.zeros(3)))
+    return frames
+
+
+def _reference(markers: list[Marker], segment_of: dict, position: dict,
+               frames: dict) -> np.ndarray | None:
+    """(M, 3) marker positions at the default pose, NaN where unknown; ``None`` if none."""
+    ref = np.full((len(markers), 3), np.nan)
+    for k, m in enumerate(markers):
+        pose, local_pos = frames.get(segment_of.get(m.name)), position.get(m.name)
+        if pose is not None and local_pos is not None:
+            ref[k] = pose[0] @ local_pos + pose[1]
+    return ref if np.isfinite(ref).any() else None
 
 
 def _chains(order: list[str], parent: dict, members: dict[str, list[str]]) -> list[list[str]]:
@@ -153,9 +228,10 @@ def read_vsk(path: Path) -> list[Template]:
                      "segments": {m.name: segment_of[m.name] for m in markers
                                   if segment_of.get(m.name)}},
              "group_names": [seg for seg, _ in groups]}
+    reference = _reference(markers, segment_of, position, _segment_frames(root, params))
     return [Template(path.stem, markers, links, tolerance=VSK_STRETCH, tolerance_mode=RELATIVE,
                      chains=_chains(order, parent, members), rigid_groups=[g for _, g in groups],
-                     units="mm", extra=extra, origin=str(path))]
+                     reference=reference, units="mm", extra=extra, origin=str(path))]
 
 
 def write_vsk(templates: list[Template], path: Path) -> None:
