@@ -462,3 +462,15 @@ def test_show_prints_segments(write, capsys):
     assert shown["segments"] == [{"name": "Thigh", "markers": ["A", "B", "C"]},
                                  {"name": "Shank", "markers": ["D", "E", "F"]}]
     assert shown["reference_pose"] is True
+
+
+def test_build_cli_reports_library_segments(data, tmp_path, capsys):
+    out, report = tmp_path / "static.toml", tmp_path / "r.json"
+    assert main(["template", "build", str(data(PIG_STATIC)), "-o", str(out),
+                 "--report", str(report)]) == 0
+    assert "11 segments from marker set plug-in-gait-full" in capsys.readouterr().err
+    seg = json.loads(report.read_text())["templates"][0]["segments"]
+    assert seg == {"from": "library", "static": True, "marker_set": "plug-in-gait-full",
+                   "count": 11}
+    assert main(["template", "show", str(out)]) == 0
+    assert "    left_thigh: LTHI, LKNE" in capsys.readouterr().out

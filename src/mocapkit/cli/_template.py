@@ -20,12 +20,19 @@ def _template_build(args) -> int:
     report = {"trial": str(args.trial), "output": str(args.output), "templates": []}
     for t in templates:
         acc = acceptance(t, trial)
+        built = t.extra.get("built", {}).get("params", {})
+        segments = {"from": built.get("segments"), "static": built.get("static"),
+                    "marker_set": t.extra.get("marker_set"), "count": len(t.rigid_groups)}
         report["templates"].append({"name": t.name, "markers": t.n_markers,
                                     "links": len(t.links), "tolerance": t.tolerance,
-                                    "units": t.units, "acceptance": acc})
+                                    "units": t.units, "acceptance": acc,
+                                    "segments": segments})
+        where = {"library": f" from marker set {segments['marker_set']}",
+                 "none": " (static trial, no library marker set matches)"}.get(
+                     segments["from"], "")
         print(f"{t.name}: {t.n_markers} markers, {len(t.links)} links, tolerance "
               f"{t.tolerance:.4g} {t.units}; accepts {acc['accepted']}/{acc['frames']} fully "
-              "visible frames", file=sys.stderr)
+              f"visible frames; {len(t.rigid_groups)} segments{where}", file=sys.stderr)
     write_report(report, args.report)
     return 0
 
