@@ -10,7 +10,8 @@ first trial) before timing; cluster start-up is reported apart. Prints JSON:
 - ``overhead_per_trial_s`` and ``overhead_pct``: (1-worker wall - loop wall) / trials, and
   as a share of the loop's work (target <= 5 %);
 - ``dispatch_per_trial_s``: 1-worker wall minus the time spent inside the tasks, per
-  trial (scheduling, transfers and batch.json writes alone).
+  trial (scheduling, transfers and batch.json writes alone);
+- ``cpu_overhead_pct``: the 1-worker run's CPU against the loop's.
 
 Usage: ``python benchmarks/bench_batch.py [--trials 20] [--workers 2]``
 """
@@ -140,6 +141,9 @@ def main() -> None:
         "overhead_pct": round(100 * overhead * n / loop_wall, 2),
         "dispatch_per_trial_s": round((one["wall_s"] - one["task_s"]) / n, 4),
         "dispatch_pct": round(100 * (one["wall_s"] - one["task_s"]) / one["task_s"], 2),
+        # CPU of the worker process (its event loop and heartbeats included) against the
+        # loop's: the overhead a busy shared machine does not blur
+        "cpu_overhead_pct": round(100 * (one["cpu_s"] - loop_cpu) / loop_cpu, 2),
     }, indent=2))
 
 
