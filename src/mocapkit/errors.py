@@ -24,3 +24,8 @@ class MocapkitError(ValueError):
 
 class InputFileError(MocapkitError):
     """A file that cannot be read: missing, truncated, malformed or absurd."""
+
+
+class MocapkitWarning(UserWarning):
+    """Something was wrong but no data was lost: damaged provenance, a bad parameter
+    mocapkit ignored. The command line prints it as one line on stderr."""

@@ -52,8 +52,25 @@ MAX_FRAME_NUMBER = 2**31 - 1
 MAX_COORDINATE = 1e12  # a million km in mm: anything larger is no position
 
 
+def _float_array(values, what: str) -> np.ndarray:
+    """A C-contiguous float64 array of real numbers, or :class:`MocapkitError`."""
+    arr = np.asarray(values)
+    if arr.dtype.kind == "c":
+        raise MocapkitError(f"{what} must be real numbers, got a complex array")
+    if arr.dtype.kind not in "biuf":
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError):
+            raise MocapkitError(f"{what} must be numbers, got an array of "
+                                f"{arr.dtype}") from None
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
 def _check_rate(rate: float) -> float:
-    rate = float(rate)
+    try:
+        rate = float(rate)
+    except (TypeError, ValueError):
+        raise MocapkitError(f"frame rate must be a number, got {rate!r}") from None
     # C3D stores the rate as float32; beyond these bounds it is no capture rate.
     if not np.isfinite(rate) or not MIN_RATE <= rate <= MAX_RATE:
         raise MocapkitError(f"frame rate must be between {MIN_RATE:g} and {MAX_RATE:g} Hz, "
@@ -99,7 +116,7 @@ class Trial:
     source: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        pos = np.ascontiguousarray(self.positions, dtype=np.float64)
+        pos = _float_array(self.positions, "positions")
         if pos.ndim != 3 or pos.shape[2] != 3:
             raise MocapkitError(f"positions must have shape (n_frames, n_markers, 3), "
                                 f"got {pos.shape}")
@@ -114,20 +131,24 @@ class Trial:
             raise MocapkitError(f"{len(self.labels)} labels for {pos.shape[1]} markers")
         self.rate = _check_rate(self.rate)
         self.units = str(self.units).strip()
-        first = float(self.first_frame)
+        try:
+            first = float(self.first_frame)
+        except (TypeError, ValueError):
+            raise MocapkitError(f"first frame must be a number, got "
+                                f"{self.first_frame!r}") from None
         if not np.isfinite(first) or abs(first) > MAX_FRAME_NUMBER:
             raise MocapkitError(f"first frame number {first:g} is absurd")
         self.first_frame = int(self.first_frame)
         shape2 = pos.shape[:2]
         if self.residuals is not None:
-            self.residuals = np.ascontiguousarray(self.residuals, dtype=np.float64)
+            self.residuals = _float_array(self.residuals, "residuals")
             if self.residuals.shape != shape2:
                 raise MocapkitError(f"residuals must have shape {shape2}, "
                                     f"got {self.residuals.shape}")
         if self.filled is None:
             self.filled = np.zeros(shape2, dtype=bool)
         else:
-            self.filled = np.ascontiguousarray(self.filled, dtype=bool)
+            self.filled = np.ascontiguousarray(_float_array(self.filled, "filled") != 0)
             if self.filled.shape != shape2:
                 raise MocapkitError(f"filled must have shape {shape2}, got {self.filled.shape}")
 
@@ -158,8 +179,19 @@ class Trial:
     # -- labels ---------------------------------------------------------------------
     @property
     def unlabeled(self) -> np.ndarray:
-        """(M,) bool, True for unlabeled trajectories (``*12``, blank or numeric names)."""
-        return np.array([is_unlabeled(split_subject(s)[1]) for s in self.labels], dtype=bool)
+        """(M,) bool, True for unlabeled trajectories (``*12``, blank or numeric names).
+
+        Kept (read-only) until the labels change: callers index it once per column, which
+        recomputed over every label would be quadratic (minutes on 20,000-point frames).
+        """
+        cache = self.__dict__.get("_unlabeled_cache")
+        if cache is not None and cache[0] is self.labels and cache[1] == self.labels:
+            return cache[2]
+        flags = np.array([is_unlabeled(split_subject(s)[1]) for s in self.labels],
+                         dtype=bool)
+        flags.setflags(write=False)
+        self.__dict__["_unlabeled_cache"] = (self.labels, list(self.labels), flags)
+        return flags
 
     @property
     def stripped_labels(self) -> list[str]:
@@ -233,8 +265,14 @@ class PointCloudSequence:
     source: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        pts = np.ascontiguousarray(self.points, dtype=np.float64).reshape(-1, 3)
-        off = np.ascontiguousarray(self.offsets, dtype=np.int64).reshape(-1)
+        pts = _float_array(self.points, "points")
+        if pts.size % 3:
+            raise MocapkitError(f"points must be x y z triplets, got {pts.size} numbers")
+        pts = pts.reshape(-1, 3)
+        off = _float_array(self.offsets, "offsets")
+        if (off != np.round(off)).any():
+            raise MocapkitError("offsets must be integers")
+        off = np.ascontiguousarray(off, dtype=np.int64).reshape(-1)
         if off.size < 1 or off[0] != 0 or off[-1] != len(pts) or (np.diff(off) < 0).any():
             raise MocapkitError("offsets must rise from 0 to the number of points")
         if not np.isfinite(pts).all():

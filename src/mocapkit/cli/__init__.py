@@ -23,6 +23,7 @@ from mocapkit.cli._common import EXIT_BAD_INPUT, to_json, write_report
 from mocapkit.cli._data import _add_convert, _add_info
 from mocapkit.cli._fill import _add_eval_fill, _add_fill
 from mocapkit.cli._label import _add_eval_label, _add_identify, _add_label
+from mocapkit.cli._live import _add_live
 from mocapkit.cli._template import _add_template
 from mocapkit.cli._train import _add_train
 from mocapkit.cli._view import _add_report, _add_view
@@ -46,7 +47,7 @@ def _add_eval(sub) -> None:
 # -- subcommands register here, in the order `mocapkit --help` lists them -----------------
 _ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval, _add_template, _add_train,
                            _add_fill, _add_label, _add_identify, _add_view, _add_report,
-                           _add_batch]
+                           _add_batch, _add_live]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,6 +68,8 @@ def check_paths(args: argparse.Namespace) -> None:
     from pathlib import Path
 
     from mocapkit.io import check_output_path
+    from mocapkit.io._atomic import is_stream
+    from mocapkit.io._sidecar import sidecar_path
 
     inputs = set()
     for key, value in vars(args).items():
@@ -75,10 +78,11 @@ def check_paths(args: argparse.Namespace) -> None:
         for v in value if isinstance(value, list) else [value]:
             if isinstance(v, str) and os.path.isfile(v):
                 inputs.add(Path(v).resolve())
+                inputs.add(sidecar_path(Path(v).resolve()))  # its provenance is input too
     seen: dict = {}
     for key in _OUTPUT_ARGS:
         value = getattr(args, key, None)
-        if not isinstance(value, str):
+        if not isinstance(value, str) or is_stream(value):
             continue
         out = Path(value)
         if out.resolve() in inputs:
@@ -91,26 +95,78 @@ def check_paths(args: argparse.Namespace) -> None:
             check_output_path(out)
 
 
+_INPUT_ARGS = ("input", "file", "frames", "trial", "truth", "template", "data")
+
+
+def _main_input(args: argparse.Namespace) -> str | None:
+    """The file a command works on, to name when an error names none."""
+    for key in _INPUT_ARGS:
+        value = getattr(args, key, None)
+        value = value[0] if isinstance(value, list) and value else value
+        if isinstance(value, str):
+            return value
+    return None
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised so that temporary outputs are removed as on Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"mocapkit: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def _report(args: argparse.Namespace, exc: BaseException) -> int:
+    """One line on stderr naming the file at fault; the exit code for bad input."""
+    if isinstance(exc, MocapkitError):
+        text = str(exc)
+        where = _main_input(args)
+        if exc.path is None and where and not exc.reason.startswith("-"):
+            text = f"{where}: {exc.reason}"  # the data of this file cannot be processed
+    elif isinstance(exc, MemoryError):
+        where = _main_input(args)
+        text = f"{where}: out of memory" if where else "out of memory"
+    else:  # OSError: a file system refusal (permissions, full disk, a folder...)
+        where = exc.filename or _main_input(args)
+        text = f"{where}: {exc.strerror or exc}" if where else str(exc.strerror or exc)
+    print(f"mocapkit {args.command}: {' '.join(text.split())}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    warnings.showwarning = _one_line_warning
     try:
         check_paths(args)
         return int(args.func(args) or 0)
-    except MocapkitError as exc:
+    except BrokenPipeError:  # `mocapkit ... | head`: the reader left, nothing is wrong
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
+        return 141
+    except (MocapkitError, OSError, MemoryError) as exc:
         if os.environ.get("MOCAPKIT_DEBUG"):
             raise
-        print(f"mocapkit {args.command}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:  # a file system refusal: permissions, full disk, a folder...
+        return _report(args, exc)
+    except RecursionError:
         if os.environ.get("MOCAPKIT_DEBUG"):
             raise
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"mocapkit {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        where = _main_input(args)
+        print(f"mocapkit {args.command}: {where + ': ' if where else ''}input nested too "
+              "deeply to read", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("mocapkit: interrupted", file=sys.stderr)
         return 130
-    except MemoryError:
-        print(f"mocapkit {args.command}: out of memory", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except Terminated:
+        print("mocapkit: terminated", file=sys.stderr)
+        return 143

@@ -22,8 +22,10 @@ def _label_options(args) -> dict:
 
 
 def _label(args) -> int:
+    from mocapkit._limits import check_instances
     from mocapkit.track import label_file
 
+    check_instances(args.subjects, args.input)
     report = label_file(args.input, args.output, **step_options(label_file, args))
     write_report(report, args.report)
     print(f"labeled {report['labeled_points']}/{report['points']} points in "
@@ -117,12 +119,14 @@ def _add_eval_label(evsub) -> None:
 
 # -- identify: `mocapkit identify FRAMES -t TEMPLATE -o OUT` (every frame alone) -----------
 def _identify(args) -> int:
+    from mocapkit._limits import check_label_sizes
     from mocapkit.identify import identify_frames
     from mocapkit.io import read_frames, write
     from mocapkit.template import read_template
 
     frames = read_frames(args.frames, rate=args.rate, units=args.units)
     templates = [t for path in args.template for t in read_template(path)]
+    check_label_sizes(frames, templates, args.instances, args.frames)
     trial, report = identify_frames(frames, templates, instances=args.instances,
                                     tolerance=args.tolerance,
                                     learn_reference=args.learn_reference, progress=True)

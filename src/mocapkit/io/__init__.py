@@ -13,12 +13,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.io._atomic import atomic_path, check_not_input, check_output_path
 from mocapkit.io._c3d import read_c3d, write_c3d
 from mocapkit.io._pointcloud import read_pointcloud, write_pointcloud
 from mocapkit.io._trc import read_trc, write_trc
-from mocapkit.trial import PointCloudSequence, Trial
+from mocapkit.trial import MAX_COORDINATE, PointCloudSequence, Trial
 
 __all__ = ["POINTCLOUD_SUFFIXES", "atomic_path", "check_output_path", "read", "read_c3d",
            "read_frames", "read_pointcloud", "read_trc", "write", "write_c3d",
@@ -74,6 +76,34 @@ def read_frames(path: str | os.PathLike, *, rate: float = 100.0,
     return PointCloudSequence.from_trial(read(path))
 
 
+def _check_trial(trial: Trial, path: Path) -> None:
+    """What no reader would take back is refused before writing: no frames, no markers,
+    coordinates changed to infinity or beyond any position, labels that are not text."""
+    pos = trial.positions
+    if not isinstance(pos, np.ndarray) or pos.ndim != 3 or pos.shape[2] != 3 or \
+            pos.dtype.kind != "f":
+        raise MocapkitError("trial positions must be a float (frames, markers, 3) array",
+                            path)
+    if trial.n_frames == 0 or trial.n_markers == 0:
+        raise MocapkitError(f"nothing to write: {trial.n_frames} frames of "
+                            f"{trial.n_markers} markers", path)
+    if len(trial.labels) != trial.n_markers:
+        raise MocapkitError(f"{len(trial.labels)} labels for {trial.n_markers} markers",
+                            path)
+    absurd = np.abs(pos) > MAX_COORDINATE  # NaN compares False
+    if absurd.any():
+        f, m, _ = np.argwhere(absurd)[0]
+        raise MocapkitError(f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
+                            f"coordinate at frame {f}, marker {m} ({trial.labels[m]!r})", path)
+    for k, label in enumerate(trial.labels, start=1):
+        if not isinstance(label, str):
+            raise MocapkitError(f"label {k} is not text", path)
+        try:
+            label.encode("utf-8")
+        except UnicodeEncodeError:
+            raise MocapkitError(f"label {k} ({label!r}) is not valid text", path) from None
+
+
 def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
           nan: bool = False) -> None:
     """Write a trial (or point cloud) to a file chosen by suffix, atomically.
@@ -82,6 +112,9 @@ def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
     """
     path = Path(path)
     suffix = _suffix(path)
+    if not isinstance(data, Trial | PointCloudSequence):
+        raise MocapkitError(f"can only write a Trial or a PointCloudSequence, not "
+                            f"{type(data).__name__}", path)
     check_not_input(path, data.source)
     check_output_path(path)
     if suffix in POINTCLOUD_SUFFIXES:
@@ -89,6 +122,7 @@ def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
             PointCloudSequence.from_trial(data)
         return write_pointcloud(seq, path)
     trial = data.to_trial() if isinstance(data, PointCloudSequence) else data
+    _check_trial(trial, path)
     if suffix == ".c3d":
         return write_c3d(trial, path)
     if suffix == ".trc":

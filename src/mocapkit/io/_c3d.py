@@ -4,18 +4,21 @@ force plates and every parameter mocapkit did not change are kept."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import ezc3d
 import numpy as np
 
-from mocapkit.errors import InputFileError, MocapkitError
+from mocapkit.errors import InputFileError, MocapkitError, MocapkitWarning
 from mocapkit.io._atomic import atomic_path
-from mocapkit.io._sidecar import apply_filled_runs, filled_runs
-from mocapkit.trial import Trial
+from mocapkit.io._c3d_check import check_c3d
+from mocapkit.io._sidecar import apply_provenance, filled_runs, parse_json, runs_mask, warn_damaged
+from mocapkit.trial import MAX_FRAME_NUMBER, Trial
 
 _CHUNK = 255  # a C3D string parameter holds at most 255 characters per entry
 _MAX_LABELS = 255  # per LABELS/LABELSn parameter
+_MAX_PARAM_BYTES = 30_000  # ezc3d links parameters by 16-bit offsets: one must stay smaller
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -24,6 +27,7 @@ def _load(path: Path) -> ezc3d.c3d:
         raise InputFileError("no such file", path)
     if path.stat().st_size < 512:
         raise InputFileError("not a C3D file (shorter than one 512-byte block)", path)
+    check_c3d(path)  # what would crash ezc3d, or be read as wrong data, is refused here
     try:
         return ezc3d.c3d(str(path), extract_forceplat_data=False)
     except Exception as exc:  # ezc3d raises bare OSError/RuntimeError with C++ text
@@ -73,14 +77,28 @@ def _param(group: dict, name: str, default=None):
     return default if value is None or len(value) == 0 else value
 
 
-def _strings(group: dict, base: str, count: int) -> list[str]:
-    """LABELS, LABELS2, LABELS3... joined, padded or cut to ``count`` entries."""
+def _text(value) -> str:
+    """A C3D string as text: bytes that are not UTF-8 (which ezc3d hands over as
+    surrogate escapes) are read as Latin-1, the usual encoding of old C3D writers."""
+    s = str(value)
+    try:
+        s.encode("utf-8")
+    except UnicodeEncodeError:
+        s = s.encode("utf-8", "surrogateescape").decode("latin-1")
+    return s
+
+
+def _strings(group: dict, base: str, count: int | None = None) -> list[str]:
+    """LABELS, LABELS2, LABELS3... joined, padded or cut to ``count`` entries (all of them
+    when ``count`` is None)."""
     out = list(_param(group, base, []))
     k = 2
-    while len(out) < count and f"{base}{k}" in group:
+    while (count is None or len(out) < count) and f"{base}{k}" in group:
         out += list(_param(group, f"{base}{k}", []))
         k += 1
-    out = [str(s).strip() for s in out[:count]]
+    if count is None:
+        return [_text(s) for s in out]
+    out = [_text(s).strip() for s in out[:count]]
     return out + [""] * (count - len(out))
 
 
@@ -89,16 +107,25 @@ def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
 
     Labels keep their ``Subject:`` prefixes; units, rate, first frame and residuals come
     from the file. Samples with a negative residual are NaN, and so are samples at exactly
-    (0, 0, 0) unless ``zeros_as_missing=False``; their count is logged.
+    (0, 0, 0) unless ``zeros_as_missing=False`` or the file is mocapkit's and lists them
+    in ``MOCAPKIT:ZEROS`` as observed; their count is logged.
     """
     path = Path(path)
     c = _load(path)
     _check_complete(c, path)
-    params = c["parameters"]
-    point = params.get("POINT", {})
+    positions, residuals, zeros = _positions(c, path, zeros_as_missing)
+    trial = _trial(c, positions, residuals, path)
+    mk = c["parameters"].get("MOCAPKIT", {})
+    kept = _read_mocapkit(trial, mk, zeros, path) if mk else np.zeros_like(zeros)
+    dropped = zeros & ~kept
+    if dropped.any():
+        trial.add_log("read", zeros_as_missing=int(dropped.sum()))
+    return trial
+
+
+def _positions(c: ezc3d.c3d, path: Path, zeros_as_missing: bool):
     pts = c["data"]["points"]  # (4, M, F)
-    n_markers, n_frames = pts.shape[1], pts.shape[2]
-    if n_frames == 0:
+    if pts.shape[2] == 0:
         raise InputFileError("the file holds no frames", path)
     positions = np.ascontiguousarray(np.transpose(pts[:3], (2, 1, 0)), dtype=np.float64)
     residuals = np.ascontiguousarray(c["data"]["meta_points"]["residuals"][0].T)
@@ -109,36 +136,80 @@ def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
     positions[zeros] = np.nan
     if np.isinf(positions).any():
         raise InputFileError("infinite coordinates in POINT data", path)
-    labels = _strings(point, "LABELS", n_markers)
+    return positions, residuals, zeros
+
+
+def _trial(c: ezc3d.c3d, positions: np.ndarray, residuals: np.ndarray, path: Path) -> Trial:
+    point = c["parameters"].get("POINT", {})
+    raw = [str(s) for s in _param(point, "LABELS", [])]
+    labels = _strings(point, "LABELS", positions.shape[1])
+    if any(_text(s) != s for s in raw):
+        warnings.warn(f"{path}: POINT:LABELS are not UTF-8; read as Latin-1",
+                      MocapkitWarning, stacklevel=3)
     units = _param(point, "UNITS", None)
     rate = float(c["header"]["points"]["frame_rate"] or _param(point, "RATE", [0])[0] or 0)
     if not rate > 0:
         raise InputFileError("POINT:RATE is missing or not positive", path)
     source = {"path": str(path.absolute()), "format": "c3d",
               "units_in_file": units is not None,
-              "model_outputs": sorted({s.strip() for g in ("ANGLES", "FORCES", "MOMENTS",
-                                                            "POWERS", "SCALARS")
+              "model_outputs": sorted({_text(s).strip()
+                                       for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS",
+                                                 "SCALARS")
                                        for s in _param(point, g, [])} & set(labels)),
               "n_analog_channels": int(c["data"]["analogs"].shape[1])}
-    trial = Trial(positions, labels, rate=rate,
-                  units=str(units[0]).strip() if units is not None else "mm",
-                  first_frame=int(c["header"]["points"]["first_frame"]) + 1,
-                  residuals=residuals, source=source)
-    if zeros.any():
-        trial.add_log("read", zeros_as_missing=int(zeros.sum()))
-    mk = params.get("MOCAPKIT", {})
-    if mk:
-        first = _param(mk, "FIRST_FRAME", None)
-        if first is not None:
-            trial.first_frame = int(first[0])
-        log_text = "".join(_param(mk, "LOG", []))
-        filled_text = "".join(_param(mk, "FILLED", []))
-        try:
-            trial.log[:0] = json.loads(log_text) if log_text else []
-            apply_filled_runs(trial, json.loads(filled_text) if filled_text else [])
-        except ValueError:
-            pass  # a damaged log loses provenance, not data
-    return trial
+    return Trial(positions, labels, rate=rate,
+                 units=_text(units[0]).strip() if units is not None else "mm",
+                 first_frame=int(c["header"]["points"]["first_frame"]) + 1,
+                 residuals=residuals, source=source)
+
+
+def _first_frame(value) -> int | None:
+    """MOCAPKIT:FIRST_FRAME as an integer, or None when it is no sensible frame number."""
+    try:
+        first = float(np.asarray(value).reshape(-1)[0])
+    except (TypeError, ValueError, IndexError):
+        return None
+    if not np.isfinite(first) or first != int(first) or abs(first) > MAX_FRAME_NUMBER:
+        return None
+    return int(first)
+
+
+def _json_param(mk: dict, name: str, path: Path, problems: list[str]):
+    text = "".join(_strings(mk, name))
+    if not text:
+        return None
+    try:
+        return parse_json(text)
+    except ValueError as exc:
+        problems.append(f"MOCAPKIT:{name} is not JSON ({exc})")
+        return None
+
+
+def _read_mocapkit(trial: Trial, mk: dict, zeros: np.ndarray, path: Path) -> np.ndarray:
+    """mocapkit's own parameters: the first frame number, the processing log, the filled
+    mask and the samples really at (0, 0, 0) (returned as a mask, restored in ``trial``).
+    Damage there is warned about, and the data kept."""
+    problems: list[str] = []
+    if "FIRST_FRAME" in mk:
+        first = _first_frame(_param(mk, "FIRST_FRAME", [None]))
+        if first is None:
+            problems.append("MOCAPKIT:FIRST_FRAME is not a frame number")
+        else:
+            trial.first_frame = first
+    log = _json_param(mk, "LOG", path, problems)
+    filled = _json_param(mk, "FILLED", path, problems)
+    origin = _json_param(mk, "ZEROS", path, problems)
+    keep = np.zeros_like(zeros)
+    if origin is not None:
+        keep, bad = runs_mask(origin, zeros.shape)
+        keep &= zeros  # only samples read at exactly (0, 0, 0) come back
+        trial.positions[keep] = 0.0
+        if bad:
+            problems.append("MOCAPKIT:ZEROS is malformed")
+    if problems:
+        warn_damaged(str(path), "; ".join(problems))
+    apply_provenance(trial, log, filled, str(path))
+    return keep
 
 
 def _chunks(text: str) -> list[str]:
@@ -154,8 +225,12 @@ def _set(c: ezc3d.c3d, group: str, name: str, value) -> None:
 
 
 def _set_strings(c: ezc3d.c3d, group: str, base: str, values: list[str]) -> None:
+    """Strings over BASE, BASE2, BASE3...: at most 255 entries each (a C3D dimension is
+    one byte) and small enough for ezc3d's 16-bit parameter offsets."""
     values = [v if v else " " for v in values]  # ezc3d drops empty strings
-    blocks = [values[k : k + _MAX_LABELS] for k in range(0, len(values), _MAX_LABELS)] or [[]]
+    width = max((len(v.encode("utf-8")) for v in values), default=1)
+    size = max(1, min(_MAX_LABELS, _MAX_PARAM_BYTES // width))
+    blocks = [values[k : k + size] for k in range(0, len(values), size)] or [[]]
     for k, block in enumerate(blocks):
         _set(c, group, base if k == 0 else f"{base}{k + 1}", block)
     k = len(blocks) + 1
@@ -168,10 +243,29 @@ def _base_file(trial: Trial) -> ezc3d.c3d | None:
     src = trial.source
     if src.get("format") != "c3d" or not src.get("path") or not Path(src["path"]).exists():
         return None
-    c = ezc3d.c3d(src["path"], extract_forceplat_data=False)
+    try:
+        check_c3d(src["path"])
+        c = ezc3d.c3d(src["path"], extract_forceplat_data=False)
+    except Exception:  # the source changed since it was read: write without it
+        return None
     if c["data"]["points"].shape[2] != trial.n_frames:
         return None  # frames were cut: the analog data no longer lines up
+    _fix_text(c)
     return c
+
+
+def _fix_text(c: ezc3d.c3d) -> None:
+    """Text parameters that are not UTF-8 are rewritten as read (Latin-1): ezc3d cannot
+    write the surrogate escapes it reads them as."""
+    for group in c["parameters"].values():
+        if not isinstance(group, dict):
+            continue
+        for entry in group.values():
+            if isinstance(entry, dict) and entry.get("type") == -1:
+                values = list(entry.get("value") or [])
+                fixed = [_text(v) for v in values]
+                if fixed != values:
+                    entry["value"] = fixed
 
 
 def _trim_analog_lists(c: ezc3d.c3d) -> None:
@@ -185,31 +279,40 @@ def _trim_analog_lists(c: ezc3d.c3d) -> None:
             entry["value"] = entry["value"][:n]
 
 
-def write_c3d(trial: Trial, path: str | Path) -> None:
-    """Write a trial as C3D, keeping everything of its source file it did not change."""
-    path = Path(path)
+def _check_writable(trial: Trial, path: Path) -> None:
+    """What C3D cannot hold is refused before anything is written."""
     if np.nanmax(np.abs(trial.positions), initial=0.0) > _FLOAT32_MAX:
         raise MocapkitError("coordinates beyond the float32 range of C3D", path)
-    base = _base_file(trial)
-    c = base if base is not None else ezc3d.c3d()
-    old_labels = None
-    if base is not None:
-        old_labels = _strings(c["parameters"]["POINT"], "LABELS", c["data"]["points"].shape[1])
-    n_f, n_m = trial.n_frames, trial.n_markers
+    for k, label in enumerate(trial.labels, start=1):
+        size = len(label.encode("utf-8"))
+        if size > _CHUNK:
+            raise MocapkitError(f"label {k} is {size} bytes long; a C3D label holds at most "
+                                f"{_CHUNK}", path)
+    if len(trial.units.encode("utf-8")) > _CHUNK:
+        raise MocapkitError(f"units {trial.units[:20]!r}... are too long for C3D", path)
+
+
+def _points(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """(4, M, F) points and (M, F) residuals as ezc3d takes them."""
     missing = trial.missing
-    points = np.ones((4, n_m, n_f))
+    points = np.ones((4, trial.n_markers, trial.n_frames))
     points[:3] = np.transpose(trial.positions, (2, 1, 0))
     points[:3, missing.T] = np.nan
     if trial.residuals is not None:
         residuals = trial.residuals.T.copy()
     else:
-        residuals = np.zeros((n_m, n_f))
+        residuals = np.zeros((trial.n_markers, trial.n_frames))
     observed = ~missing.T
     residuals[~observed] = -1.0
     # an observed sample must not carry a "missing" residual; a filled one has none
     residuals[observed & ((residuals < 0) | trial.filled.T)] = 0.0
-    same_layout = old_labels == trial.labels
-    if same_layout:
+    return points, residuals
+
+
+def _set_point_parameters(c: ezc3d.c3d, trial: Trial, old_labels) -> np.ndarray:
+    """Labels, descriptions, units and rate; returns the camera masks to write."""
+    n_m, n_f = trial.n_markers, trial.n_frames
+    if old_labels == trial.labels:
         masks = c["data"]["meta_points"]["camera_masks"]
         descriptions = _strings(c["parameters"]["POINT"], "DESCRIPTIONS", n_m)
     else:
@@ -218,21 +321,51 @@ def write_c3d(trial: Trial, path: str | Path) -> None:
                                                    len(old_labels or [])), strict=True))
         descriptions = [old.get(s, "") for s in trial.labels]
     _set_strings(c, "POINT", "LABELS", trial.labels)
-    _set_strings(c, "POINT", "DESCRIPTIONS", descriptions)
+    _set_strings(c, "POINT", "DESCRIPTIONS", [d[:_CHUNK] for d in descriptions])
     _set(c, "POINT", "UNITS", [trial.units or "mm"])
     _set(c, "POINT", "RATE", [float(trial.rate)])
+    return masks
+
+
+def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
+    """mocapkit's own group: the first frame number, the log, the filled samples and the
+    observed samples at exactly (0, 0, 0), which other readers take for missing."""
+    # The C3D header counts frames from 1 in 16 bits; a trial starting at frame 0, or past
+    # what the header holds, keeps its number in MOCAPKIT:FIRST_FRAME alone.
+    first = trial.first_frame - 1
+    fits = 0 <= first and first + trial.n_frames <= 65535
+    c["header"]["points"]["first_frame"] = first if fits else 0
+    _set(c, "MOCAPKIT", "FIRST_FRAME", [int(trial.first_frame)])
+    zeros = (trial.positions == 0).all(axis=2)
+    for name, obj in (("LOG", trial.log), ("FILLED", filled_runs(trial.filled)),
+                      ("ZEROS", filled_runs(zeros))):
+        text = json.dumps(obj, separators=(",", ":"), default=str)
+        _set_strings(c, "MOCAPKIT", name, _chunks(text))
+
+
+def write_c3d(trial: Trial, path: str | Path) -> None:
+    """Write a trial as C3D, keeping everything of its source file it did not change.
+
+    Samples at exactly (0, 0, 0) stay observed: C3D readers take such samples for
+    missing, so mocapkit lists them in ``MOCAPKIT:ZEROS`` and restores them on reading.
+    """
+    path = Path(path)
+    _check_writable(trial, path)
+    base = _base_file(trial)
+    c = base if base is not None else ezc3d.c3d()
+    old_labels = None
+    if base is not None:
+        old_labels = _strings(c["parameters"]["POINT"], "LABELS", c["data"]["points"].shape[1])
+    points, residuals = _points(trial)
+    masks = _set_point_parameters(c, trial, old_labels)
     c["data"]["points"] = points
     c["data"]["meta_points"] = {"residuals": residuals[None], "camera_masks": masks}
-    # The C3D header counts frames from 1; a trial starting at frame 0 keeps its number in
-    # MOCAPKIT:FIRST_FRAME.
-    c["header"]["points"]["first_frame"] = max(trial.first_frame - 1, 0)
-    _set(c, "MOCAPKIT", "FIRST_FRAME", [int(trial.first_frame)])
     _trim_analog_lists(c)
-    _set(c, "MOCAPKIT", "LOG", _chunks(json.dumps(trial.log, separators=(",", ":"))))
-    _set(c, "MOCAPKIT", "FILLED", _chunks(json.dumps(filled_runs(trial.filled),
-                                                     separators=(",", ":"))))
+    _set_mocapkit(c, trial)
     with atomic_path(path) as tmp:
         try:
             c.write(str(tmp))
         except Exception as exc:
-            raise MocapkitError(f"cannot write C3D ({exc})", path) from None
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else \
+                type(exc).__name__
+            raise MocapkitError(f"cannot write C3D ({reason})", path) from None

@@ -9,7 +9,7 @@ import numpy as np
 
 from mocapkit.errors import InputFileError
 from mocapkit.io._atomic import atomic_path
-from mocapkit.trial import PointCloudSequence
+from mocapkit.trial import MAX_COORDINATE, PointCloudSequence
 
 MAX_POINTS_PER_FRAME = 10_000  # beyond this a line is an absurd frame, not a capture
 
@@ -50,6 +50,9 @@ def read_pointcloud(path: str | Path, rate: float = 100.0,
             pts = vals.reshape(-1, 3)
             if np.isinf(pts).any():
                 raise InputFileError(f"line {k}: infinite coordinate", path)
+            if (np.abs(pts) > MAX_COORDINATE).any():
+                raise InputFileError(f"line {k}: absurd coordinate (beyond "
+                                     f"{MAX_COORDINATE:g})", path)
             frames.append(pts)
     if not any(len(f) for f in frames):
         raise InputFileError("the file holds no points", path)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mocapkit.errors import InputFileError
+from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.io._atomic import atomic_path
 from mocapkit.io._sidecar import read_sidecar, write_sidecar
 from mocapkit.trial import Trial
@@ -26,6 +26,18 @@ def _cell(text: str) -> float:
     if text == "" or text.lower() in ("nan", "-nan", "na", "null"):
         return np.nan
     return float(text)
+
+
+def _is_data_row(cells: list[str]) -> bool:
+    """Whether a row holds numbers (a frame) rather than coordinate names."""
+    full = [c for c in cells if c]
+    if len(full) < 2:
+        return False
+    try:
+        [float(c) for c in full]
+    except ValueError:
+        return False
+    return True
 
 
 def read_trc(path: str | Path) -> Trial:
@@ -57,7 +69,9 @@ def read_trc(path: str | Path) -> Trial:
     if re.fullmatch(r"[-+.\deE]+", units or "x"):  # fields shifted: find the unit elsewhere
         units = next((v for v in values if v in ("mm", "m", "cm")), "mm")
     names_row = _split(lines[3], sep)
-    body = lines[5:]
+    # line 5 names the coordinates (X1 Y1 Z1...); some exporters leave it out, and then it
+    # is the first frame
+    body = lines[4:] if _is_data_row(_split(lines[4], sep)) else lines[5:]
     if body and not body[0].strip():
         body = body[1:]
     rows = [_split(s, sep) for s in body if s.strip()]
@@ -123,10 +137,21 @@ def _format(v: float, nan: str) -> str:
     return nan if v != v else repr(float(v))
 
 
+def _check_writable(trial: Trial, path: Path) -> None:
+    """Labels and units a TRC cannot hold are refused before anything is written."""
+    for k, label in enumerate(trial.labels, start=1):
+        if any(ch in label for ch in "\t\r\n\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"):
+            raise MocapkitError(f"label {k} ({label[:40]!r}) holds a tab or line break, "
+                                "which a TRC cannot hold", path)
+    if any(ch in trial.units for ch in "\t\r\n"):
+        raise MocapkitError(f"units {trial.units!r} hold a tab or line break", path)
+
+
 def write_trc(trial: Trial, path: str | Path, *, nan: bool = False) -> None:
     """Write an OpenSim-compatible TRC: tab-separated, blank cells for missing samples
     (``nan=True`` writes ``NaN``). Values are written in shortest round-trip form."""
     path = Path(path)
+    _check_writable(trial, path)
     n_f, n_m = trial.n_frames, trial.n_markers
     hdr = ["PathFileType\t4\t(X/Y/Z)\t" + path.name,
            "\t".join(_HEADER_KEYS),

@@ -34,6 +34,23 @@ def _looks_like_xml(path: Path) -> bool:
         return f.read(256).lstrip().startswith(b"<")
 
 
+def _check_seed_numbering(template: Template, path: Path) -> None:
+    """A seed link table makes one marker per number up to the largest; a number far past
+    the others (a typo, 1 -> 1000) would make a template of mostly unlinked markers that
+    takes seconds per frame to match. Refuse it, naming the line."""
+    linked = {name for l in template.links for name in (l.a, l.b)}
+    unlinked = template.n_markers - len(linked)
+    if unlinked <= max(8, len(linked)):
+        return
+    last = template.markers[-1].name
+    line = next((l.line for l in template.links if last in (l.a, l.b) and
+                 getattr(l, "line", None)), None)
+    where = f"line {line}: " if line else ""
+    raise InputFileError(f"{where}marker number {template.n_markers} of template "
+                         f"{template.name!r} leaves {unlinked} of its {template.n_markers} "
+                         "markers in no link; is it a typo?", path)
+
+
 def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Template]:
     """Read every template of a file.
 
@@ -70,6 +87,8 @@ def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Tem
             read_opensim(path)
     elif suffix == ".txt":
         templates = read_seed_links(path)
+        for t in templates:
+            _check_seed_numbering(t, path)
     else:
         raise InputFileError(f"unknown template type {path.suffix!r} (use "
                              f"{', '.join(SUFFIXES)})", path)

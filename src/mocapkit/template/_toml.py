@@ -31,6 +31,22 @@ from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
 
 FORMAT = "mocapkit-template"
 VERSION = 1
+MAX_DEPTH = 64  # a template nests a few levels; deeper is no template (and recurses later)
+
+
+def _depth(value, limit: int = MAX_DEPTH + 1) -> int:
+    """Nesting depth of TOML values, counted up to ``limit`` without recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        if d >= limit:
+            return d
+        if isinstance(v, dict):
+            stack += [(x, d + 1) for x in v.values()]
+        elif isinstance(v, list):
+            stack += [(x, d + 1) for x in v]
+    return deepest
 
 
 def _plain(value):
@@ -128,11 +144,17 @@ def _template(table: dict, k: int, path: Path) -> Template:
 
 def read_toml(path: Path) -> list[Template]:
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputFileError(f"malformed TOML: {exc}", path) from None
     except UnicodeDecodeError:
         raise InputFileError("not a text file", path) from None
+    except RecursionError:
+        raise InputFileError("malformed TOML: arrays or tables nested too deeply",
+                             path) from None
+    if _depth(doc) > MAX_DEPTH:
+        raise InputFileError(f"malformed TOML: values nested more than {MAX_DEPTH} deep",
+                             path)
     if doc.get("format", FORMAT) != FORMAT:
         raise InputFileError(f"not a mocapkit template (format = {doc.get('format')!r})", path)
     version = doc.get("version", VERSION)
