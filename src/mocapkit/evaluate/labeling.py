@@ -75,7 +75,8 @@ def _events(rng: np.random.Generator, n_frames: int, per_frame: int, mean_life: 
 def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, drop: int = 5,
             mode: str = "shuffle", noise: float = 0.0, seed: int = 0,
             ghost_life: float = 3.0, occlusion_life: float = 8.0,
-            fragment_life: float = 120.0) -> LabelingCase:
+            fragment_life: float = 120.0,
+            fragment_range: tuple[int, int] | None = None) -> LabelingCase:
     """Strip the labels and corrupt a labeled trial like a real capture.
 
     Parameters
@@ -95,6 +96,15 @@ def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, dro
     noise : float
         Gaussian noise in mm added to every coordinate.
     seed : int
+    ghost_life, occlusion_life, fragment_life : float
+        Mean length in frames (geometric) of a ghost, of an occlusion and, in
+        ``"fragment"`` mode, of a marker fragment between random cuts.
+    fragment_range : (int, int), optional
+        ``"fragment"`` mode only: instead of random cuts and occlusions anywhere, every
+        marker's trajectory is a chain of fragments of ``lo..hi`` frames (uniform), each
+        followed by an occlusion gap of geometric length (0 = a plain cut) whose mean
+        keeps ``drop`` markers hidden per frame on average. Only the trial's own missing
+        samples and its last frame make a marker fragment shorter.
 
     Returns
     -------
@@ -116,7 +126,11 @@ def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, dro
     if noise:
         pos += rng.normal(scale=noise * mm, size=pos.shape)
     seen = ~np.isnan(pos).any(axis=2)
-    hidden = _events(rng, F, min(drop, T), occlusion_life, seen)
+    restart = None
+    if mode == "fragment" and fragment_range is not None:
+        hidden, restart = _fragment_runs(rng, F, T, min(drop, T), fragment_range)
+    else:
+        hidden = _events(rng, F, min(drop, T), occlusion_life, seen)
     seen &= ~hidden
     # ghosts ride on a visible marker at a fixed offset, with a little jitter
     n_slots_g = max(ghosts * 4, 1)
@@ -146,18 +160,47 @@ def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, dro
         seq = PointCloudSequence.from_frames(frames, rate=trial.rate, units=trial.units,
                                              first_frame=trial.first_frame)
         return LabelingCase(seq, np.concatenate(truth).astype(np.int64), T)
-    return _fragmented(trial, allpos, truth_col, rng, fragment_life, T)
+    return _fragmented(trial, allpos, truth_col, rng, fragment_life, T, restart)
+
+
+def _fragment_runs(rng: np.random.Generator, F: int, T: int, drop: int,
+                   length: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(F, T) hidden and (F, T) restart masks: each column a chain of fragments of
+    ``length`` frames (uniform) and gaps (geometric, mean set so that ``drop`` columns
+    are hidden per frame on average; 0 frames = a cut); ``restart`` marks the first frame
+    of every fragment but the first."""
+    lo, hi = int(length[0]), int(length[1])
+    if lo < 1 or hi < lo:
+        raise MocapkitError(f"fragment_range must be 1 <= lo <= hi, got {length!r}")
+    hidden = np.zeros((F, T), dtype=bool)
+    restart = np.zeros((F, T), dtype=bool)
+    share = drop / T if T else 0.0
+    gap = 0.5 * (lo + hi) * share / (1.0 - share) if share < 1.0 else float(F)
+    for c in range(T):
+        f = 0
+        while f < F:
+            if f > 0:
+                restart[f, c] = True
+            f += int(rng.integers(lo, hi + 1))
+            g = int(rng.geometric(1.0 / (gap + 1.0))) - 1 if gap > 0 else 0
+            hidden[f:f + g, c] = True
+            f += g
+    return hidden, restart
 
 
 def _fragmented(trial: Trial, allpos: np.ndarray, truth_col: np.ndarray,
-                rng: np.random.Generator, life: float, T: int) -> LabelingCase:
-    """Cut every column into fragments (at gaps and at random) and pack them, in random
-    order, into ``*N`` channels, one frame apart at least so that no two join."""
+                rng: np.random.Generator, life: float, T: int,
+                restart: np.ndarray | None = None) -> LabelingCase:
+    """Cut every column into fragments (at gaps and at random, or for the first ``T``
+    columns where ``restart`` says) and pack them, in random order, into ``*N`` channels,
+    one frame apart at least so that no two join."""
     import heapq
 
     F, C = allpos.shape[:2]
     seen = ~np.isnan(allpos).any(axis=2)
     cut = rng.random((F, C)) < 1.0 / life
+    if restart is not None:
+        cut[:, :T] = restart
     start = seen & (np.vstack([np.ones((1, C), dtype=bool), ~seen[:-1]]) | cut)
     frags = []  # (first frame, last frame, column)
     for c in range(C):
