@@ -28,8 +28,8 @@ MEMORY = 3 << 30
 def _mutate_c3d(data: bytes, rng: random.Random) -> bytes:
     """Flip, set or cut bytes, mostly in the header and the parameter section."""
     out = bytearray(data)
-    params_end = min(len(out), 512 * max(out[0] + 10, 3))
     for _ in range(rng.randint(1, 4)):
+        params_end = min(len(out), 512 * max(out[0] + 10, 3))
         how = rng.random()
         at = rng.randrange(params_end if rng.random() < 0.85 else len(out))
         if how < 0.4:
@@ -38,8 +38,8 @@ def _mutate_c3d(data: bytes, rng: random.Random) -> bytes:
             out[at] ^= 1 << rng.randrange(8)
         elif how < 0.85:
             out[at : at + 4] = rng.randbytes(4)
-        else:
-            del out[rng.randrange(512, len(out)):]
+        elif len(out) > 513:
+            del out[rng.randrange(512, len(out)) :]
     return bytes(out)
 
 
@@ -92,7 +92,7 @@ def test_fuzz_no_signal_no_traceback_no_hang(tmp_path):
     env.pop("MOCAPKIT_DEBUG", None)
     p = subprocess.run([sys.executable, str(HERE / "_fuzz_runner.py"), str(SECONDS),
                         str(MEMORY), str(out), *map(str, paths)], capture_output=True,
-                       text=True, timeout=300, env=env)
+                       text=True, timeout=max(300, 4 * SECONDS * len(paths)), env=env)
     rows = [json.loads(s) for s in p.stdout.splitlines() if s.startswith("{")]
     assert len(rows) == 2 * len(paths), p.stderr[-2000:]
     bad = []
