@@ -87,11 +87,11 @@ def test_cli_identify(tmp_path):
     write_seed_links(truth, links)
     out, report = tmp_path / "out.trc", tmp_path / "report.json"
     assert main(["identify", str(frames), "-t", str(links), "-o", str(out),
-                 "--report", str(report), "--tolerance", "2"]) == 0
+                 "--report", str(report), "--tolerance", "2", "--rate", "100"]) == 0
     trial = read(out)
     assert trial.n_frames == 8 and not trial.missing[:, :4].any()
     rep = json.loads(report.read_text())
     assert rep["instances"]["Board"]["identified"] == 1.0
     assert set(rep["timing"]) >= {"median_ms", "p95_ms", "engine"}
     assert main(["identify", str(tmp_path / "absent.txt"), "-t", str(links),
-                 "-o", str(out)]) == 2
+                 "-o", str(out), "--rate", "100"]) == 2

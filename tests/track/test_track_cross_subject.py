@@ -109,8 +109,10 @@ def test_identify_by_parts_finds_a_bigger_subject(template):
 
 def test_label_adapts_automatically_to_a_scaled_subject(template):
     data, truth = _shuffled(synthetic_subject(1.12), template)
-    assert name_metrics(label(data, [template], adapt=False), truth)["accuracy"] < 0.5
-    res = label(data, [template])
+    # the plate-based adaptation, not the reference-pose calibration (test_track_transfer)
+    assert name_metrics(label(data, [template], adapt=False, calibrate=False),
+                        truth)["accuracy"] < 0.5
+    res = label(data, [template], calibrate=False)
     scores = name_metrics(res, truth)
     assert template.name in res.stats["adapted"]
     assert scores["accuracy"] > 0.85
@@ -163,7 +165,7 @@ def test_label_command_adapts(template, tmp_path):
     for adapt in ("no", "auto"):
         out, rep = tmp_path / f"{adapt}.trc", tmp_path / f"{adapt}.json"
         assert main(["label", str(raw), "-t", str(tpath), "-o", str(out), "--report",
-                     str(rep), "--adapt", adapt]) == 0
+                     str(rep), "--adapt", adapt, "--calibrate", "no"]) == 0
         report = json.loads(rep.read_text())
         if adapt == "no":
             assert report["labeled_points"] == 0
@@ -181,7 +183,7 @@ def test_label_command_adapts(template, tmp_path):
                            "transfer-learning trials), not in this checkout")
 def test_real_other_subject_is_labeled_with_rigid_plates():
     tpl = build_template(read(DATA / "transfer_learning_data" / "KneeltoProne01.c3d"))[0]
-    res = label(read(DATA / "S09_KneeltoRun02.c3d"), [tpl])
+    res = label(read(DATA / "S09_KneeltoRun02.c3d"), [tpl], calibrate=False)
     assert tpl.name in res.stats["adapted"]
     a = res.assigned >= 0
     assert (a.mean(axis=1) >= 0.5).mean() > 0.9  # most frames, most kept markers

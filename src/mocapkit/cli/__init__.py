@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_OUTPUT_ARGS = ("output", "report", "json", "plot")
+_OUTPUT_ARGS = ("output", "report", "json", "plot", "save_template")
 
 
 def check_paths(args: argparse.Namespace) -> None:

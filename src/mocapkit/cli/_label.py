@@ -62,9 +62,19 @@ def _label_step_arguments(p) -> None:
                    help="instances of each template (subjects wearing it), default 1")
     p.add_argument("--forward-only", action="store_true",
                    help="no backward pass (what the streaming Labeler gives)")
+    p.add_argument("--calibrate", choices=("auto", "yes", "no"), default="auto",
+                   help="label by the template's reference pose and learn this subject's "
+                        "geometry from the frames labeled, pass after pass (label, "
+                        "calibrate, relabel): for a template from a static trial, a system "
+                        "file, another part of the capture or another subject. auto: when "
+                        "the template's own link ranges identify it in fewer than a fifth "
+                        "of a dozen probe frames (default auto)")
+    p.add_argument("--save-template", default=None, metavar="T.toml",
+                   help="write the template learned from the labeled output (this "
+                        "subject's, for the subject's other trials)")
     p.add_argument("--adapt", choices=("auto", "yes", "no"), default="auto",
-                   help="calibrate a template learned on another subject to this one: "
-                        "its marker plates (rigid groups) are found alone, the links "
+                   help="without calibration: calibrate a template learned on another "
+                        "subject by its marker plates (rigid groups) found alone, the links "
                         "between them taken loosely, and the link ranges re-learned from "
                         "those frames; markers rarely found are left out. auto: when the "
                         "template finds nothing in a few probe frames (default auto)")

@@ -38,7 +38,7 @@ def check_fill_options(output: str | os.PathLike, smoothing: float | None = None
 def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
               template: str | os.PathLike | None = None, method: str = "auto",
               max_gap: int | None = None, smoothing: float | None = None,
-              rate: float = 100.0, units: str = "mm", progress: bool = True) -> dict:
+              rate: float | None = None, units: str = "mm", progress: bool = True) -> dict:
     """Fill the gaps of a file and write the result, as ``mocapkit fill`` does.
 
     Parameters

@@ -121,7 +121,7 @@ def plate_candidates(points: np.ndarray, plates, budget: int) -> list[list[np.nd
             if m.n_found < min(MIN_PLATE, sub.n_markers):
                 continue
             fits = []
-            for perm in set(permutations(m.indices.tolist())):
+            for perm in _relabelings(m.indices):
                 c = np.array(perm, dtype=np.int64)
                 err = _shape_error(points, c, ends, lo, hi, mid)
                 if err is not None and not _mirrored(points, c, sub.reference):
@@ -130,6 +130,18 @@ def plate_candidates(points: np.ndarray, plates, budget: int) -> list[list[np.nd
             cands += [c for err, _, c in fits if err <= fits[0][0] + TURN_MARGIN]
         out.append(cands)
     return out
+
+
+MAX_TURNED = 6  # plates up to this size are tried in every relabeling (6! = 720)
+
+
+def _relabelings(indices: np.ndarray) -> set[tuple]:
+    """The relabelings of a plate match tried for a turned plate: all of them for a small
+    plate; for a larger one (its shape fixes its turn) the match as found, since all
+    would be factorial (18 markers: 6.4e15)."""
+    if len(indices) <= MAX_TURNED:
+        return set(permutations(indices.tolist()))
+    return {tuple(indices.tolist())}
 
 
 def _shape_error(points: np.ndarray, c: np.ndarray, ends: np.ndarray, lo: np.ndarray,

@@ -23,7 +23,7 @@ from mocapkit.io._trc import read_trc, write_trc
 from mocapkit.trial import MAX_COORDINATE, PointCloudSequence, Trial
 
 __all__ = ["POINTCLOUD_SUFFIXES", "atomic_path", "check_output_path", "read", "read_c3d",
-           "read_frames", "read_pointcloud", "read_trc", "write", "write_c3d",
+           "read_frames", "read_pointcloud", "read_trc", "require_rate", "write", "write_c3d",
            "write_pointcloud", "write_trc"]
 
 POINTCLOUD_SUFFIXES = (".txt", ".csv")
@@ -33,13 +33,15 @@ def _suffix(path: Path) -> str:
     return path.suffix.lower()
 
 
-def read(path: str | os.PathLike, *, rate: float = 100.0, units: str = "mm") -> Trial:
+def read(path: str | os.PathLike, *, rate: float | None = 100.0, units: str = "mm") -> Trial:
     """Read any supported file as a :class:`~mocapkit.Trial`.
 
     A point-cloud text file becomes a trial of unlabeled channels; ``rate`` and ``units``
-    apply to it alone, since the text stores neither.
+    apply to it alone, since the text stores neither (``rate=None`` refuses such a file:
+    what the command line does without ``--rate``).
     """
     path = Path(path)
+    rate = require_rate(path, rate)
     try:
         trial = _read(path, rate, units)
     except InputFileError:
@@ -67,10 +69,28 @@ def _read(path: Path, rate: float, units: str) -> Trial:
                          path)
 
 
-def read_frames(path: str | os.PathLike, *, rate: float = 100.0,
+def require_rate(path: str | os.PathLike, rate: float | None) -> float:
+    """The frame rate to read ``path`` with: a point-cloud text stores none, so one must
+    be given (tracking at a guessed rate loses markers); other files carry theirs.
+
+    Raises
+    ------
+    InputFileError
+        A point-cloud text without ``rate``.
+    """
+    if rate is None:
+        if _suffix(Path(path)) in POINTCLOUD_SUFFIXES:
+            raise InputFileError("a point-cloud text holds no frame rate: give it with "
+                                 "--rate HZ", path)
+        return 100.0  # unused: the file has its own
+    return float(rate)
+
+
+def read_frames(path: str | os.PathLike, *, rate: float | None = 100.0,
                 units: str = "mm") -> PointCloudSequence:
-    """Read any supported file as unlabeled points per frame."""
+    """Read any supported file as unlabeled points per frame (``rate`` as in :func:`read`)."""
     path = Path(path)
+    rate = require_rate(path, rate)
     if _suffix(path) in POINTCLOUD_SUFFIXES:
         return read_pointcloud(path, rate=rate, units=units)
     return PointCloudSequence.from_trial(read(path))

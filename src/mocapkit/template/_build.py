@@ -265,7 +265,7 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
     subjects: dict[str, list[int]] = {}
     for k in cols:
         subjects.setdefault(split_subject(trial.labels[k])[0], []).append(k)
-    stem = Path(trial.source.get("path", "template")).stem
+    stem = Path(trial.source.get("path") or "template").stem
     out = []
     for subject, ks in subjects.items():
         names = [split_subject(trial.labels[k])[1] for k in ks]

@@ -17,6 +17,7 @@ from mocapkit.template import Template
 __all__ = ["label_file", "read_label_templates"]
 
 _ADAPT = {"auto": None, "yes": True, "no": False}
+SAVED_STRETCH_MM = 3.0  # tolerance of a template saved from a labeled output
 
 
 def read_label_templates(paths: Sequence[str | os.PathLike]) -> list[Template]:
@@ -66,9 +67,10 @@ def labeler_options(model: str = "cv", acceleration: float | None = None,
 
 def label_file(input: str | os.PathLike, output: str | os.PathLike,
                template: Sequence[str | os.PathLike], *, subjects: int = 1,
-               forward_only: bool = False, adapt: str = "auto", model: str = "cv",
+               forward_only: bool = False, adapt: str = "auto", calibrate: str = "auto",
+               save_template: str | os.PathLike | None = None, model: str = "cv",
                acceleration: float | None = None, budget: int | None = None,
-               rate: float = 100.0, units: str = "mm", progress: bool = True) -> dict:
+               rate: float | None = None, units: str = "mm", progress: bool = True) -> dict:
     """Label a file and write the labeled trial, as ``mocapkit label`` does.
 
     Parameters
@@ -85,12 +87,20 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
     forward_only : bool
         No backward pass.
     adapt : {"auto", "yes", "no"}
-        Calibrate a template learned on another subject to this one.
+        Calibrate a template learned on another subject to this one by its plates
+        (when the reference-pose calibration is not used).
+    calibrate : {"auto", "yes", "no"}
+        Label by the template's reference pose, learning this subject's geometry pass
+        after pass (:func:`~mocapkit.track.label`'s ``calibrate``); auto: when the
+        template's own link ranges do not fit the trial.
+    save_template : path, optional
+        Write the template learned from the labeled output here (for the subject's
+        other trials).
     model, acceleration, budget
         Kalman motion model, reachable acceleration (m/s^2), identification search
         nodes (see :func:`~mocapkit.track.label`).
     rate, units
-        Of a point-cloud text input.
+        Of a point-cloud text input (which stores neither: the rate is required).
     progress : bool
         Progress bar on stderr.
 
@@ -102,20 +112,37 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
     from mocapkit.io import read, write
     from mocapkit.track._labeler import label
 
-    if adapt not in _ADAPT:
-        raise MocapkitError(f"adapt must be one of auto, yes, no; got {adapt!r}")
+    for name, value in (("adapt", adapt), ("calibrate", calibrate)):
+        if value not in _ADAPT:
+            raise MocapkitError(f"{name} must be one of auto, yes, no; got {value!r}")
     trial = read(input, rate=rate, units=units)
     templates = read_label_templates(template)
     res = label(trial, templates, subjects, backward=not forward_only, progress=progress,
-                adapt=_ADAPT[adapt], **labeler_options(model, acceleration, budget))
+                adapt=_ADAPT[adapt], calibrate=_ADAPT[calibrate],
+                **labeler_options(model, acceleration, budget))
     out = res.to_trial(like=trial)
     out.add_log("label", input=str(input), templates=[t.name for t in templates],
                 instances=subjects, rf=res.rf, swaps_repaired=len(res.swaps),
                 # rigid templates given a reference pose learned from this trial
                 reference_learned=res.stats.get("reference_learned", {}),
                 # templates of another subject calibrated to this one
-                adapted=res.stats.get("adapted", {}))
+                adapted=res.stats.get("adapted", {}),
+                # labeled by the reference pose, the subject's geometry learned pass by pass
+                calibrated="calibrated" in res.stats)
     write(out, output)
     report = res.report()
     report.update(input=str(input), output=str(output))
+    if save_template is not None:
+        report["saved_template"] = _save_template(out, templates, save_template)
     return report
+
+
+def _save_template(labeled, templates: list[Template], path) -> str:
+    """Learn the subject's template from a labeled output and write it (atomically)."""
+    from mocapkit.template import build_template, write_template
+
+    # links chosen on this motion, not the template's; ranges a little wider than the
+    # frames labeled (the subject's other trials hold other poses)
+    learned = build_template(labeled, stretch=SAVED_STRETCH_MM)
+    write_template(learned, path)
+    return str(path)

@@ -19,6 +19,7 @@ from mocapkit.track._rigid import learn_references
 from mocapkit.track._shape import repair_by_shape
 from mocapkit.track._stream import Labeler, instance_names
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
+from mocapkit.track._transfer import has_reference, label_by_reference, needs_calibration
 from mocapkit.trial import PointCloudSequence, Trial
 
 # Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
@@ -315,7 +316,8 @@ def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, 
 def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
           instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
           fragments: bool | None = None, progress: bool = False,
-          learn_reference: bool = True, adapt: bool | None = None, **options) -> LabelResult:
+          learn_reference: bool = True, adapt: bool | None = None,
+          calibrate: bool | None = None, **options) -> LabelResult:
     """Label a whole trial.
 
     Parameters
@@ -357,6 +359,14 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         taken loosely, link ranges re-learned from those frames; markers it rarely finds
         are left out). ``None``: only the templates that find no instance in a few probe
         frames. ``result.stats["adapted"]`` says which.
+    calibrate : bool, optional
+        Label by the template's reference pose, calibrating the subject's geometry pass
+        after pass (:func:`~mocapkit.track._transfer.label_by_reference`): for a template
+        from elsewhere (a static trial, a system file, another part of the capture,
+        another subject), whose link ranges describe other poses. ``None``: when the
+        template's ranges identify it in fewer than a fifth of a dozen probe frames
+        (one template, one subject, with a reference pose). ``result.stats["calibrated"]``
+        says when it was used.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -370,6 +380,12 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         raise MocapkitError("nothing to label: the trial holds no points")
     templates = [scaled_template(t, seq.units) for t in templates]
     fragments = fragmented if fragments is None else fragments
+    counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
+    if calibrate or (calibrate is None and needs_calibration(seq, templates, counts)):
+        if len(templates) != 1 or counts != [1] or not has_reference(templates[0]):
+            raise MocapkitError("calibration labels one subject with one template that "
+                                "has a reference pose", seq.source.get("path"))
+        return label_by_reference(seq, templates[0], fragments=fragments)
     t0 = time.perf_counter()
     learned: dict[str, int] = {}
     adapted: dict[str, dict] = {}

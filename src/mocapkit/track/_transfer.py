@@ -1,0 +1,104 @@
+"""Labeling with a template from elsewhere: label, calibrate, relabel.
+
+A template learned on the very frames it labels fits every pose there; the templates a lab
+has come from a static trial, the capture system's own file, another part of the capture
+or another subject, and their link ranges describe other poses or another body. Such a
+template is used by its reference pose (:mod:`mocapkit.track._pose`): registered in frames
+spread over the trial, then tracked, each pass learning this subject's geometry from the
+last. :func:`needs_calibration` tells the two cases apart by trying the template's link
+ranges on a few frames.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from mocapkit.template.model import Template
+from mocapkit.track._fragments import fragment_ids, vote_fragments
+from mocapkit.track._pose import PoseOptions, label_by_pose
+from mocapkit.trial import PointCloudSequence
+
+PROBE_FRAMES = 12  # frames the template's own ranges are tried on
+# share of probe frames the template's ranges must identify (half its markers) to be used
+# as they are: tracking carries the frames between (a template learned on another stretch
+# of the same motion fits a third of them and labels well); a static trial's fit none
+FITS = 0.2
+MOST = 0.5  # share of a template's markers an identification must find to count
+MIN_REFERENCE = 4  # markers with a reference position the pose labeler needs
+SHORT_RUN = 0.03  # s: shorter runs of one label are dropped (ghosts live a few frames)
+
+
+def has_reference(template: Template) -> bool:
+    """Whether ``template`` has a reference pose of at least a few markers."""
+    ref = template.reference
+    return ref is not None and int(np.isfinite(ref).all(axis=1).sum()) >= MIN_REFERENCE
+
+
+def fit_share(seq: PointCloudSequence, template: Template,
+              frames: int = PROBE_FRAMES) -> float:
+    """Share of frames spread over ``seq`` in which the template's link ranges identify
+    most of its markers (:data:`MOST`): 1 for a template learned on these poses, 0 for
+    a static trial's on a moving subject."""
+    from mocapkit.identify import identify
+
+    picks = np.unique(np.linspace(0, seq.n_frames - 1, min(frames, seq.n_frames))
+                      .round().astype(int))
+    found = 0
+    for f in picks:
+        res = identify(seq.frame(int(f)), [template])
+        found += any(m.n_found >= MOST * template.n_markers for m in res.instances)
+    return found / max(len(picks), 1)
+
+
+def needs_calibration(seq: PointCloudSequence, templates: list[Template],
+                      instances: list[int]) -> bool:
+    """Whether to label by the reference pose: one subject, one template with a reference
+    pose, whose link ranges identify it in fewer than :data:`FITS` of the probe frames."""
+    if len(templates) != 1 or list(instances) != [1] or not has_reference(templates[0]):
+        return False
+    return fit_share(seq, templates[0]) < FITS
+
+
+def label_by_reference(seq: PointCloudSequence, template: Template, *,
+                       fragments: bool = False, options: PoseOptions | None = None):
+    """Label one subject by the template's reference pose (label, calibrate, relabel).
+
+    Parameters
+    ----------
+    seq : PointCloudSequence
+        In the template's units.
+    template : Template
+        With a reference pose (:func:`has_reference`).
+    fragments : bool
+        Label whole input fragments (the channels of a C3D/TRC) by majority.
+    options : PoseOptions, optional
+
+    Returns
+    -------
+    LabelResult
+        ``stats["calibrated"]`` holds the pose labeler's figures.
+    """
+    from mocapkit.track._labeler import LabelResult
+
+    t0 = time.perf_counter()
+    from mocapkit.track._labeler import _assigned, _labels_of, drop_short_runs
+
+    segments = [[template.index(n) for n in g] for g in template.rigid_groups]
+    res = label_by_pose(seq, template.reference, options, segments)
+    # a label held for a few frames only is a ghost taken while the marker was hidden
+    assigned, dropped = drop_short_runs(_assigned(res.labels, seq, template.n_markers),
+                                        max(3, round(SHORT_RUN * seq.rate)))
+    labels = _labels_of(assigned, len(seq.points))
+    res.stats["short_runs_dropped"] = dropped
+    splits = 0
+    if fragments and "channel" in seq.source:
+        frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
+        frag = fragment_ids(seq.source["channel"], frame_of)
+        labels, splits = vote_fragments(labels, frag, frame_of)
+    stats = {"calibrated": {**res.stats, "method": "reference pose"}}
+    flags = [[] for _ in range(seq.n_frames)]
+    slots = np.arange(template.n_markers)
+    return LabelResult(template.marker_names, [slots], seq, labels, flags, [], 0, splits,
+                       time.perf_counter() - t0, stats, [template], [])

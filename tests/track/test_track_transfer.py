@@ -1,0 +1,178 @@
+"""Labeling with templates from elsewhere (a static trial, another part of the capture):
+the reference-pose labeler, label -> calibrate -> relabel, and the command's options."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapkit.evaluate.labeling import corrupt, name_metrics, truth_names
+from mocapkit.io import read, write
+from mocapkit.template import build_template, read_template
+from mocapkit.track import label
+from mocapkit.track._pose import Partners, kabsch_batch, label_by_pose, predict_from_partners
+from mocapkit.track._register import register
+from mocapkit.track._transfer import fit_share
+from mocapkit.trial import Trial
+
+# the synthetic articulated body of the suite's top conftest (a per-folder conftest
+# shadows the name ``conftest``)
+_spec = importlib.util.spec_from_file_location("_suite_conftest",
+                                               Path(__file__).parents[1] / "conftest.py")
+_suite = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_suite)
+make_body_trial = _suite.make_body_trial
+
+
+def _static_of(trial: Trial, frame: int = 0, n: int = 40, noise: float = 0.5) -> Trial:
+    """A static trial: one pose of ``trial`` held for ``n`` frames, with noise (mm)."""
+    rng = np.random.default_rng(3)
+    pose = trial.positions[frame]
+    return Trial(pose[None] + rng.normal(scale=noise, size=(n, *pose.shape)),
+                 list(trial.labels), rate=trial.rate, units=trial.units)
+
+
+@pytest.fixture(scope="module")
+def moving():
+    return make_body_trial(n_frames=300, seed=1)
+
+
+@pytest.fixture(scope="module")
+def static_template(moving):
+    return build_template(_static_of(moving))[0]
+
+
+def test_kabsch_batch_recovers_rotations():
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(5, 6, 3))
+    q, _ = np.linalg.qr(rng.normal(size=(5, 3, 3)))
+    q *= np.sign(np.linalg.det(q))[:, None, None]  # proper rotations
+    t = rng.normal(size=(5, 3))
+    dst = np.einsum("bij,bkj->bki", q, src) + t[:, None]
+    r, tt = kabsch_batch(src, dst, np.ones((5, 6)))
+    np.testing.assert_allclose(r, q, atol=1e-9)
+    np.testing.assert_allclose(tt, t, atol=1e-9)
+
+
+def test_partners_predict_a_hidden_marker(moving):
+    pos = moving.positions
+    partners = Partners.learned(pos, 4, Partners.from_reference(pos[0], 4), 1.0)
+    now = pos[150].copy()
+    now[5] = np.nan  # hidden now, seen at frame 100
+    pred = predict_from_partners(np.array([5]), pos[100][None], now, partners.index,
+                                 partners.weight)
+    assert np.linalg.norm(pred[0] - pos[150, 5]) < 1.0  # its partners are its segment
+
+
+def test_register_finds_a_turned_pose(moving):
+    ref = moving.positions[0]
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    rng = np.random.default_rng(1)
+    order = rng.permutation(len(ref))
+    pts = (ref @ turn.T + [500.0, -200.0, 0.0])[order]
+    idx, _ = register(pts, ref, 40.0)
+    assert (idx == np.argsort(order)).all()
+
+
+def test_static_template_does_not_fit_motion(moving, static_template):
+    """The case calibration is for: a static trial's ranges find no moving pose."""
+    case = corrupt(moving, [static_template], seed=0)
+    assert fit_share(case.data, static_template) < 0.2
+    res = label(case.data, [static_template], calibrate=False)
+    assert name_metrics(res, truth_names(case, static_template))["accuracy"] < 0.5
+
+
+@pytest.mark.parametrize("mode", ["shuffle", "fragment"])
+def test_static_template_labels_motion(moving, static_template, mode):
+    case = corrupt(moving, [static_template], seed=0, mode=mode)
+    res = label(case.data, [static_template])
+    assert "calibrated" in res.stats
+    scores = name_metrics(res, truth_names(case, static_template))
+    assert scores["accuracy"] > 0.93  # measured 0.952 shuffled, 0.976 in fragments
+    assert scores["wrong_rate"] < 0.04  # measured 0.007-0.028 (ghosts taken)
+
+
+def test_pose_labeler_alone_is_deterministic(moving, static_template):
+    case = corrupt(moving, [static_template], seed=2)
+    a = label_by_pose(case.data, static_template.reference)
+    b = label_by_pose(case.data, static_template.reference)
+    assert np.array_equal(a.labels, b.labels)
+    assert a.stats["start_found"] >= 3
+
+
+def test_self_template_keeps_the_tracker(moving):
+    """A template learned on these very poses fits them: no calibration."""
+    tpl = build_template(moving)[0]
+    case = corrupt(moving, [tpl], seed=0)
+    res = label(case.data, [tpl])
+    assert "calibrated" not in res.stats
+    assert name_metrics(res, truth_names(case, tpl))["accuracy"] > 0.99
+
+
+def test_label_command_calibrates_and_saves_the_template(moving, static_template, tmp_path):
+    from mocapkit.cli import main
+    from mocapkit.template import write_template
+
+    case = corrupt(moving, [static_template], seed=0, mode="fragment")
+    raw, tpath = tmp_path / "raw.trc", tmp_path / "static.toml"
+    write(case.data, raw)
+    write_template([static_template], tpath)
+    out, rep, saved = tmp_path / "out.trc", tmp_path / "r.json", tmp_path / "subject.toml"
+    assert main(["label", str(raw), "-t", str(tpath), "-o", str(out), "--report", str(rep),
+                 "--save-template", str(saved)]) == 0
+    report = json.loads(rep.read_text())
+    assert "calibrated" in report["stats"]
+    labeled = read(out)
+    assert labeled.log[-1]["params"]["calibrated"] is True
+    # the figures of the report are what the output holds
+    names = set(static_template.marker_names)
+    held = sum(int(np.isfinite(labeled.positions[:, k, 0]).sum())
+               for k, n in enumerate(labeled.labels) if n in names)
+    assert held == report["labeled_points"]
+    # the saved template is this subject's, learned in motion: it labels the subject's
+    # other captures (here another corruption of the same one)
+    subject = read_template(saved)[0]
+    assert set(subject.marker_names) <= names
+    case2 = corrupt(moving, [subject], seed=5)
+    scores = name_metrics(label(case2.data, [subject]), truth_names(case2, subject))
+    assert scores["accuracy"] > 0.9 and scores["wrong_rate"] < 0.04
+
+
+def test_point_cloud_text_needs_a_rate(tmp_path, capsys):
+    from mocapkit.cli import main
+    from mocapkit.io import write_pointcloud
+    from mocapkit.template import write_template
+
+    trial = make_body_trial(n_frames=20)
+    txt, tpath = tmp_path / "cloud.txt", tmp_path / "t.toml"
+    write_pointcloud(corrupt(trial, build_template(trial), seed=0).data, txt)
+    write_template(build_template(trial), tpath)
+    for argv in (["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d")],
+                 ["identify", str(txt), "-t", str(tpath), "-o", str(tmp_path / "i.c3d")],
+                 ["fill", str(txt), "-o", str(tmp_path / "f.c3d")]):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(txt) in err[0] and "--rate" in err[0]
+    assert main(["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d"),
+                 "--rate", "100"]) == 0
+
+
+PIG = "btkdata/Input/C3DSamples/PiG/"
+
+
+def test_static_trial_labels_the_walk(data):
+    """Plug-in Gait, subject BELT_C: the static calibration labels the walk (before: 0
+    of 10,365 points). The left wrist bar is mirrored: the forearm is turned otherwise in
+    the static trial, and neither distances nor handedness tell WRA from WRB."""
+    static = read(data(PIG + "PiG_Calibration-FlatFoot-Full.c3d"))
+    walk = read(data(PIG + "PiG_Motion-FlatFoot-Full.c3d"))
+    tpl = build_template(static)[0]
+    case = corrupt(walk, [tpl], seed=0)
+    scores = name_metrics(label(case.data, [tpl]), truth_names(case, tpl))
+    assert scores["accuracy"] > 0.92  # measured 0.942
+    assert scores["wrong_rate"] < 0.06  # measured 0.047: the left wrist bar
