@@ -139,7 +139,8 @@ def _identify(args) -> int:
     check_label_sizes(frames, templates, args.instances, args.frames)
     trial, report = identify_frames(frames, templates, instances=args.instances,
                                     tolerance=args.tolerance,
-                                    learn_reference=args.learn_reference, progress=True)
+                                    learn_reference=args.learn_reference, progress=True,
+                                    ambiguous=args.ambiguous)
     write(trial, args.output)
     report.update(input=str(args.frames), output=str(args.output))
     write_report(report, args.report)
@@ -157,5 +158,10 @@ def _add_identify(sub) -> None:
     p.add_argument("--instances", type=int, default=1, help="most instances per template")
     p.add_argument("--learn-reference", type=int, default=0, metavar="N",
                    help="learn reference poses from the first N frames first")
+    p.add_argument("--ambiguous", choices=("label", "leave"), default="label",
+                   help="an instance that another labeling fits as well (a near-symmetric "
+                        "board): label it by one deterministic choice, kept consistent "
+                        "from frame to frame, or leave those markers unlabeled; either way "
+                        "the frame is listed in the report's ambiguous_frames (label)")
     _pointcloud_options(p)
     p.set_defaults(func=_identify)

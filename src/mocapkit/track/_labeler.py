@@ -103,13 +103,27 @@ class LabelResult:
         return self.sequence.n_frames / self.seconds if self.seconds > 0 else float("inf")
 
     def report(self) -> dict:
-        """JSON-ready summary: RF, labeled fraction per marker, repairs, speed, flags."""
+        """JSON-ready summary: RF, labeled fraction per marker, repairs, speed, flags.
+
+        Counted from the labels :meth:`to_trial` writes: ``rf`` is the share of frames in
+        which every instance is whole (all its markers labeled), ``all_partial`` the share
+        with every instance at least partly found; ``instances`` gives each instance's
+        ``whole`` and ``partial`` shares and its ``ambiguous_frames`` (0-based frames in
+        which identification of its labeled points alone finds another labeling as good:
+        the labels there were kept by tracking, see
+        :func:`~mocapkit.track._ambiguous.ambiguous_labels`).
+        """
+        from mocapkit.track._ambiguous import instance_report
+
         frac = self.labeled_fraction
+        per = instance_report(self)
         return {
             "frames": self.sequence.n_frames,
             "points": int(len(self.sequence.points)),
             "labeled_points": int(np.count_nonzero(self.labels >= 0)),
-            "rf": self.rf,
+            "rf": per["all_whole"],
+            "all_partial": per["all_partial"],
+            "instances": per["instances"],
             "rf_instances": self.rf_instances.tolist(),
             "labeled_fraction": {n: float(f) for n, f in zip(self.names, frac, strict=True)},
             "swaps_repaired": len(self.swaps),

@@ -47,13 +47,21 @@ class _Instance:
 
 
 def instance_names(templates: Sequence[Template], counts: Sequence[int]) -> list[str]:
-    """Label prefix of each instance: none for a single subject, else ``Name`` (or
-    ``Name2``, ``Name3``... for repeated templates)."""
+    """Label prefix of each instance, as :func:`mocapkit.identify.trajectory_labels`
+    writes them: ``Name`` (``Name2``, ``Name3``... for the later instances) when a template
+    has several instances or shares a marker name with another template, else none (the
+    template's own marker names: a seed table's ``Board4_1_1``...)."""
     if sum(counts) == 1:
         return [""]
+    seen: dict[str, int] = {}
+    for t in templates:
+        for label in set(t.marker_names):
+            seen[label] = seen.get(label, 0) + 1
     names = []
     for t, n in zip(templates, counts, strict=True):
-        names += [t.name if k == 0 else f"{t.name}{k + 1}" for k in range(n)]
+        prefix = n > 1 or any(seen[label] > 1 for label in t.marker_names)
+        names += [(t.name if k == 0 else f"{t.name}{k + 1}") if prefix else ""
+                  for k in range(n)]
     return names
 
 
