@@ -67,8 +67,8 @@ def _label_step_arguments(p) -> None:
                         "geometry from the frames labeled, pass after pass (label, "
                         "calibrate, relabel): for a template from a static trial, a system "
                         "file, another part of the capture or another subject. auto: when "
-                        "the template's own link ranges identify it in fewer than a fifth "
-                        "of a dozen probe frames (default auto)")
+                        "labeling with the template's own link ranges labels less than "
+                        "half of the points (default auto)")
     p.add_argument("--save-template", default=None, metavar="T.toml",
                    help="write the template learned from the labeled output (this "
                         "subject's, for the subject's other trials)")

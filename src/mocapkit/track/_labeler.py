@@ -19,7 +19,7 @@ from mocapkit.track._rigid import learn_references
 from mocapkit.track._shape import repair_by_shape
 from mocapkit.track._stream import Labeler, instance_names
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
-from mocapkit.track._transfer import has_reference, label_by_reference, needs_calibration
+from mocapkit.track._transfer import KEEP_SHARE, can_calibrate, label_by_reference, labeled_share
 from mocapkit.trial import PointCloudSequence, Trial
 
 # Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
@@ -377,10 +377,10 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         Label by the template's reference pose, calibrating the subject's geometry pass
         after pass (:func:`~mocapkit.track._transfer.label_by_reference`): for a template
         from elsewhere (a static trial, a system file, another part of the capture,
-        another subject), whose link ranges describe other poses. ``None``: when the
-        template's ranges identify it in fewer than a fifth of a dozen probe frames
-        (one template, one subject, with a reference pose). ``result.stats["calibrated"]``
-        says when it was used.
+        another subject), whose link ranges describe other poses. ``None``: when
+        labeling with the template's own ranges labels less than half of the points
+        (one template, one subject, with a reference pose): label, calibrate,
+        relabel. ``result.stats["calibrated"]`` says when it was used.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -395,8 +395,17 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     templates = [scaled_template(t, seq.units) for t in templates]
     fragments = fragmented if fragments is None else fragments
     counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
-    if calibrate or (calibrate is None and needs_calibration(seq, templates, counts)):
-        if len(templates) != 1 or counts != [1] or not has_reference(templates[0]):
+    if calibrate is None and can_calibrate(templates, counts):
+        # label as the template says; a template from elsewhere labels little: calibrate
+        first = label(seq, templates, instances, backward=backward, repair=repair,
+                      fragments=fragments, progress=progress,
+                      learn_reference=learn_reference, adapt=adapt, calibrate=False,
+                      **options)
+        if labeled_share(first) >= KEEP_SHARE:
+            return first
+        calibrate = True
+    if calibrate:
+        if not can_calibrate(templates, counts):
             raise MocapkitError("calibration labels one subject with one template that "
                                 "has a reference pose", seq.source.get("path"))
         return label_by_reference(seq, templates[0], fragments=fragments)

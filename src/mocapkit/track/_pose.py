@@ -63,7 +63,7 @@ class PoseOptions:
     track_gate: float = TRACK_GATE
     register_gate: float = REGISTER_GATE
     start_frames: int = START_FRAMES
-    passes: int = 3
+    passes: int = 2
 
 
 @dataclass

@@ -5,8 +5,8 @@ has come from a static trial, the capture system's own file, another part of the
 or another subject, and their link ranges describe other poses or another body. Such a
 template is used by its reference pose (:mod:`mocapkit.track._pose`): registered in frames
 spread over the trial, then tracked, each pass learning this subject's geometry from the
-last. :func:`needs_calibration` tells the two cases apart by trying the template's link
-ranges on a few frames.
+last. :func:`~mocapkit.track.label` tells the two cases apart by labeling with the
+template's own ranges first: one from elsewhere labels little.
 """
 
 from __future__ import annotations
@@ -20,11 +20,10 @@ from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._pose import PoseOptions, label_by_pose
 from mocapkit.trial import PointCloudSequence
 
+# a template whose own ranges label less than this share of the points (ghosts included)
+# is taken for one from elsewhere
+KEEP_SHARE = 0.5
 PROBE_FRAMES = 12  # frames the template's own ranges are tried on
-# share of probe frames the template's ranges must identify (half its markers) to be used
-# as they are: tracking carries the frames between (a template learned on another stretch
-# of the same motion fits a third of them and labels well); a static trial's fit none
-FITS = 0.2
 MOST = 0.5  # share of a template's markers an identification must find to count
 MIN_REFERENCE = 4  # markers with a reference position the pose labeler needs
 SHORT_RUN = 0.03  # s: shorter runs of one label are dropped (ghosts live a few frames)
@@ -52,13 +51,16 @@ def fit_share(seq: PointCloudSequence, template: Template,
     return found / max(len(picks), 1)
 
 
-def needs_calibration(seq: PointCloudSequence, templates: list[Template],
-                      instances: list[int]) -> bool:
-    """Whether to label by the reference pose: one subject, one template with a reference
-    pose, whose link ranges identify it in fewer than :data:`FITS` of the probe frames."""
-    if len(templates) != 1 or list(instances) != [1] or not has_reference(templates[0]):
-        return False
-    return fit_share(seq, templates[0]) < FITS
+def can_calibrate(templates: list[Template], instances: list[int]) -> bool:
+    """Whether the reference-pose labeler applies: one subject, one template with a
+    reference pose."""
+    return len(templates) == 1 and list(instances) == [1] and has_reference(templates[0])
+
+
+def labeled_share(result) -> float:
+    """Share of a :class:`~mocapkit.track.LabelResult`'s points that are labeled."""
+    n = len(result.labels)
+    return float(np.count_nonzero(result.labels >= 0) / n) if n else 0.0
 
 
 def label_by_reference(seq: PointCloudSequence, template: Template, *,
