@@ -21,6 +21,7 @@ from mocapkit import __version__
 from mocapkit.cli._batch import _add_batch
 from mocapkit.cli._common import EXIT_BAD_INPUT, to_json, write_report
 from mocapkit.cli._data import _add_convert, _add_info
+from mocapkit.cli._demo import _add_demo
 from mocapkit.cli._fill import _add_eval_fill, _add_fill
 from mocapkit.cli._label import _add_eval_label, _add_identify, _add_label
 from mocapkit.cli._live import _add_live
@@ -47,7 +48,7 @@ def _add_eval(sub) -> None:
 # -- subcommands register here, in the order `mocapkit --help` lists them -----------------
 _ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval, _add_template, _add_train,
                            _add_fill, _add_label, _add_identify, _add_view, _add_report,
-                           _add_batch, _add_live]
+                           _add_batch, _add_live, _add_demo]
 
 
 def build_parser() -> argparse.ArgumentParser:
