@@ -92,8 +92,10 @@ def test_static_template_labels_motion(moving, static_template, mode):
     res = label(case.data, [static_template])
     assert "calibrated" in res.stats
     scores = name_metrics(res, truth_names(case, static_template))
-    assert scores["accuracy"] > 0.93  # measured 0.952 shuffled, 0.976 in fragments
-    assert scores["wrong_rate"] < 0.04  # measured 0.007-0.028 (ghosts taken)
+    # two independent starts must agree: measured 0.90 right, 0.4-1.8 % wrong (one start
+    # gave 0.95-0.97 right but 0.7-2.8 % wrong)
+    assert scores["accuracy"] > 0.85
+    assert scores["wrong_rate"] < 0.03
 
 
 def test_pose_labeler_alone_is_deterministic(moving, static_template):
@@ -101,7 +103,9 @@ def test_pose_labeler_alone_is_deterministic(moving, static_template):
     a = label_by_pose(case.data, static_template.reference)
     b = label_by_pose(case.data, static_template.reference)
     assert np.array_equal(a.labels, b.labels)
-    assert a.stats["start_found"] >= 3
+    assert len(a.stats["start_frames"]) == 2  # a third of the trial apart
+    assert abs(a.stats["start_frames"][0] - a.stats["start_frames"][1]) >= 100
+    assert min(a.stats["start_found"]) >= 3
 
 
 def test_self_template_keeps_the_tracker(moving):
@@ -167,12 +171,13 @@ PIG = "btkdata/Input/C3DSamples/PiG/"
 
 def test_static_trial_labels_the_walk(data):
     """Plug-in Gait, subject BELT_C: the static calibration labels the walk (before: 0
-    of 10,365 points). The left wrist bar is mirrored: the forearm is turned otherwise in
-    the static trial, and neither distances nor handedness tell WRA from WRB."""
+    of 10,365 points). One start alone mirrored the left wrist bar (the forearm is turned
+    otherwise in the static trial, and neither distances nor handedness tell WRA from
+    WRB): 94 % right, 5 % wrong; two starts that must agree leave it unlabeled."""
     static = read(data(PIG + "PiG_Calibration-FlatFoot-Full.c3d"))
     walk = read(data(PIG + "PiG_Motion-FlatFoot-Full.c3d"))
     tpl = build_template(static)[0]
     case = corrupt(walk, [tpl], seed=0)
     scores = name_metrics(label(case.data, [tpl]), truth_names(case, tpl))
-    assert scores["accuracy"] > 0.92  # measured 0.942
-    assert scores["wrong_rate"] < 0.06  # measured 0.047: the left wrist bar
+    assert scores["accuracy"] > 0.84  # measured 0.868
+    assert scores["wrong_rate"] < 0.015  # measured 0.0083

@@ -19,7 +19,13 @@ from mocapkit.track._rigid import learn_references
 from mocapkit.track._shape import repair_by_shape
 from mocapkit.track._stream import Labeler, instance_names
 from mocapkit.track._swaps import Swap, drop_spikes, repair_swaps
-from mocapkit.track._transfer import KEEP_SHARE, can_calibrate, label_by_reference, labeled_share
+from mocapkit.track._transfer import (
+    KEEP_SHARE,
+    can_calibrate,
+    fit_share,
+    label_by_reference,
+    labeled_share,
+)
 from mocapkit.trial import PointCloudSequence, Trial
 
 # Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
@@ -396,7 +402,10 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     fragments = fragmented if fragments is None else fragments
     counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
     if calibrate is None and can_calibrate(templates, counts):
-        # label as the template says; a template from elsewhere labels little: calibrate
+        # label as the template says; a template from elsewhere labels little (and one
+        # whose ranges identify no probe frame at all is not worth trying): calibrate
+        calibrate = True if fit_share(seq, templates[0]) == 0 else None
+    if calibrate is None and can_calibrate(templates, counts):
         first = label(seq, templates, instances, backward=backward, repair=repair,
                       fragments=fragments, progress=progress,
                       learn_reference=learn_reference, adapt=adapt, calibrate=False,

@@ -57,6 +57,9 @@ class PoseOptions:
         Frames spread over the trial registered to start from.
     passes : int
         Labeling passes; each after the first takes partners and ranges from the last.
+    starts : int
+        Independent runs from registered frames a third of the trial apart; a label is
+        kept where they all agree.
     """
 
     partners: int = PARTNERS
@@ -64,6 +67,7 @@ class PoseOptions:
     register_gate: float = REGISTER_GATE
     start_frames: int = START_FRAMES
     passes: int = 2
+    starts: int = 2
 
 
 @dataclass
@@ -495,12 +499,12 @@ def _step(track: _Track, f: int, prev: int, prev2: int, points: np.ndarray,
 
 
 def _registrations(seq: PointCloudSequence, reference: np.ndarray, spacing: float,
-                   opt: PoseOptions) -> tuple[int, np.ndarray]:
+                   opt: PoseOptions) -> tuple[list[int], np.ndarray]:
     """Register the reference pose in frames spread over the trial, keeping the markers
     that keep their distances to their reference neighbours.
 
-    Returns the frame where most were kept and (F, M) the kept point of each marker in
-    each registered frame (-1 elsewhere).
+    Returns the registered frames, most markers kept first, and (F, M) the kept point of
+    each marker in each registered frame (-1 elsewhere).
     """
     frames = np.unique(np.linspace(0, seq.n_frames - 1, min(opt.start_frames, seq.n_frames))
                        .round().astype(int))
@@ -510,7 +514,7 @@ def _registrations(seq: PointCloudSequence, reference: np.ndarray, spacing: floa
     near = nearest_neighbours(ref, 4)
     mm = _mm(reference)
     hints = np.full((seq.n_frames, len(reference)), -1, dtype=np.int64)
-    best = (-1, np.inf, 0)
+    scores = []  # (markers kept, -residual, frame)
     for f in frames:
         pts = seq.frame(int(f))
         if len(pts) < 3:
@@ -518,10 +522,21 @@ def _registrations(seq: PointCloudSequence, reference: np.ndarray, spacing: floa
         sub, res = register(pts, ref, opt.register_gate * spacing, starts=starts)
         sub = np.where(consistent(sub, pts, ref, near, REF_MM * mm, REF_REL), sub, -1)
         hints[f, ok] = sub
-        n = int((sub >= 0).sum())
-        if (n, -res) > (best[0], -best[1]):
-            best = (n, res, int(f))
-    return best[2], hints
+        scores.append((int((sub >= 0).sum()), -res, int(f)))
+    scores.sort(reverse=True)
+    return [s[2] for s in scores] or [0], hints
+
+
+def _starts(ranked: list[int], n_frames: int, count: int) -> list[int]:
+    """The best registered frames, a third of the trial apart at least (independent
+    starts: a wrong first labeling is not repeated from another pose)."""
+    out: list[int] = []
+    for f in ranked:
+        if all(abs(f - g) >= n_frames / 3 for g in out):
+            out.append(f)
+        if len(out) == count:
+            break
+    return out
 
 
 def _pass(seq: PointCloudSequence, start: int, hints: np.ndarray, partners: Partners,
@@ -616,6 +631,24 @@ def unmirror(track: _Track, reference: np.ndarray, partners: Partners) -> int:
     return swapped
 
 
+def _passes(seq: PointCloudSequence, reference: np.ndarray, start: int, hints: np.ndarray,
+            prior: Partners, spacing: float, opt: PoseOptions, stats: dict
+            ) -> tuple[_Track, Partners]:
+    """Label, calibrate, relabel from one starting frame: ``opt.passes`` passes, each
+    after the first with partners and ranges learned from the one before."""
+    partners, track = prior, None
+    for k in range(max(opt.passes, 1)):
+        if k:  # calibrate: partners and their ranges from the pass before
+            partners = Partners.learned(track.pos, opt.partners, prior, _mm(reference))
+            hints = np.where(track.point >= 0, track.point, hints)
+        track = _pass(seq, start, hints, partners, opt.track_gate * spacing)
+        if k:  # the reference's partners are no rigid bodies yet
+            key = f"start_{start}_pass_{k}_unmirrored"
+            stats[key] = unmirror(track, reference, partners)
+        stats[f"start_{start}_pass_{k}_labeled"] = int((track.point >= 0).sum())
+    return track, partners
+
+
 def label_by_pose(seq: PointCloudSequence, reference: np.ndarray,
                   options: PoseOptions | None = None,
                   segments: list[list[int]] | None = None) -> PoseResult:
@@ -638,22 +671,20 @@ def label_by_pose(seq: PointCloudSequence, reference: np.ndarray,
     opt = options or PoseOptions()
     reference = np.asarray(reference, dtype=np.float64)
     spacing = marker_spacing(reference)
-    start, hints = _registrations(seq, reference, spacing, opt)
+    ranked, hints = _registrations(seq, reference, spacing, opt)
     prior = Partners.from_reference(reference, opt.partners, segments)
-    partners = prior
-    stats: dict = {"start_frame": start, "start_found": int((hints[start] >= 0).sum())}
-    track = None
-    for k in range(max(opt.passes, 1)):
-        if k:  # calibrate: partners and their ranges from the pass before
-            partners = Partners.learned(track.pos, opt.partners, prior, _mm(reference))
-            hints = np.where(track.point >= 0, track.point, hints)
-        track = _pass(seq, start, hints, partners, opt.track_gate * spacing)
-        if k:  # the reference's partners are no rigid bodies yet
-            stats[f"pass_{k}_unmirrored"] = unmirror(track, reference, partners)
-        stats[f"pass_{k}_labeled"] = int((track.point >= 0).sum())
+    starts = _starts(ranked, seq.n_frames, opt.starts)
+    stats: dict = {"start_frames": starts,
+                   "start_found": [int((hints[f] >= 0).sum()) for f in starts]}
+    runs = [_passes(seq, reference, f, hints, prior, spacing, opt, stats) for f in starts]
+    point = runs[0][0].point
+    for track, _ in runs[1:]:  # independent starts must agree
+        point = np.where(point == track.point, point, -1)
+    partners = runs[0][1]
+    start = starts[0]
     labels = np.full(len(seq.points), -1, dtype=np.int64)
     off = seq.offsets
-    f, m = np.nonzero(track.point >= 0)
-    labels[off[f] + track.point[f, m]] = m
+    f, m = np.nonzero(point >= 0)
+    labels[off[f] + point[f, m]] = m
     stats["labeled_points"] = int((labels >= 0).sum())
     return PoseResult(labels, start, partners, stats)
