@@ -27,7 +27,7 @@ between them keeping ``drop`` markers hidden per frame on average, ``fragment_ra
 ghosts are short fragments of their own, mean 3 frames; the JSON counts them).
 ``drop = min(5, markers // 4)`` (the box has 4 markers). Only template markers that the
 target trial holds (seen at least once in the scored frames) take part: the template is
-restricted to them (``mocapkit.template._adapt.restricted``), markers only the target has
+restricted to them (``mocapkit.track._adapt.restricted``), markers only the target has
 are left out of the input; each case lists both.
 
 Labeling is ``mocapkit.track.label(input, templates, **options)`` with the library's
@@ -187,7 +187,7 @@ def _cut(trial, a: int, b: int):
 
 def _restrict(template, names: list[str]):
     try:
-        from mocapkit.template._adapt import restricted
+        from mocapkit.track._adapt import restricted
     except ImportError:  # the module is being rewritten: drop the markers by hand
         import copy
 
@@ -805,7 +805,7 @@ def main(argv: list[str]) -> int:
             "ghosts_per_frame": GHOSTS, "drop": "min(5, markers // 4) per frame",
             "fragment_range": list(FRAGMENT_RANGE),
             "template_restriction": "template restricted to the markers the target holds "
-                                    "(mocapkit.template._adapt.restricted); markers only "
+                                    "(mocapkit.track._adapt.restricted); markers only "
                                     "the target has are not in the input",
             "scores": "by marker name per observed marker-frame: right = true name, "
                       "wrong = another name or a ghost labeled",

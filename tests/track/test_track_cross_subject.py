@@ -12,8 +12,8 @@ import pytest
 from mocapkit.evaluate.labeling import corrupt, name_metrics, rescaled_subject, truth_names
 from mocapkit.identify import identify, identify_by_parts
 from mocapkit.io import read
-from mocapkit.template import adapt_template, build_template
-from mocapkit.track import label
+from mocapkit.template import build_template
+from mocapkit.track import adapt_template, label
 from mocapkit.trial import Trial
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "auto-marker-label" / "data"

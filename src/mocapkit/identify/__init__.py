@@ -9,7 +9,7 @@ gives identical results.
 """
 
 from mocapkit.identify._compile import CompiledTemplate, compile_template, default_max_missing
-from mocapkit.identify._hierarchy import identify_by_parts
+from mocapkit.identify._hierarchy import identify_by_parts, plate_templates, rigid_pairs
 from mocapkit.identify._output import (
     identification_report,
     identify_frames,
@@ -31,5 +31,5 @@ __all__ = ["CompiledTemplate", "DEFAULT_BUDGET", "Identification", "InstanceMatc
            "Matcher", "SequenceIdentification", "compile_template", "default_max_missing",
            "estimate_reference", "identification_report", "identify", "identify_by_parts",
            "identify_frames",
-           "matcher_for", "rigid_align", "to_trial",
+           "matcher_for", "plate_templates", "rigid_align", "rigid_pairs", "to_trial",
            "trajectory_labels"]

@@ -1,7 +1,6 @@
 """Marker-set templates: the model, its file formats, learning one from a labeled trial,
 validation and near-symmetries."""
 
-from mocapkit.template._adapt import adapt_template
 from mocapkit.template._build import build_template
 from mocapkit.template._io import link_pairs, read_template, write_template
 from mocapkit.template._lengths import acceptance, raw_marker_columns, template_columns
@@ -19,7 +18,7 @@ from mocapkit.template._validate import Issue, check_template, validate_template
 from mocapkit.template.model import ABSOLUTE, RELATIVE, Link, Marker, Template
 
 __all__ = ["ABSOLUTE", "RELATIVE", "Issue", "Link", "Marker", "MarkerSet", "Symmetry",
-           "Template", "acceptance", "adapt_template", "apply_marker_set", "build_template",
+           "Template", "acceptance", "apply_marker_set", "build_template",
            "check_template", "find_symmetries", "get_marker_set", "link_pairs",
            "marker_sets", "match_marker_set",
            "plot_template", "raw_marker_columns",

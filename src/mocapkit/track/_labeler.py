@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocapkit.errors import MocapkitError
-from mocapkit.template._adapt import adapt_templates
 from mocapkit.template.model import ABSOLUTE, Template
+from mocapkit.track._adapt import adapt_templates
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._rigid import learn_references
@@ -375,7 +375,7 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         given them labels as the forward pass did.
     adapt : bool, optional
         Calibrate templates with rigid groups that were learned on another subject
-        (:func:`mocapkit.template.adapt_template`: plates found alone, links between them
+        (:func:`mocapkit.track.adapt_template`: plates found alone, links between them
         taken loosely, link ranges re-learned from those frames; markers it rarely finds
         are left out). ``None``: only the templates that find no instance in a few probe
         frames. ``result.stats["adapted"]`` says which.

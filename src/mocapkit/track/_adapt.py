@@ -1,5 +1,8 @@
 """A template of one subject calibrated to another: frames labeled by parts
-(:func:`mocapkit.identify.identify_by_parts`), then the link ranges re-learned from them."""
+(:func:`mocapkit.identify.identify_by_parts`), then the link ranges re-learned from them.
+
+Part of labeling (it needs identification), so it sits in :mod:`mocapkit.track`, above
+:mod:`mocapkit.identify`; it was ``mocapkit.template._adapt``."""
 
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ def label_by_parts(seq: PointCloudSequence, template: Template, frames: np.ndarr
                    stretch: float) -> np.ndarray:
     """(K, M, 3) positions of the template markers found by parts in each of ``frames``,
     NaN where not found."""
-    from mocapkit.identify._hierarchy import identify_by_parts, plate_templates
+    from mocapkit.identify import identify_by_parts, plate_templates
 
     plates = plate_templates(template)
     out = np.full((len(frames), template.n_markers, 3), np.nan)
@@ -58,7 +61,7 @@ def relearn_ranges(template: Template, positions: np.ndarray, stretch: float) ->
         A copy (a rigid link seen too rarely keeps its range); its ``extra["adapted"]``
         counts the links re-learned.
     """
-    from mocapkit.identify._hierarchy import rigid_pairs
+    from mocapkit.identify import rigid_pairs
 
     out = copy.deepcopy(template)
     idx = template.link_index
