@@ -51,21 +51,15 @@ def _fill_step_arguments(p) -> None:
 def _eval_fill(args) -> int:
     from tqdm import tqdm
 
-    from mocapkit.evaluate.protocols import (
-        DEFAULT_METHODS,
-        build_scenarios,
-        learned_methods,
-        prepare_truth,
-        run_protocol,
-    )
+    from mocapkit.evaluate.protocols import build_scenarios, prepare_truth, run_protocol
+    from mocapkit.fill import DEFAULT_METHODS, learned_methods
     from mocapkit.io import read
 
     _check_eval_fill_arguments(args)
     truth = read(args.truth)
     if args.gap_seconds is not None:
         args.gap_frames = max(int(round(args.gap_seconds * truth.rate)), 1)
-    learned = learned_methods(truth)  # (also registers them for a --methods list)
-    methods = args.methods or list(DEFAULT_METHODS) + learned
+    methods = args.methods or list(DEFAULT_METHODS) + learned_methods(truth)
     probe = prepare_truth(truth, args.protocol, args.markers)
     total = len(methods) * len(build_scenarios(probe, args.protocol, args.seed,
                                                args.gap_frames, args.repeats))

@@ -1,9 +1,10 @@
 """Gap-filling benchmarks on complete data: the seed paper's, Kucherenko et al.'s and
 random protocols, every method scored on the same masks.
 
-Methods are looked up in :data:`METHODS`, a registry of ``Trial -> Trial`` functions that
-other modules extend (``mocapkit.fill.lstm`` adds its networks with
-:func:`register_method`).
+Methods are looked up in :data:`METHODS`, the registry of ``Trial -> Trial`` functions
+that :mod:`mocapkit.fill` owns (:data:`mocapkit.fill.METHODS`, extended with
+:func:`register_method`; ``mocapkit.fill.lstm`` adds its networks); the names here are
+that registry's.
 
 The seed paper (Li et al. 2021, section IV.B) scores 12 markers "which constitute the bones
 of the arm and the calf" of the CMU 41-marker set (its Fig. 10 and 19 show shoulder, elbow
@@ -18,7 +19,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
@@ -32,6 +32,12 @@ from mocapkit.evaluate.corruption import (
     spaced_starts,
 )
 from mocapkit.evaluate.metrics import fill_errors
+from mocapkit.fill import DEFAULT_METHODS, registered_methods
+
+# the fill registry's names, kept here for this module's users
+from mocapkit.fill import METHODS as METHODS
+from mocapkit.fill import learned_methods as learned_methods
+from mocapkit.fill import register_method as register_method
 from mocapkit.trial import Trial
 
 SEED_MARKERS = ("LSHO", "LELB", "LWRA", "RSHO", "RELB", "RWRA",
@@ -44,39 +50,6 @@ KUCHERENKO_LENGTHS = (100, 600)
 KUCHERENKO_START = 120
 KUCHERENKO_DROPOUT = (0.1, 0.2, 0.3)
 PROTOCOLS = ("seed", "kucherenko", "random")
-
-
-def _fill_with(method: str, trial: Trial, **kwargs) -> Trial:
-    from mocapkit.fill import fill
-
-    return fill(trial, method=method, **kwargs)[0]
-
-
-METHODS: dict[str, Callable[[Trial], Trial]] = {
-    name: partial(_fill_with, name)
-    for name in ("linear", "spline", "woltring", "pattern", "rigid", "pca", "average", "auto")
-}
-DEFAULT_METHODS = ("linear", "spline", "woltring", "pattern", "rigid", "pca", "average",
-                   "auto")
-
-
-def learned_methods(trial: Trial) -> list[str]:
-    """The shipped LSTM models whose marker set the trial carries; none without torch.
-
-    Importing :mod:`mocapkit.fill.lstm` registers them in :data:`METHODS`.
-    """
-    try:
-        from mocapkit.fill.lstm import model_matches
-        from mocapkit.fill.lstm._evaluate import MODEL_DIRS
-    except ImportError:
-        return []
-    return [name for name, path in MODEL_DIRS.items()
-            if name in METHODS and model_matches(trial, path)]
-
-
-def register_method(name: str, fn: Callable[[Trial], Trial]) -> None:
-    """Add (or replace) a method in :data:`METHODS`; ``fn`` returns a filled copy."""
-    METHODS[name] = fn
 
 
 @dataclass
@@ -194,9 +167,10 @@ def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence
         One per scenario: its description and ``results[method]``, the
         :func:`~mocapkit.evaluate.metrics.fill_errors` plus ``seconds``.
     """
-    unknown = [m for m in methods if m not in METHODS]
+    registry = registered_methods()
+    unknown = [m for m in methods if m not in registry]
     if unknown:
-        raise MocapkitError(f"unknown method {unknown[0]!r}; known: {', '.join(METHODS)}")
+        raise MocapkitError(f"unknown method {unknown[0]!r}; known: {', '.join(registry)}")
     out = []
     for sc in scenarios:
         mask = sc.mask & ~truth.missing  # score only samples the truth has
@@ -204,7 +178,7 @@ def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence
         results = {}
         for name in methods:
             t0 = time.perf_counter()
-            filled = METHODS[name](trial)
+            filled = registry[name](trial)
             seconds = time.perf_counter() - t0
             if (filled.positions[~mask & ~truth.missing]
                     != truth.positions[~mask & ~truth.missing]).any():

@@ -1,4 +1,5 @@
-"""The LSTM models as methods of :mod:`mocapkit.evaluate.protocols`.
+"""The LSTM models as methods of the fill registry (:data:`mocapkit.fill.METHODS`), which
+:mod:`mocapkit.evaluate.protocols` compares.
 
 ``bilstm`` is the shipped default model; ``lstm`` (the seed's network on F2) and
 ``raw-lstm`` (Kucherenko et al. 2018) are the comparison models shipped beside it, trained on
@@ -33,11 +34,9 @@ def _fill(path: Path, trial: Trial, match_edges: bool = True) -> Trial:
 
 
 def register_methods() -> list[str]:
-    """Add the installed LSTM models to the evaluation registry; returns their names."""
-    try:
-        from mocapkit.evaluate.protocols import register_method
-    except ImportError:  # the evaluation package is optional for filling
-        return []
+    """Add the installed LSTM models to the fill registry; returns their names."""
+    from mocapkit.fill._registry import register_method
+
     names = []
     for name, path in MODEL_DIRS.items():
         if (path / "model.pt").is_file():
