@@ -303,9 +303,7 @@ def _class3(folder: Path) -> list[Case]:
                             "-o", "{out}/l.c3d"]]))
         cases.append(Case("c3_template_1000", 3, [pc, _huge_template(folder, tmpl, 1000)],
                           [["identify", str(pc), "-t", str(folder / "c3_huge.toml"),
-                            "-o", "{out}/o.c3d"]],
-                          known="1000 markers is within the template limit; the time per "
-                                "frame is the identification search budget's to bound"))
+                            "-o", "{out}/o.c3d"]]))  # past the 500-marker limit: refused
     if _src(PC_REAL):
         b = (DATA / PC_REAL).read_bytes()
         p = _write(folder, "c3_labels_7dims.c3d",
@@ -316,7 +314,7 @@ def _class3(folder: Path) -> list[Case]:
 
 def _huge_template(folder: Path, tmpl: Path, n: int) -> Path:
     """The template's markers copied until it has ``n``, each copy linked like the first."""
-    from mocapkit.template import read_template, write_template
+    from mocapkit.template import read_template
     from mocapkit.template.model import Link, Marker, Template
 
     t = read_template(tmpl)[0]
@@ -330,7 +328,10 @@ def _huge_template(folder: Path, tmpl: Path, n: int) -> Path:
     big = Template("huge", markers[:n], [l for l in links if l.a in keep and l.b in keep],
                    tolerance=t.tolerance, tolerance_mode=t.tolerance_mode, units=t.units)
     out = folder / "c3_huge.toml"
-    write_template([big], out)
+    # written past the writer's checks: the file a reader must refuse
+    from mocapkit.template._toml import write_toml
+
+    write_toml([big], out)
     return out
 
 

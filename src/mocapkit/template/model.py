@@ -11,7 +11,7 @@ from mocapkit.errors import MocapkitError
 
 ABSOLUTE = "absolute"  # tolerance in the template's units (mm in the seed paper)
 RELATIVE = "relative"  # tolerance as a fraction of the length (Cortex "ExtraStretch")
-MAX_MARKERS = 1000  # marker sets have tens of markers; more is a typo that would hang matching
+MAX_MARKERS = 500  # marker sets have tens to a couple of hundred markers; more would hang matching
 
 
 @dataclass
