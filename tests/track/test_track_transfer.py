@@ -181,3 +181,24 @@ def test_static_trial_labels_the_walk(data):
     scores = name_metrics(label(case.data, [tpl]), truth_names(case, tpl))
     assert scores["accuracy"] > 0.84  # measured 0.868
     assert scores["wrong_rate"] < 0.015  # measured 0.0083
+
+
+def test_labeled_c3d_carries_its_template(moving, tmp_path):
+    """`label` writes the templates it labeled with into MOCAPKIT:TEMPLATE (a viewer
+    draws their links from the labeled file alone)."""
+    import ezc3d
+
+    from mocapkit.cli import main
+    from mocapkit.template import write_template
+    from mocapkit.template._toml import read_toml
+
+    tpl = build_template(moving)[0]
+    raw, tpath, out = tmp_path / "raw.c3d", tmp_path / "t.toml", tmp_path / "out.c3d"
+    write(corrupt(moving, [tpl], seed=1, mode="fragment").data, raw)
+    write_template([tpl], tpath)
+    assert main(["label", str(raw), "-t", str(tpath), "-o", str(out)]) == 0
+    text = "".join(ezc3d.c3d(str(out))["parameters"]["MOCAPKIT"]["TEMPLATE"]["value"])
+    back = tmp_path / "back.toml"
+    back.write_text(text)
+    got = read_toml(back)[0]
+    assert got.marker_names == tpl.marker_names and len(got.links) == len(tpl.links)

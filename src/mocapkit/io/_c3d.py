@@ -328,8 +328,9 @@ def _set_point_parameters(c: ezc3d.c3d, trial: Trial, old_labels) -> np.ndarray:
 
 
 def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
-    """mocapkit's own group: the first frame number, the log, the filled samples and the
-    observed samples at exactly (0, 0, 0), which other readers take for missing."""
+    """mocapkit's own group: the first frame number, the log, the filled samples, the
+    observed samples at exactly (0, 0, 0), which other readers take for missing, and the
+    labeling templates (``source["mocapkit_template"]``, TOML text)."""
     # The C3D header counts frames from 1 in 16 bits; a trial starting at frame 0, or past
     # what the header holds, keeps its number in MOCAPKIT:FIRST_FRAME alone.
     first = trial.first_frame - 1
@@ -341,6 +342,10 @@ def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
                       ("ZEROS", filled_runs(zeros))):
         text = json.dumps(obj, separators=(",", ":"), default=str)
         _set_strings(c, "MOCAPKIT", name, _chunks(text))
+    # the templates a labeled trial was labeled with (native TOML), for viewers
+    template = trial.source.get("mocapkit_template")
+    if isinstance(template, str) and template:
+        _set_strings(c, "MOCAPKIT", "TEMPLATE", _chunks(template))
 
 
 def write_c3d(trial: Trial, path: str | Path) -> None:

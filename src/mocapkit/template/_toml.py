@@ -81,10 +81,15 @@ def template_to_dict(t: Template) -> dict:
     return out
 
 
-def write_toml(templates: list[Template], path: Path) -> None:
+def templates_toml(templates: list[Template]) -> str:
+    """The native TOML text of ``templates`` (what :func:`write_toml` writes)."""
     doc = {"format": FORMAT, "version": VERSION,
            "template": [template_to_dict(t) for t in templates]}
-    path.write_text(tomli_w.dumps(doc))
+    return tomli_w.dumps(doc)
+
+
+def write_toml(templates: list[Template], path: Path) -> None:
+    path.write_text(templates_toml(templates))
 
 
 def _get(table: dict, key: str, kind, where: str, path: Path, default=None):

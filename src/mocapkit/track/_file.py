@@ -110,6 +110,7 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
         :meth:`~mocapkit.track.LabelResult.report` with ``input`` and ``output``.
     """
     from mocapkit.io import read, write
+    from mocapkit.template._toml import templates_toml
     from mocapkit.track._labeler import label
 
     for name, value in (("adapt", adapt), ("calibrate", calibrate)):
@@ -129,6 +130,9 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
                 adapted=res.stats.get("adapted", {}),
                 # labeled by the reference pose, the subject's geometry learned pass by pass
                 calibrated="calibrated" in res.stats)
+    # the templates labeled with travel in a C3D output (MOCAPKIT:TEMPLATE): viewers draw
+    # their links
+    out.source["mocapkit_template"] = templates_toml(res.templates)
     write(out, output)
     report = res.report()
     report.update(input=str(input), output=str(output))
