@@ -202,3 +202,22 @@ def test_labeled_c3d_carries_its_template(moving, tmp_path):
     back.write_text(text)
     got = read_toml(back)[0]
     assert got.marker_names == tpl.marker_names and len(got.links) == len(tpl.links)
+
+
+def test_frames_without_points_and_templates_without_geometry(moving, static_template):
+    from mocapkit.errors import MocapkitError
+    from mocapkit.template.model import Marker, Template
+    from mocapkit.trial import PointCloudSequence
+
+    # a capture where the subject leaves the volume for a while: empty frames
+    case = corrupt(moving, [static_template], seed=0)
+    frames = [case.data.frame(f) for f in range(case.data.n_frames)]
+    for f in range(100, 130):
+        frames[f] = np.zeros((0, 3))
+    seq = PointCloudSequence.from_frames(frames, rate=100.0, units="mm")
+    res = label(seq, [static_template], calibrate=True)
+    assert (res.assigned[100:130] < 0).all() and (res.labels >= 0).sum() > 1000
+    # names only (an OpenSim MarkerSet without its model): a clear error
+    names = Template("names", [Marker(n) for n in static_template.marker_names])
+    with pytest.raises(MocapkitError, match="neither links nor a reference pose"):
+        label(case.data, [names])

@@ -10,6 +10,8 @@ import copy
 
 import numpy as np
 
+from mocapkit.errors import MocapkitError
+
 from mocapkit.template.model import Template
 from mocapkit.trial import PointCloudSequence
 
@@ -152,5 +154,11 @@ def adapt_templates(seq: PointCloudSequence, templates: list[Template], *,
         if t.rigid_groups and seq.n_frames and (force or finds_nothing(seq, t)):
             t = adapt_template(seq, t)
             info[t.name] = t.extra["adapted"]
+            if t.n_markers == 0:  # say what happened, not "the template has no markers"
+                raise MocapkitError(
+                    f"template {t.name!r}: calibration to this subject by its marker "
+                    f"plates found none of its {len(info[t.name].get('left_out', []))} "
+                    f"markers often enough in {info[t.name].get('frames', 0)} frames",
+                    seq.source.get("path"))
         out.append(t)
     return out, info

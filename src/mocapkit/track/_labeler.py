@@ -23,6 +23,7 @@ from mocapkit.track._transfer import (
     KEEP_SHARE,
     can_calibrate,
     fit_share,
+    has_reference,
     label_by_reference,
     labeled_share,
 )
@@ -399,6 +400,12 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     if seq.n_frames == 0 or len(seq.points) == 0:
         raise MocapkitError("nothing to label: the trial holds no points")
     templates = [scaled_template(t, seq.units) for t in templates]
+    for t in templates:
+        if not t.links and not has_reference(t):
+            raise MocapkitError(f"template {t.name!r} has neither links nor a reference "
+                                "pose: labeling needs its geometry (build one from a "
+                                "labeled or static trial: mocapkit template build TRIAL "
+                                "--links FILE)", seq.source.get("path"))
     fragments = fragmented if fragments is None else fragments
     counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
     if calibrate is None and can_calibrate(templates, counts):

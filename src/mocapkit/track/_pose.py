@@ -405,7 +405,7 @@ def _pose_of(idx: np.ndarray, points: np.ndarray) -> np.ndarray:
 def _adopt(idx: np.ndarray, hint: np.ndarray) -> None:
     """Take, in place, the proposed point of each lost marker where no marker has it."""
     take = (idx < 0) & (hint >= 0)
-    taken = np.zeros(int(max(idx.max(), hint.max())) + 1, dtype=bool)
+    taken = np.zeros(int(max(idx.max(), hint.max(), 0)) + 1, dtype=bool)
     taken[idx[idx >= 0]] = True
     take &= ~taken[np.maximum(hint, 0)]
     idx[take] = hint[take]
