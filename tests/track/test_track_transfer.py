@@ -190,7 +190,6 @@ def test_labeled_c3d_carries_its_template(moving, tmp_path):
 
     from mocapkit.cli import main
     from mocapkit.template import write_template
-    from mocapkit.template._toml import read_toml
 
     tpl = build_template(moving)[0]
     raw, tpath, out = tmp_path / "raw.c3d", tmp_path / "t.toml", tmp_path / "out.c3d"
@@ -200,7 +199,7 @@ def test_labeled_c3d_carries_its_template(moving, tmp_path):
     text = "".join(ezc3d.c3d(str(out))["parameters"]["MOCAPKIT"]["TEMPLATE"]["value"])
     back = tmp_path / "back.toml"
     back.write_text(text)
-    got = read_toml(back)[0]
+    got = read_template(back)[0]
     assert got.marker_names == tpl.marker_names and len(got.links) == len(tpl.links)
 
 

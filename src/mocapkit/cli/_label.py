@@ -68,7 +68,7 @@ def _label_step_arguments(p) -> None:
                         "calibrate, relabel): for a template from a static trial, a system "
                         "file, another part of the capture or another subject. auto: when "
                         "labeling with the template's own link ranges labels less than "
-                        "half of the points (default auto)")
+                        "half of its marker-frames (default auto)")
     p.add_argument("--save-template", default=None, metavar="T.toml",
                    help="write the template learned from the labeled output (this "
                         "subject's, for the subject's other trials)")

@@ -14,6 +14,7 @@ from mocapkit.template._marker_sets import (
 from mocapkit.template._plot import plot_template
 from mocapkit.template._seed import read_seed_links, write_seed_links
 from mocapkit.template._symmetry import Symmetry, find_symmetries
+from mocapkit.template._toml import templates_toml
 from mocapkit.template._validate import Issue, check_template, validate_template
 from mocapkit.template.model import ABSOLUTE, RELATIVE, Link, Marker, Template
 
@@ -22,5 +23,6 @@ __all__ = ["ABSOLUTE", "RELATIVE", "Issue", "Link", "Marker", "MarkerSet", "Symm
            "check_template", "find_symmetries", "get_marker_set", "link_pairs",
            "marker_sets", "match_marker_set",
            "plot_template", "raw_marker_columns",
-           "read_seed_links", "read_template", "template_columns", "validate_template",
+           "read_seed_links", "read_template", "template_columns", "templates_toml",
+           "validate_template",
            "write_seed_links", "write_template"]

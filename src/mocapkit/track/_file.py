@@ -110,7 +110,7 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
         :meth:`~mocapkit.track.LabelResult.report` with ``input`` and ``output``.
     """
     from mocapkit.io import read, write
-    from mocapkit.template._toml import templates_toml
+    from mocapkit.template import templates_toml
     from mocapkit.track._labeler import label
 
     for name, value in (("adapt", adapt), ("calibrate", calibrate)):

@@ -385,9 +385,9 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         after pass (:func:`~mocapkit.track._transfer.label_by_reference`): for a template
         from elsewhere (a static trial, a system file, another part of the capture,
         another subject), whose link ranges describe other poses. ``None``: when
-        labeling with the template's own ranges labels less than half of the points
-        (one template, one subject, with a reference pose): label, calibrate,
-        relabel. ``result.stats["calibrated"]`` says when it was used.
+        labeling with the template's own ranges labels less than half of its
+        marker-frames (one template, one subject, with a reference pose): label,
+        calibrate, relabel. ``result.stats["calibrated"]`` says when it was used.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).

@@ -20,8 +20,8 @@ from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._pose import PoseOptions, label_by_pose
 from mocapkit.trial import PointCloudSequence
 
-# a template whose own ranges label less than this share of the points (ghosts included)
-# is taken for one from elsewhere
+# a template whose own ranges label less than this share of its marker-frames is taken
+# for one from elsewhere
 KEEP_SHARE = 0.5
 PROBE_FRAMES = 12  # frames the template's own ranges are tried on
 MOST = 0.5  # share of a template's markers an identification must find to count
@@ -58,9 +58,11 @@ def can_calibrate(templates: list[Template], instances: list[int]) -> bool:
 
 
 def labeled_share(result) -> float:
-    """Share of a :class:`~mocapkit.track.LabelResult`'s points that are labeled."""
-    n = len(result.labels)
-    return float(np.count_nonzero(result.labels >= 0) / n) if n else 0.0
+    """Share of a :class:`~mocapkit.track.LabelResult`'s template marker-frames that are
+    labeled: how much of the template it found (other points of the file, virtual
+    markers or ghosts, do not count)."""
+    assigned = result.assigned
+    return float((assigned >= 0).mean()) if assigned.size else 0.0
 
 
 def label_by_reference(seq: PointCloudSequence, template: Template, *,
