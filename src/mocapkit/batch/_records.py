@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+
+from mocapkit._json import to_json
 
 __all__ = ["BatchResult", "BatchSummary", "FillFigures", "LabelFigures", "TrialRecord",
            "read_batch_json", "write_batch_json"]
@@ -130,22 +131,11 @@ class BatchResult:
                 "summary": asdict(self.summary)}
 
 
-def _json_ready(obj):
-    """NaN and infinity have no JSON form: they become null."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_ready(v) for v in obj]
-    return obj
-
-
 def write_batch_json(result: BatchResult, path: str | os.PathLike) -> None:
     """Write ``result`` as strict JSON, atomically."""
     from mocapkit.io import atomic_path
 
-    text = json.dumps(_json_ready(result.to_dict()), indent=2, allow_nan=False, default=str)
+    text = to_json(result.to_dict())
     with atomic_path(path) as tmp:
         tmp.write_text(text)
 

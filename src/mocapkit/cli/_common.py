@@ -3,28 +3,9 @@ reports, and argument groups several subcommands take."""
 
 from __future__ import annotations
 
-import json
-import math
+from mocapkit._json import to_json  # noqa: F401  (re-exported: mocapkit.cli.to_json)
 
 EXIT_BAD_INPUT = 2
-
-
-def _json_ready(obj):
-    """NaN and infinity have no JSON form: they become null."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_ready(v) for v in obj]
-    if hasattr(obj, "tolist"):  # NumPy scalars and arrays
-        return _json_ready(obj.tolist())
-    return obj
-
-
-def to_json(obj) -> str:
-    """Strict JSON text of a result (no NaN, no Infinity)."""
-    return json.dumps(_json_ready(obj), indent=2, allow_nan=False, default=str)
 
 
 def _print_json(obj) -> None:
