@@ -111,6 +111,7 @@ def _add_live_parser(sub) -> None:
 # -- replay: `mocapkit replay INPUT --port PORT` -------------------------------------------
 def _replay(args) -> int:
     import asyncio
+    import signal
 
     from mocapkit.errors import MocapkitError
     from mocapkit.io import read
@@ -124,6 +125,11 @@ def _replay(args) -> int:
                           loop=args.loop)
 
     async def serve() -> None:
+        # SIGTERM cancels the serving task inside the loop (raised from a signal handler
+        # anywhere else, it can land where the loop's shutdown then waits on a streaming
+        # thread)
+        asyncio.get_running_loop().add_signal_handler(signal.SIGTERM,
+                                                      asyncio.current_task().cancel)
         await server.open()
         print(f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
               f"{server.rate:g} Hz, {len(server.labels)} labeled markers) on "
@@ -135,6 +141,9 @@ def _replay(args) -> int:
         asyncio.run(serve())
     except KeyboardInterrupt:
         print("mocapkit replay: stopped", file=sys.stderr)
+    except asyncio.CancelledError:
+        print("mocapkit replay: terminated", file=sys.stderr)
+        return 143
     return 0
 
 
