@@ -32,7 +32,8 @@ PACKAGE = Path(mocapkit.__file__).resolve().parent
 
 ROOT = {"mocapkit", "mocapkit.trial", "mocapkit.errors", "mocapkit.units", "mocapkit.gaps",
         "mocapkit.summary", "mocapkit.pairs", "mocapkit.plot", "mocapkit._backend",
-        "mocapkit._limits", "mocapkit._core", "mocapkit._json"}
+        "mocapkit._limits", "mocapkit._core", "mocapkit._json",
+        "mocapkit._geometry"}
 LAYERS = {"data": 0,  # the shipped sample captures: files only, readable from any layer
           "io": 1, "template": 2, "identify": 3, "track": 4, "fill": 5,
           "batch": 6, "live": 6, "view": 6, "evaluate": 7, "cli": 8}

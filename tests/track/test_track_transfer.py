@@ -14,7 +14,7 @@ from mocapkit.evaluate.labeling import corrupt, name_metrics, truth_names
 from mocapkit.io import read, write
 from mocapkit.template import build_template, read_template
 from mocapkit.track import label
-from mocapkit.track._pose import Partners, kabsch_batch, label_by_pose, predict_from_partners
+from mocapkit.track._pose import Partners, label_by_pose, predict_from_partners
 from mocapkit.track._register import register
 from mocapkit.track._transfer import fit_share
 from mocapkit.trial import Trial
@@ -46,16 +46,21 @@ def static_template(moving):
     return build_template(_static_of(moving))[0]
 
 
-def test_kabsch_batch_recovers_rotations():
+def test_partners_carry_a_marker_by_their_rigid_motion():
+    """A marker is put where a proper rotation and a translation of its partners carry
+    it, exactly; fewer than three partners in both poses give no prediction."""
     rng = np.random.default_rng(0)
-    src = rng.normal(size=(5, 6, 3))
-    q, _ = np.linalg.qr(rng.normal(size=(5, 3, 3)))
-    q *= np.sign(np.linalg.det(q))[:, None, None]  # proper rotations
-    t = rng.normal(size=(5, 3))
-    dst = np.einsum("bij,bkj->bki", q, src) + t[:, None]
-    r, tt = kabsch_batch(src, dst, np.ones((5, 6)))
-    np.testing.assert_allclose(r, q, atol=1e-9)
-    np.testing.assert_allclose(tt, t, atol=1e-9)
+    then = rng.normal(scale=100.0, size=(7, 3))
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))  # a proper rotation
+    now = then @ q.T + [10.0, -20.0, 30.0]
+    index = np.array([[1, 2, 3, 4]] + [[0, 2, 3, 4]] * 6)
+    hidden = now.copy()
+    hidden[0] = np.nan
+    pred = predict_from_partners(np.array([0]), then[None], hidden, index)
+    np.testing.assert_allclose(pred[0], now[0], atol=1e-8)
+    hidden[[2, 3]] = np.nan  # two partners left
+    assert np.isnan(predict_from_partners(np.array([0]), then[None], hidden, index)).all()
 
 
 def test_partners_predict_a_hidden_marker(moving):

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mocapkit._geometry import rigid_fits
 from mocapkit.track._register import assign_nearest, consistent, headings, register, up_axis
 from mocapkit.trial import PointCloudSequence
 
@@ -239,25 +240,6 @@ def nearest_neighbours(reference: np.ndarray, k: int) -> np.ndarray:
     return np.where(np.isfinite(np.take_along_axis(d, order, axis=1)), order, -1)
 
 
-def agreement(candidates: np.ndarray, marker: int, now: np.ndarray, partners: Partners
-              ) -> tuple[np.ndarray, np.ndarray, int]:
-    """How well points (C, 3) fit ``marker`` by its distances to its partners as labeled
-    ``now`` (M, 3): (C,) partners agreeing, (C,) summed disagreement, partners known."""
-    nb = partners.index[marker]
-    keep = (nb >= 0) & np.isfinite(now[np.maximum(nb, 0)]).all(axis=1)
-    if not keep.any():
-        return np.zeros(len(candidates), int), np.zeros(len(candidates)), 0
-    d = np.linalg.norm(candidates[:, None] - now[nb[keep]][None], axis=2)  # (C, K)
-    lo, hi = partners.lo[marker, keep], partners.hi[marker, keep]
-    off = np.maximum(lo - d, 0.0) + np.maximum(d - hi, 0.0)
-    return (off == 0).sum(axis=1), off.sum(axis=1), int(keep.sum())
-
-
-def _enough(known: int) -> int:
-    """Partners that must agree: two of a few, more of many (a ghost agrees with few)."""
-    return 2 if known <= 3 else 3
-
-
 class _Track:
     """The labeled pose and points of every frame of one pass."""
 
@@ -286,47 +268,37 @@ class _Track:
         return out
 
 
-def kabsch_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted rigid fits of B point sets: rotations (B, 3, 3) and translations (B, 3)
-    minimising ``sum_k w_k |R src_k + t - dst_k|^2``; ``src``, ``dst`` (B, K, 3), ``w``
-    (B, K) (zero where a point is missing: its coordinates may then be anything finite)."""
-    wn = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
-    cs = np.einsum("bk,bkd->bd", wn, src)
-    cd = np.einsum("bk,bkd->bd", wn, dst)
-    h = np.einsum("bk,bki,bkj->bij", wn, src - cs[:, None], dst - cd[:, None])
-    u, _, vt = np.linalg.svd(h)
-    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
-    d = np.sign(np.linalg.det(v @ ut))
-    d[d == 0] = 1.0
-    r = v * np.stack([np.ones_like(d), np.ones_like(d), d], axis=1)[:, None, :] @ ut
-    return r, cd - np.einsum("bij,bj->bi", r, cs)  # R = V diag(1, 1, d) U^T
-
-
 def predict_from_partners(markers: np.ndarray, then: np.ndarray, now: np.ndarray,
                           index: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
     """(B, 3) where each marker is now, by the rigid motion of its partners from
     ``then`` (B, M, 3: a pose in which that marker was seen) to ``now`` (M, 3); NaN where
     fewer than three partners are in both. ``weight`` (M, K) weighs each partner in the
-    fit (the more rigidly tied, the more)."""
+    fit (the more rigidly tied, the more).
+
+    The fit is :func:`mocapkit._geometry.rigid_fits` (weighted Kabsch, C++ where built)
+    of the partners' offsets from the marker then onto their positions now.
+    """
     nb = index[markers]
     nbc = np.where(nb >= 0, nb, 0)
     b = np.arange(len(markers))[:, None]
     src, dst = then[b, nbc], now[nbc]
     ok = (nb >= 0) & np.isfinite(src).all(axis=2) & np.isfinite(dst).all(axis=2)
+    ok &= np.isfinite(then[np.arange(len(markers)), markers]).all(axis=1)[:, None]
     out = np.full((len(markers), 3), np.nan)
     sel = np.flatnonzero(ok.sum(axis=1) >= 3)
     if sel.size == 0:
         return out
-    okc = ok[sel, :, None]
     w = ok[sel].astype(np.float64)
     if weight is not None:
         w = w * weight[markers[sel]]
         # three rigid partners fix a pose: the loosely tied ones then only bend it
         firm = w >= 0.1 * w.max(axis=1, keepdims=True)
         w = np.where(firm.sum(axis=1, keepdims=True) >= 3, w * firm, w)
-    r, t = kabsch_batch(np.where(okc, src[sel], 0.0), np.where(okc, dst[sel], 0.0), w)
-    out[sel] = np.einsum("bij,bj->bi", r, then[sel, markers[sel]]) + t
+    w = w / w.sum(axis=1, keepdims=True)
+    okc = ok[sel, :, None]
+    # offsets p_s = x_s(then) - x_m(then): the marker sits at p = 0 of the fit
+    offsets = np.where(okc, src[sel] - then[sel, markers[sel]][:, None], 0.0)
+    out[sel], _ = rigid_fits(offsets, np.where(okc, dst[sel], 0.0), w)
     return out
 
 

@@ -9,15 +9,12 @@ import pytest
 from test_lstm_segment import _setup
 
 from mocapkit import _backend
+from mocapkit._geometry import _kabsch_svd, kabsch_rotations, rigid_fits, rigid_fits_numpy
 from mocapkit.fill.lstm._fit import (
-    _kabsch_svd,
     distance_spread,
     distance_spread_numpy,
-    kabsch_rotations,
     onto_bones,
     onto_bones_numpy,
-    rigid_fits,
-    rigid_fits_numpy,
 )
 
 needs_core = pytest.mark.skipif(_backend.core() is None,
