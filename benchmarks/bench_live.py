@@ -4,10 +4,12 @@ trajectories are) at 120, 240 and 480 Hz; the live session receives it through Q
 ``qtm-rt`` client and labels each frame with the streaming labeler.
 
 Prints JSON: for each rate, frames received and dropped, latency from packet received to
-labeled frame ready (p50, p95, p99, max in ms) and the labeler's part of it
-(``labeling_ms``), the share of points labeled, and, as the reference run in the same
-process, the labeler's time per frame on the same frames without network or threads
-(``push_ms``).
+labeled frame ready (p50, p95, p99, max in ms: to the frame's labels out, the labeler's or,
+past the 1 ms deadline, interim labels by trajectory id), to the labeler's own labels
+(``exact_latency_ms``) and the labeler's part of it (``labeling_ms``), the interim frames
+and how their labels compare with the labeler's, the share of points labeled, and, as
+the reference run in the same process, the labeler's time per frame on the same frames
+without network or threads (``push_ms``).
 
     python benchmarks/bench_live.py [TRIAL] [--frames N] [--rates 120,240,480] [--ghosts 3]
         [--drop 0]
@@ -91,6 +93,10 @@ def run_rate(path: Path, templates, rate: float) -> dict:
         "frames_received": res.frames_received, "frames_dropped": res.frames_dropped,
         "frames_labeled": res.frames_labeled, "end": res.reason,
         "latency_ms": {k: lat[k] for k in ("p50", "p95", "p99", "max")},
+        "exact_latency_ms": {k: res.exact_latency.summary()[k]
+                             for k in ("p50", "p95", "p99", "max")},
+        "frames_interim": res.frames_interim,
+        "interim": res.report()["interim"],
         "labeling_ms": {k: res.labeling.summary()[k] for k in ("p50", "p95", "p99", "max")},
         "push_ms": percentiles(push),
         "labeled_points": res.labeled_points / max(res.points, 1),

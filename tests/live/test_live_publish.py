@@ -39,8 +39,9 @@ def test_every_frame_reaches_a_client(synthetic):
         client = Client(pub.url)
         client.start()
         assert pub.wait_for_clients(1, timeout=10)
+        # (every frame waits for the labeler: its labels are the ones compared)
         res = run_live(QtmSource("127.0.0.1", srv.port), templates, publisher=pub,
-                       queue_size=10**5)
+                       queue_size=10**5, interim=None)
     client.join(timeout=10)
     assert client.error is None and not client.is_alive()
     msgs = client.messages

@@ -19,13 +19,15 @@ SLOW_CLIENT = 4 << 20  # bytes waiting for a client beyond which its messages ar
 
 def frame_message(number: int, time_s: float, names: list[str], points: np.ndarray,
                   labels: np.ndarray, ids: np.ndarray, new: np.ndarray,
-                  dropped: int = 0) -> str:
+                  dropped: int = 0, interim: bool = False) -> str:
     """The JSON text of one labeled frame.
 
     ``{"frame": N, "time": S, "dropped": D, "markers": [{"name", "position", "id",
     "new"}...], "unlabeled": [{"position", "id"}...]}``: positions in the source's units
     (rounded to 1e-4), ``new`` true where a marker is labeled and was not in the frame
-    before, ``dropped`` the frames dropped so far.
+    before, ``dropped`` the frames dropped so far. An interim frame (labeled by its
+    trajectory ids while the labeler was busy, see :class:`~mocapkit.live.Interim`)
+    also has ``"interim": true``.
     """
     pos = np.round(points, 4).tolist()
     idl = ids.tolist()
@@ -37,9 +39,11 @@ def frame_message(number: int, time_s: float, names: list[str], points: np.ndarr
                             "new": bool(new[s])})
         else:
             free.append({"position": pos[k], "id": idl[k]})
-    return json.dumps({"frame": int(number), "time": float(time_s), "dropped": int(dropped),
-                       "markers": markers, "unlabeled": free}, allow_nan=False,
-                      separators=(",", ":"))
+    msg = {"frame": int(number), "time": float(time_s), "dropped": int(dropped),
+           "markers": markers, "unlabeled": free}
+    if interim:
+        msg["interim"] = True
+    return json.dumps(msg, allow_nan=False, separators=(",", ":"))
 
 
 class Publisher:

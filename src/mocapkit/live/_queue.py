@@ -40,6 +40,11 @@ class Frame:
         point), -1 where it gives none.
     received : float
         ``time.perf_counter()`` when the packet arrived.
+    delivered : float or None
+        ``time.perf_counter()`` when the frame's labels went out (the labeler's, or the
+        interim labels of :class:`~mocapkit.live.Interim`); ``None`` until then.
+    interim : (N,) ndarray of int64 or None
+        The interim labels given to the frame, if any.
     """
 
     number: int
@@ -47,6 +52,12 @@ class Frame:
     points: np.ndarray
     ids: np.ndarray
     received: float = field(default_factory=time.perf_counter)
+    delivered: float | None = field(default=None, repr=False)
+    interim: np.ndarray | None = field(default=None, repr=False)
+    # (for Interim: the frame's place in arrival order, and since which frame each of
+    # its ids has been in every frame)
+    seq: int = field(default=-1, repr=False)
+    since: np.ndarray | None = field(default=None, repr=False)
 
 
 class FrameQueue:
@@ -63,15 +74,19 @@ class FrameQueue:
         Frames waiting at most.
     keep_dropped : bool
         Keep the dropped frames (their points still go to the recorded output).
+    on_put : callable, optional
+        Called with each frame put, in the putting thread, after it is queued.
     """
 
-    def __init__(self, maxlen: int = DEFAULT_QUEUE, keep_dropped: bool = False):
+    def __init__(self, maxlen: int = DEFAULT_QUEUE, keep_dropped: bool = False,
+                 on_put=None):
         if maxlen < 1:
             raise MocapkitError(f"queue length must be at least 1, got {maxlen}")
         self._items: deque[Frame] = deque()
         self._cond = threading.Condition()
         self.maxlen = int(maxlen)
         self.keep_dropped = keep_dropped
+        self.on_put = on_put
         self.received = 0
         self.dropped = 0
         self.dropped_frames: list[Frame] = []
@@ -92,6 +107,8 @@ class FrameQueue:
                     self.dropped_frames.append(old)
             self._items.append(frame)
             self._cond.notify()
+        if self.on_put is not None:
+            self.on_put(frame)
 
     def get(self, timeout: float | None = None) -> Frame | None:
         """The oldest waiting frame; ``None`` when none came within ``timeout`` seconds or

@@ -3,6 +3,7 @@ labeler, each labeled frame published and recorded."""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -10,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.live._interim import DEFAULT_INTERIM, Interim
 from mocapkit.live._publish import Publisher, frame_message
 from mocapkit.live._queue import DEFAULT_QUEUE_SECONDS, Frame, FrameQueue, LatencyStats
 from mocapkit.live._source import Source, SourceInfo
@@ -18,6 +20,9 @@ from mocapkit.track import Labeler, LabelResult, scaled_template, unit_scale
 from mocapkit.trial import PointCloudSequence, Trial
 
 MAX_FILLED_GAP = 10.0  # seconds: longer runs of missing frame numbers are not filled in
+# seconds a thread holds Python's lock before another may run (default 5 ms): the
+# source's and the interim thread's work must not wait behind the labeler's
+SWITCH_INTERVAL = 0.0002
 
 
 @dataclass
@@ -51,10 +56,19 @@ class LiveResult:
         Frames the source sent, dropped by the queue because the labeler was behind,
         labeled, and refused by the labeler (absurd frames: labeled as nothing).
     latency : LatencyStats
-        Packet received to labeled frame ready.
+        Packet received to the frame's labels out: the labeler's, or interim labels
+        when the labeler was later than the deadline (:class:`Interim`).
+    exact_latency : LatencyStats
+        Packet received to the labeler's labels ready, for every frame it labeled.
     labeling : LatencyStats
         The labeler's part of it (``push``); the rest is the wait in the queue and the
         hand-over between threads.
+    frames_interim : int
+        Frames delivered with interim labels.
+    interim_labels, interim_agreed, interim_other, interim_exact : int
+        In the interim frames the labeler labeled later: the points given an interim
+        label, those the labeler then gave the same label, those it gave another, and
+        the points it labeled.
     stats : dict
         The labeler's statistics.
     """
@@ -76,7 +90,13 @@ class LiveResult:
     published: int = 0
     publish_skipped: int = 0
     latency: LatencyStats = field(default_factory=LatencyStats)
+    exact_latency: LatencyStats = field(default_factory=LatencyStats)
     labeling: LatencyStats = field(default_factory=LatencyStats)
+    frames_interim: int = 0
+    interim_labels: int = 0
+    interim_other: int = 0
+    interim_agreed: int = 0
+    interim_exact: int = 0
     stats: dict = field(default_factory=dict)
     records: list[_Record] | None = None
 
@@ -142,7 +162,12 @@ class LiveResult:
             "frames_labeled": self.frames_labeled,
             "frames_rejected": self.frames_rejected,
             "latency_ms": self.latency.summary(),
+            "exact_latency_ms": self.exact_latency.summary(),
             "labeling_ms": self.labeling.summary(),
+            "frames_interim": self.frames_interim,
+            "interim": {"labels": self.interim_labels, "agreed": self.interim_agreed,
+                        "other_label": self.interim_other,
+                        "labeler_labels": self.interim_exact},
             "points": self.points, "labeled_points": self.labeled_points,
             "rf": self.rf, "seconds": self.seconds,
             "published": self.published, "publish_skipped": self.publish_skipped,
@@ -170,6 +195,8 @@ class _Loop:
                  publisher: Publisher | None):
         self.labeler, self.result, self.publisher = labeler, result, publisher
         self.record = record
+        self.interim: Interim | None = None
+        self.dropped = 0  # frames the queue dropped so far (for the messages)
         self.prev = np.zeros(labeler.n_slots, dtype=bool)
         self.n_slots = labeler.n_slots
 
@@ -184,9 +211,16 @@ class _Loop:
             flags = ["rejected"]
             res.frames_rejected += 1
         ready = time.perf_counter()
-        res.latency.add(ready - frame.received)
+        res.exact_latency.add(ready - frame.received)
         res.labeling.add(ready - start)
         res.frames_labeled += 1
+        first = self.interim is None or self.interim.claim(frame, ready)
+        if first:
+            res.latency.add(ready - frame.received)
+        else:
+            self._compare(frame.interim, labels)
+        if self.interim is not None:
+            self.interim.labeled(frame, labels)
         now = np.zeros(self.n_slots, dtype=bool)
         now[labels[labels >= 0]] = True
         n_labeled = int(np.count_nonzero(now))
@@ -195,17 +229,35 @@ class _Loop:
         res.frames_whole += n_labeled == self.n_slots
         if self.record:
             res.records.append(_Record(frame, labels, flags))
-        if self.publisher is not None:
+        if self.publisher is not None and first:
             self.publisher.publish(frame_message(
                 frame.number, frame.time, self.labeler.names, frame.points, labels,
                 frame.ids, now & ~self.prev, dropped))
         self.prev = now
 
+    def _compare(self, interim: np.ndarray, labels: np.ndarray) -> None:
+        """Count how the interim labels of a frame compare with the labeler's."""
+        res = self.result
+        given = interim >= 0
+        res.interim_labels += int(np.count_nonzero(given))
+        res.interim_agreed += int(np.count_nonzero(given & (interim == labels)))
+        res.interim_other += int(np.count_nonzero(given & (labels >= 0) &
+                                                  (interim != labels)))
+        res.interim_exact += int(np.count_nonzero(labels >= 0))
+
+    def deliver(self, frame: Frame, labels: np.ndarray) -> None:
+        """Publish a frame with interim labels (from the :class:`Interim` thread)."""
+        if self.publisher is not None:
+            self.publisher.publish(frame_message(
+                frame.number, frame.time, self.labeler.names, frame.points, labels,
+                frame.ids, np.zeros(self.n_slots, dtype=bool), self.dropped,
+                interim=True))
+
 
 def run_live(source: Source, templates: Sequence[Template], instances=1, *,
              max_frames: int | None = None, publisher: Publisher | None = None,
              queue_size: int | None = None, record: bool = True,
-             **options) -> LiveResult:
+             interim: float | None = DEFAULT_INTERIM, **options) -> LiveResult:
     """Label a live stream frame by frame until it ends.
 
     The source is opened here; its frames wait in a :class:`FrameQueue` of
@@ -213,6 +265,9 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     through :class:`mocapkit.track.Labeler` (``push``), built as
     ``label(..., backward=False)`` builds its forward pass: templates in the source's
     units, ``instances`` copies, the source's rate. Ctrl-C ends the session normally.
+    A frame the labeler has not labeled ``interim`` seconds after it arrived (it is busy
+    identifying) goes out labeled by the source's trajectory ids (:class:`Interim`); the
+    labeler's labels are still the recorded ones.
 
     Parameters
     ----------
@@ -228,6 +283,9 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
         least).
     record : bool
         Keep every frame for :meth:`LiveResult.to_trial` (off: counts only).
+    interim : float or None
+        Deadline in seconds for interim labels (default 1 ms; ``None`` or 0: every
+        frame waits for the labeler).
     **options
         Passed to :class:`~mocapkit.track.Labeler` (``model``, ``acceleration``,
         ``identify_options``...).
@@ -250,8 +308,13 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
                         templates, records=[] if record else None)
     if queue_size is None:
         queue_size = max(8, round(DEFAULT_QUEUE_SECONDS * info.rate))
-    queue = FrameQueue(queue_size, keep_dropped=record)
     loop = _Loop(labeler, result, record, publisher)
+    if interim:
+        loop.interim = Interim(interim, loop.deliver, result.latency).start()
+    queue = FrameQueue(queue_size, keep_dropped=record,
+                       on_put=loop.interim.add if loop.interim else None)
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, SWITCH_INTERVAL))
     t0 = time.perf_counter()
     try:
         source.start(queue)
@@ -260,7 +323,11 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
         result.reason = "interrupted"
     finally:
         source.stop()
+        if loop.interim is not None:
+            loop.interim.close()
+        sys.setswitchinterval(switch)
     result.seconds = time.perf_counter() - t0
+    result.frames_interim = loop.interim.frames if loop.interim else 0
     if result.reason not in ("frames", "interrupted"):
         result.reason, result.error = queue.reason or "end_of_stream", queue.error
     result.frames_received, result.frames_dropped = queue.received, queue.dropped
@@ -302,6 +369,7 @@ def _consume(queue: FrameQueue, loop: _Loop, max_frames: int | None) -> str:
             if queue.finished:
                 return queue.reason or "end_of_stream"
             continue
+        loop.dropped = queue.dropped
         loop.frame(frame, queue.dropped)
         if max_frames is not None and loop.result.frames_labeled >= max_frames:
             return "frames"
