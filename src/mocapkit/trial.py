@@ -103,6 +103,9 @@ class Trial:
     source : dict
         What the reader knew of the file (path, format, header fields) so that writers can
         keep what mocapkit did not change.
+    fill_sigma : (F, M) array_like, optional
+        Stated 1-sigma uncertainty (isotropic, per coordinate, in ``units``) of each filled
+        sample, NaN where none is stated (observed samples); None when no fill stated one.
     """
 
     positions: np.ndarray
@@ -114,6 +117,7 @@ class Trial:
     filled: np.ndarray | None = None
     log: list[dict] = field(default_factory=list)
     source: dict = field(default_factory=dict)
+    fill_sigma: np.ndarray | None = None
 
     def __post_init__(self):
         pos = _float_array(self.positions, "positions")
@@ -151,6 +155,11 @@ class Trial:
             self.filled = np.ascontiguousarray(_float_array(self.filled, "filled") != 0)
             if self.filled.shape != shape2:
                 raise MocapkitError(f"filled must have shape {shape2}, got {self.filled.shape}")
+        if self.fill_sigma is not None:
+            self.fill_sigma = _float_array(self.fill_sigma, "fill_sigma")
+            if self.fill_sigma.shape != shape2:
+                raise MocapkitError(f"fill_sigma must have shape {shape2}, "
+                                    f"got {self.fill_sigma.shape}")
 
     # -- shape and time -------------------------------------------------------------
     @property
@@ -230,6 +239,8 @@ class Trial:
         out.labels = [self.labels[c] for c in cols]
         out.residuals = None if self.residuals is None else self.residuals[:, cols].copy()
         out.filled = self.filled[:, cols].copy()
+        if self.fill_sigma is not None:
+            out.fill_sigma = self.fill_sigma[:, cols].copy()
         out.log.append(log_entry("select", labels=out.labels))
         return out
 

@@ -103,8 +103,9 @@ def test_auto_weighs_a_matching_lstm_by_its_validation(body_trial, monkeypatch):
     monkeypatch.setattr(lstm, "model_matches", lambda trial, model=None: True)
     monkeypatch.setattr(lstm, "fill_lstm", oracle)
     trial, mask = with_gaps(body_trial, [(6, 100, 80), (9, 150, 60)])
-    out, report = fill(trial, method="auto", candidates=["spline", "pca"], bones=False)
-    assert len(calls) == 2  # the gaps, then the validation stretches
+    out, report = fill(trial, method="auto", candidates=["spline", "pca"], bones=False,
+                       sigma=False)
+    assert len(calls) == 2  # the gaps, then the validation stretches (no sigma refill)
     assert all("lstm" in g["method"] for g in report["filled"])
     assert np.abs(out.positions[mask] - body_trial.positions[mask]).max() < 1e-6
     only, _ = fill(trial, method="lstm")

@@ -15,7 +15,10 @@ class GapInfo:
     ``start`` is the first missing row (0-based) and ``frame`` the file's number for it;
     ``interior`` is False for a gap that runs to the start or end of the trial;
     ``visible_neighbours`` lists the same-segment markers observed through the gap and at
-    both ends (the ones a rigid-body fill can use).
+    both ends (the ones a rigid-body fill can use). ``sigma_mm`` is the stated 1-sigma
+    uncertainty of each filled frame in mm (None for a frame left empty by ``max_sigma``),
+    ``sigma_source`` what it was calibrated on (``validation``: stretches of the same
+    markers hidden and refilled; ``pooled``: the trial's other stretches; ``prior``).
     """
 
     marker: int
@@ -28,6 +31,8 @@ class GapInfo:
     visible_neighbours: list[str] = field(default_factory=list)
     method: str | None = None
     note: str | None = None
+    sigma_mm: list[float | None] | None = None
+    sigma_source: str | None = None
 
     @property
     def stop(self) -> int:

@@ -21,6 +21,7 @@ from mocapkit.fill._segments import (
     segments_from_template,
     template_links,
 )
+from mocapkit.fill._sigma import state_sigma
 from mocapkit.trial import Trial
 
 SHORT_GAP_SECONDS = 0.2  # auto: a cubic spline is the most accurate up to here
@@ -353,7 +354,7 @@ ABSURD = 1e12  # coordinates beyond this (any unit) are corrupt data, not a capt
 def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
          template=None, *, smoothing: float | None = None, bones: bool | None = None,
          short_gap: float = SHORT_GAP_SECONDS, candidates: Sequence[str] | None = None,
-         lstm: bool | None = None,
+         lstm: bool | None = None, sigma: bool = True, max_sigma: float | None = None,
          progress: Callable[[int], None] | None = None) -> tuple[Trial, dict]:
     """Fill the gaps of a trial.
 
@@ -383,16 +384,24 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
     lstm : bool, optional
         ``False`` keeps ``auto`` from adding the LSTM to its candidates (by default it
         does when :func:`mocapkit.fill.lstm.model_matches` the trial).
+    sigma : bool
+        State a 1-sigma uncertainty for every filled sample (:mod:`mocapkit.fill._sigma`:
+        observed stretches like each gap are hidden and filled once more by the same
+        method); ``False`` skips that second fill.
+    max_sigma : float, optional
+        Leave filled samples whose stated sigma is above this many mm empty (reported in
+        ``left``).
     progress : callable, optional
         Called with the number of gaps done since the last call.
 
     Returns
     -------
     filled : Trial
-        A copy; gaps filled, ``filled`` marks the new samples, one log entry added.
+        A copy; gaps filled, ``filled`` marks the new samples, ``fill_sigma`` (F, M) their
+        stated sigma (trial units, NaN elsewhere), one log entry added.
     report : dict
-        Per gap: marker, frame, length, method and (for averaging) the weights; gaps left
-        empty with the reason.
+        Per gap: marker, frame, length, method, (for averaging) the weights and
+        ``sigma_mm`` (one per frame); gaps left empty with the reason.
     """
     t0 = time.perf_counter()
     if method not in METHOD_NAMES:
@@ -402,6 +411,7 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
         raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
     if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
         raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
+    _check_max_sigma(max_sigma, sigma)
     if trial.n_markers == 0 or not np.isfinite(trial.positions).any():
         raise MocapkitError("nothing to fill: the trial has no observed marker sample",
                             trial.source.get("path"))
@@ -498,7 +508,55 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
     for g in todo:
         g.visible_neighbours = [trial.labels[o] for o in p.segment_of(g.marker)
                                 if p.observed[g.start - 1:g.stop + 1, o].all()]
+    if sigma:
+        def refill(t: Trial) -> Trial:
+            return fill(t, method, max_gap, template, smoothing=smoothing, bones=bones,
+                        short_gap=short_gap, candidates=candidates, lstm=lstm,
+                        sigma=False)[0]
+
+        _state_sigma(out, trial, [g for g in todo if g.method], refill, max_sigma, gaps)
     return _finish(out, trial, gaps, method, max_gap, t0)
+
+
+def _check_max_sigma(max_sigma: float | None, sigma: bool) -> None:
+    if max_sigma is None:
+        return
+    if not sigma:
+        raise MocapkitError("max_sigma needs the stated uncertainty (sigma=True)")
+    if not (np.isfinite(max_sigma) and max_sigma > 0):
+        raise MocapkitError(f"max_sigma must be a finite number of mm > 0, got {max_sigma}")
+
+
+def _state_sigma(out: Trial, trial: Trial, done: list[GapInfo], refill: Callable,
+                 max_sigma: float | None, gaps: list[GapInfo]) -> None:
+    """``out.fill_sigma`` for the new samples (earlier fills' sigma kept), each gap's
+    ``sigma_mm``; with ``max_sigma`` the samples above it emptied and reported."""
+    from mocapkit.units import MM_PER_UNIT
+
+    new = state_sigma(trial, out, done, refill)
+    old = trial.fill_sigma
+    out.fill_sigma = new if old is None else np.where(np.isnan(new), old, new)
+    mm = MM_PER_UNIT.get(trial.units.strip().lower(), 1.0)
+    for g in done:
+        s = new[g.start:g.stop, g.marker] * mm
+        g.sigma_mm = [round(float(v), 3) for v in s]
+        if max_sigma is None or not (s > max_sigma).any():
+            continue
+        over = s > max_sigma
+        rows = np.arange(g.start, g.stop)[over]
+        out.positions[rows, g.marker] = np.nan
+        out.filled[rows, g.marker] = False
+        out.fill_sigma[rows, g.marker] = np.nan
+        g.sigma_mm = [None if o else v for o, v in zip(over, g.sigma_mm, strict=True)]
+        note = f"stated sigma above max_sigma ({max_sigma:g} mm)"
+        if over.all():
+            g.method, g.note = None, note
+            continue
+        from mocapkit.gaps import missing_runs
+
+        for a, n in zip(*missing_runs(over), strict=True):
+            gaps.append(GapInfo(g.marker, g.label, g.start + int(a), int(n),
+                                g.frame + int(a), True, n / trial.rate, note=note))
 
 
 INTERPOLATORS = ("linear", "spline", "woltring")

@@ -13,7 +13,14 @@ import numpy as np
 from mocapkit.errors import InputFileError, MocapkitError, MocapkitWarning
 from mocapkit.io._atomic import atomic_path
 from mocapkit.io._c3d_check import check_c3d
-from mocapkit.io._sidecar import apply_provenance, filled_runs, parse_json, runs_mask, warn_damaged
+from mocapkit.io._sidecar import (
+    apply_provenance,
+    filled_runs,
+    parse_json,
+    runs_mask,
+    sigma_runs,
+    warn_damaged,
+)
 from mocapkit.trial import MAX_FRAME_NUMBER, Trial
 
 _CHUNK = 255  # a C3D string parameter holds at most 255 characters per entry
@@ -199,6 +206,7 @@ def _read_mocapkit(trial: Trial, mk: dict, zeros: np.ndarray, path: Path) -> np.
     log = _json_param(mk, "LOG", path, problems)
     filled = _json_param(mk, "FILLED", path, problems)
     origin = _json_param(mk, "ZEROS", path, problems)
+    sigma = _json_param(mk, "SIGMA", path, problems)
     keep = np.zeros_like(zeros)
     if origin is not None:
         keep, bad = runs_mask(origin, zeros.shape)
@@ -208,7 +216,7 @@ def _read_mocapkit(trial: Trial, mk: dict, zeros: np.ndarray, path: Path) -> np.
             problems.append("MOCAPKIT:ZEROS is malformed")
     if problems:
         warn_damaged(str(path), "; ".join(problems))
-    apply_provenance(trial, log, filled, str(path))
+    apply_provenance(trial, log, filled, str(path), sigma)
     return keep
 
 
@@ -328,9 +336,9 @@ def _set_point_parameters(c: ezc3d.c3d, trial: Trial, old_labels) -> np.ndarray:
 
 
 def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
-    """mocapkit's own group: the first frame number, the log, the filled samples, the
-    observed samples at exactly (0, 0, 0), which other readers take for missing, and the
-    labeling templates (``source["mocapkit_template"]``, TOML text)."""
+    """mocapkit's own group: the first frame number, the log, the filled samples and their
+    stated sigma, the observed samples at exactly (0, 0, 0), which other readers take for
+    missing, and the labeling templates (``source["mocapkit_template"]``, TOML text)."""
     # The C3D header counts frames from 1 in 16 bits; a trial starting at frame 0, or past
     # what the header holds, keeps its number in MOCAPKIT:FIRST_FRAME alone.
     first = trial.first_frame - 1
@@ -338,8 +346,10 @@ def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
     c["header"]["points"]["first_frame"] = first if fits else 0
     _set(c, "MOCAPKIT", "FIRST_FRAME", [int(trial.first_frame)])
     zeros = (trial.positions == 0).all(axis=2)
+    # SIGMA: the stated 1-sigma of filled samples (POINT:UNITS), [marker, start, float16
+    # base64] runs; the point residuals keep their C3D meaning
     for name, obj in (("LOG", trial.log), ("FILLED", filled_runs(trial.filled)),
-                      ("ZEROS", filled_runs(zeros))):
+                      ("ZEROS", filled_runs(zeros)), ("SIGMA", sigma_runs(trial))):
         text = json.dumps(obj, separators=(",", ":"), default=str)
         _set_strings(c, "MOCAPKIT", name, _chunks(text))
     # the templates a labeled trial was labeled with (native TOML), for viewers

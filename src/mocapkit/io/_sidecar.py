@@ -60,6 +60,51 @@ def apply_filled_runs(trial: Trial, runs) -> int:
     return bad
 
 
+def sigma_runs(trial: Trial) -> list[list]:
+    """``Trial.fill_sigma`` where stated, as ``[marker, start, base64]`` runs: the values
+    (trial units) as little-endian float16, about 3 significant digits."""
+    import base64
+
+    sigma = trial.fill_sigma
+    if sigma is None or sigma.shape != trial.filled.shape:
+        return []
+    runs = []
+    for m, s, e in filled_runs(np.isfinite(sigma)):
+        values = np.minimum(sigma[s:e, m], np.finfo(np.float16).max).astype("<f2")
+        runs.append([m, s, base64.b64encode(values.tobytes()).decode("ascii")])
+    return runs
+
+
+def apply_sigma_runs(trial: Trial, runs) -> int:
+    """Set ``trial.fill_sigma`` from :func:`sigma_runs` output (only on filled samples);
+    return how many runs were malformed and skipped."""
+    import base64
+    import binascii
+
+    if not isinstance(runs, list):
+        return 1
+    if not runs:
+        return 0
+    shape = trial.filled.shape
+    sigma = np.full(shape, np.nan)
+    bad = 0
+    for run in runs:
+        try:
+            m, s, text = run
+            values = np.frombuffer(base64.b64decode(text, validate=True), dtype="<f2")
+            ok = isinstance(m, int) and isinstance(s, int) and 0 <= m < shape[1] \
+                and 0 <= s and s + values.size <= shape[0]
+        except (TypeError, ValueError, binascii.Error):
+            ok = False
+        if not ok:
+            bad += 1
+            continue
+        sigma[s:s + values.size, m] = values.astype(np.float64)
+    sigma[~trial.filled] = np.nan
+    trial.fill_sigma = sigma
+    return bad
+
+
 def parse_json(text: str):
     """JSON text as Python values, or ``ValueError`` (too deep, malformed, too large)."""
     if len(text) > MAX_PROVENANCE_BYTES:
@@ -70,8 +115,9 @@ def parse_json(text: str):
         raise ValueError("nested too deep") from None
 
 
-def apply_provenance(trial: Trial, log, filled, where: str) -> None:
-    """Prepend a stored log and mark stored filled runs; warn once if either is damaged."""
+def apply_provenance(trial: Trial, log, filled, where: str, sigma=None) -> None:
+    """Prepend a stored log, mark stored filled runs and their stated sigma; warn once if
+    any is damaged."""
     problems = []
     if log is not None:
         if isinstance(log, list):
@@ -83,6 +129,8 @@ def apply_provenance(trial: Trial, log, filled, where: str) -> None:
             problems.append("the log is not a list")
     if filled is not None and apply_filled_runs(trial, filled):
         problems.append("the filled mask is malformed")
+    if sigma is not None and apply_sigma_runs(trial, sigma):
+        problems.append("the fill sigma is malformed")
     if problems:
         warn_damaged(where, "; ".join(problems))
 
@@ -99,8 +147,8 @@ def write_sidecar(trial: Trial, path: Path) -> None:
     if (not trial.log and not trial.filled.any()) or is_stream(path):
         return
     with atomic_path(side) as tmp:
-        tmp.write_text(json.dumps({"log": trial.log, "filled": filled_runs(trial.filled)},
-                                  indent=1, default=str))
+        tmp.write_text(json.dumps({"log": trial.log, "filled": filled_runs(trial.filled),
+                                   "sigma": sigma_runs(trial)}, indent=1, default=str))
 
 
 def read_sidecar(trial: Trial, path: Path) -> None:
@@ -115,4 +163,5 @@ def read_sidecar(trial: Trial, path: Path) -> None:
     if not isinstance(data, dict):
         warn_damaged(str(side), "not a JSON object")
         return
-    apply_provenance(trial, data.get("log", []), data.get("filled", []), str(side))
+    apply_provenance(trial, data.get("log", []), data.get("filled", []), str(side),
+                     data.get("sigma"))

@@ -1,0 +1,315 @@
+"""Stated uncertainty of filled samples: a 1-sigma isotropic standard deviation per sample.
+
+Calibrated on the trial itself, the way ``auto`` chooses its method: for every group of
+filled gaps (the markers whose gap starts and ends on the same rows), up to two stretches
+of the same length (or half, a quarter) where those markers are observed are hidden
+elsewhere in the trial, together with every marker that is missing during the real gap
+(the stretch copies the gap's visibility); one more fill of the trial by the same method
+reconstructs them all. Their 3D errors ``e`` against the observed positions give, per
+marker, the scale ``k`` of
+
+    sigma(d) = c * k * d ** p,   d = frames to the nearest observed edge of the gap,
+
+``p`` fitted over all the trial's stretches (errors grow away from the gap's edges),
+``k`` of a gap shrunk towards the trial's pooled value for the same method (one stretch is
+a noisy judge), and ``c`` the inflation that brings the pooled 95 % radius
+(:data:`RADIUS_95` sigma) to 95 % on captures of ``../shared/data`` not used by the
+benchmarks (:data:`INFLATION`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocapkit.fill._analysis import GapInfo
+from mocapkit.trial import Trial
+
+RADIUS_95 = 2.795  # sqrt of the chi-square(3) 95 % quantile: 95 % of 3D errors within it
+INFLATION = 1.0  # c: set from the calibration captures (benchmarks/bench_fill_uncertainty)
+EXPONENT = 0.75  # p when the trial has too few stretches to fit it
+EXPONENT_RANGE = (0.0, 1.5)
+PRIOR_WEIGHT = 1.0  # the pooled scale counts as this many stretches of the gap's own
+STRETCHES_PER_GAP = 2
+TRIM = 0.1  # the pooled scale leaves out the worst tenth of the trial's stretches
+ROUNDS = 2  # refills at most
+TOLERATED = 2  # markers a stretch may find hidden, or hide, beyond its gap's own
+SEARCH_GAPS = 12  # look for stretches within this many gap lengths of the gap first
+
+
+@dataclass
+class Stretch:
+    """Rows ``a .. b - 1`` hidden for ``markers`` (scored) and ``absent`` (hidden only)."""
+
+    group: int
+    markers: list[int]
+    absent: np.ndarray
+    a: int
+    b: int
+    round: int = 0
+    errors: dict[int, np.ndarray] = field(default_factory=dict)  # marker -> (b - a,)
+
+
+def edge_distance(length: int) -> np.ndarray:
+    """(L,) frames from each row of a gap of ``length`` to its nearest observed edge (1
+    next to an edge)."""
+    i = np.arange(length)
+    return np.minimum(i + 1, length - i).astype(np.float64)
+
+
+def gap_groups(gaps: list[GapInfo]) -> list[list[GapInfo]]:
+    """Filled gaps by (start, stop): markers hidden together are validated together."""
+    groups: dict[tuple[int, int], list[GapInfo]] = {}
+    for g in gaps:
+        groups.setdefault((g.start, g.stop), []).append(g)
+    return list(groups.values())
+
+
+def _free_starts(free: np.ndarray, length: int, margin: int) -> np.ndarray:
+    """Starts ``a`` with ``free[a - margin : a + length + margin]`` all true."""
+    span = length + 2 * margin
+    if span > free.size:
+        return np.empty(0, dtype=np.int64)
+    csum = np.concatenate([[0], np.cumsum(free, dtype=np.int64)])
+    return np.flatnonzero(csum[span:] - csum[:-span] == span) + margin
+
+
+def _candidates(starts: np.ndarray, s: int, e: int, length: int) -> list[int]:
+    """Starts nearest to the gap ``s .. e`` first: the nearest before and after it, then
+    the others by distance."""
+    if starts.size == 0:
+        return []
+    before, after = starts[starts + length <= s], starts[starts >= e]
+    first = ([int(before[-1])] if before.size else []) + ([int(after[0])] if after.size else [])
+    dist = np.minimum(np.abs(starts - s), np.abs(starts - e))
+    rest = starts[np.argsort(dist, kind="stable")][:4 * STRETCHES_PER_GAP + 8]
+    return first + [int(a) for a in rest if int(a) not in first]
+
+
+class _Rounds:
+    """Stretches hidden together in one refill must not hide, around one another, markers
+    that the other's real gap had observed: each refill (round) keeps the rows and
+    markers hidden so far, a stretch goes to the first round it does not disturb."""
+
+    def __init__(self, shape: tuple[int, int], n: int = ROUNDS):
+        self.hidden = [np.zeros(shape, dtype=bool) for _ in range(n)]
+
+    def place(self, lo: int, hi: int, absent: np.ndarray) -> int | None:
+        for r, h in enumerate(self.hidden):
+            others = h[lo:hi].any(axis=0)
+            if others.any() and ((others & ~absent).sum() > TOLERATED
+                                 or (absent & ~others).sum() > TOLERATED):
+                continue
+            return r
+        return None
+
+
+def choose_stretches(observed: np.ndarray, groups: list[list[GapInfo]],
+                     n: int = STRETCHES_PER_GAP) -> list[Stretch]:
+    """Observed stretches to hide, as long as each group's gap or shorter (half, a
+    quarter), nearest to it, not overlapping one another for the same marker, spread over
+    at most :data:`ROUNDS` refills (:class:`_Rounds`).
+
+    Parameters
+    ----------
+    observed : (F, M) ndarray of bool
+        Samples observed in the trial (before filling).
+    groups : list of list of GapInfo
+        :func:`gap_groups`.
+    """
+    n_frames = observed.shape[0]
+    taken = np.zeros_like(observed)
+    rounds = _Rounds(observed.shape)
+    out = []
+    for k, group in enumerate(groups):
+        g0 = group[0]
+        s, e, length = g0.start, g0.stop, g0.length
+        cols = [g.marker for g in group]
+        absent = ~observed[max(s - 1, 0):min(e + 1, n_frames)].all(axis=0)
+        absent[cols] = True
+        free = (observed[:, cols] & ~taken[:, cols]).all(axis=1)
+        for want in (length, length // 2, length // 4):
+            if want < 1 or (want < length and want < 3):
+                break
+            margin = max(want // 4, 3)
+            reach = SEARCH_GAPS * length + 200
+            lo, hi = max(s - reach, 0), min(e + reach, n_frames)
+            starts = _free_starts(free[lo:hi], want, margin) + lo
+            if starts.size == 0:
+                starts = _free_starts(free, want, margin)
+            picked = 0
+            for a in _candidates(starts, s, e, want):
+                if picked == n:
+                    break
+                a0, b0 = max(a - margin, 0), a + want + margin
+                if taken[a0:b0, cols].any():
+                    continue
+                r = rounds.place(a0, b0, absent)
+                if r is None:
+                    continue
+                rounds.hidden[r][a0:b0] |= absent
+                taken[a0:b0, cols] = True
+                out.append(Stretch(k, cols, absent.copy(), a, a + want, r))
+                picked += 1
+            if picked:
+                break
+    return out
+
+
+def hidden_copy(base: Trial, stretches: list[Stretch]) -> tuple[Trial, np.ndarray]:
+    """``base`` with every stretch hidden; and the (F, M) mask of the scored samples."""
+    t = base.copy()
+    t.fill_sigma = None
+    mask = np.zeros(base.positions.shape[:2], dtype=bool)
+    for st in stretches:
+        t.positions[st.a:st.b, st.absent] = np.nan
+        mask[st.a:st.b, st.markers] = True
+    return t, mask
+
+
+def score_stretches(truth: np.ndarray, filled: np.ndarray, stretches: list[Stretch]) -> None:
+    """3D errors of each stretch's markers (NaN where the fill left it empty)."""
+    for st in stretches:
+        for m in st.markers:
+            diff = filled[st.a:st.b, m] - truth[st.a:st.b, m]
+            st.errors[m] = np.linalg.norm(diff, axis=1)
+
+
+def fit_exponent(stretches: list[Stretch]) -> float:
+    """``p`` of ``e ~ k d^p``: least squares of ``log e`` on ``log d`` within each
+    stretch-marker (its own ``k``), pooled; :data:`EXPONENT` with too little to fit."""
+    sxx = sxy = 0.0
+    n = 0
+    for st in stretches:
+        x = np.log(edge_distance(st.b - st.a))
+        if x.size < 4:
+            continue
+        for e in st.errors.values():
+            ok = np.isfinite(e) & (e > 0)
+            if ok.sum() < 4:
+                continue
+            xs, ys = x[ok] - x[ok].mean(), np.log(e[ok])
+            ys = ys - ys.mean()
+            sxx += float(xs @ xs)
+            sxy += float(xs @ ys)
+            n += 1
+    if n < 3 or sxx <= 0:
+        return EXPONENT
+    return float(np.clip(sxy / sxx, *EXPONENT_RANGE))
+
+
+def _scale2(e: np.ndarray, p: float) -> float | None:
+    """``k^2`` fitting ``E[e^2] = 3 k^2 d^{2p}`` over one stretch, None if unfilled."""
+    d = edge_distance(e.size) ** (2 * p)
+    ok = np.isfinite(e)
+    if not ok.any():
+        return None
+    return float(np.sum(e[ok] ** 2) / (3.0 * np.sum(d[ok])))
+
+
+def _family(method: str | None) -> str:
+    return (method or "").split("(")[0].strip()
+
+
+@dataclass
+class SigmaModel:
+    """What the trial's stretches taught: the exponent, the per-(group, marker) scales and
+    the pooled scale of each method family."""
+
+    exponent: float
+    local: dict[tuple[int, int], list[float]]
+    pooled: dict[str, float]
+    overall: float | None
+
+    def scale2(self, k: int, g: GapInfo, weight: float = PRIOR_WEIGHT) -> tuple[float, str]:
+        """``k^2`` of gap ``g`` of group ``k`` and where it comes from."""
+        own = self.local.get((k, g.marker), [])
+        prior = self.pooled.get(_family(g.method), self.overall)
+        if prior is None:
+            return (float(np.mean(own)), "validation") if own else (float("nan"), "none")
+        if not own:
+            return prior, "pooled"
+        return (sum(own) + weight * prior) / (len(own) + weight), "validation"
+
+
+def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch]) -> SigmaModel:
+    """Exponent, local and pooled scales from scored stretches."""
+    p = fit_exponent(stretches)
+    local: dict[tuple[int, int], list[float]] = {}
+    fam: dict[str, list[float]] = {}
+    for st in stretches:
+        for m, e in st.errors.items():
+            k2 = _scale2(e, p)
+            if k2 is None:
+                continue
+            local.setdefault((st.group, m), []).append(k2)
+            method = next(g.method for g in groups[st.group] if g.marker == m)
+            fam.setdefault(_family(method), []).append(k2)
+    pooled = {name: _trimmed_mean(v) for name, v in fam.items()}
+    every = [k2 for v in fam.values() for k2 in v]
+    return SigmaModel(p, local, pooled, _trimmed_mean(every) if every else None)
+
+
+def _trimmed_mean(values: list[float], cut: float = TRIM) -> float:
+    """Mean without the top ``cut`` share: one stretch that failed (a marker swapped, a
+    channel that is no position) must not set every gap's scale."""
+    v = np.sort(np.asarray(values, dtype=np.float64))
+    keep = max(int(np.ceil(v.size * (1.0 - cut))), 1)
+    return float(v[:keep].mean())
+
+
+def _prior_scale2(trial: Trial, g: GapInfo) -> float:
+    """Without any validation: the marker's frame-to-frame speed spread squared (a
+    straight line from the edge drifts by about that per frame)."""
+    x = trial.positions[:, g.marker]
+    v = np.diff(x, axis=0)
+    v = v[np.isfinite(v).all(axis=1)]
+    if len(v) < 2:
+        return float("nan")
+    return float(np.mean(np.sum((v - v.mean(axis=0)) ** 2, axis=1)) / 3.0)
+
+
+def state_sigma(trial: Trial, out: Trial, gaps: list[GapInfo],
+                refill: Callable[[Trial], Trial]) -> np.ndarray:
+    """(F, M) 1-sigma of every filled sample of ``gaps`` (trial units), NaN elsewhere.
+
+    Parameters
+    ----------
+    trial : Trial
+        Before filling (its observed samples are the truth of the stretches).
+    out : Trial
+        Filled by the method; the stretches are hidden in it and filled again by
+        ``refill`` (the same method and options).
+    gaps : list of GapInfo
+        The gaps filled; ``g.sigma_source`` is set on each.
+    """
+    sigma = np.full(trial.positions.shape[:2], np.nan)
+    if not gaps:
+        return sigma
+    groups = gap_groups(gaps)
+    stretches = choose_stretches(~trial.missing, groups)
+    for r in sorted({st.round for st in stretches}):
+        batch = [st for st in stretches if st.round == r]
+        hidden, _ = hidden_copy(out, batch)
+        score_stretches(trial.positions, refill(hidden).positions, batch)
+    model = fit_model(groups, stretches)
+    floor = 1e-3 / max(_mm(trial.units), 1e-12)  # a micrometre: no fill is exact
+    for k, group in enumerate(groups):
+        for g in group:
+            k2, source = model.scale2(k, g)
+            if not np.isfinite(k2):
+                k2, source = _prior_scale2(trial, g), "prior"
+            if not np.isfinite(k2):  # a marker seen in too few frames to move
+                k2 = model.overall if model.overall is not None else (1.0 / _mm(trial.units))
+            g.sigma_source = source
+            s = INFLATION * np.sqrt(max(k2, 0.0)) * edge_distance(g.length) ** model.exponent
+            sigma[g.start:g.stop, g.marker] = np.maximum(s, floor)
+    return sigma
+
+
+def _mm(units: str) -> float:
+    from mocapkit.units import MM_PER_UNIT
+
+    return MM_PER_UNIT.get(str(units).strip().lower(), 1.0)
