@@ -28,7 +28,9 @@ def _live(args) -> int:
     try:
         res = run_live(source, templates, args.subjects, max_frames=args.frames,
                        publisher=publisher, queue_size=args.queue,
-                       record=args.output is not None, **_label_options(args))
+                       record=args.output is not None,
+                       interim=args.interim / 1000.0 if args.interim > 0 else None,
+                       **_label_options(args))
     finally:
         if publisher is not None:
             publisher.close()
@@ -83,10 +85,10 @@ def _positive_int(text: str) -> int:
 
 def _add_live_parser(sub) -> None:
     p = sub.add_parser("live", help="label a running capture as it streams (QTM real-time "
-                                    "protocol, or a file paced at its rate)")
+                                    "protocol, NatNet, or a file paced at its rate)")
     p.add_argument("source", metavar="SOURCE",
-                   help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres] or "
-                        "file://PATH[?rate=HZ&speed=X]")
+                   help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres], "
+                        "natnet://HOST[:PORT][?rate=HZ] or file://PATH[?rate=HZ&speed=X]")
     p.add_argument("-t", "--template", action="append", required=True,
                    help="template file (repeat for several); a labeled C3D/TRC is learned")
     p.add_argument("--subjects", type=int, default=1,
@@ -103,7 +105,11 @@ def _add_live_parser(sub) -> None:
                    help="frames waiting for the labeler at most; the oldest are dropped "
                         "(and counted) beyond (default: half a second of frames)")
     p.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                   help="seconds to wait for the connection and each answer (5)")
+                   help="seconds to wait for the connection and each answer (5); for "
+                        "natnet also the silence after frames that ends in 'lost'")
+    p.add_argument("--interim", type=float, default=1.0, metavar="MS",
+                   help="a frame the labeler has not labeled this many ms after it came "
+                        "goes out labeled by its trajectory ids (1; 0: always wait)")
     _label_arguments(p)
     p.set_defaults(func=_live)
 
@@ -121,8 +127,10 @@ def _replay(args) -> int:
     if path.suffix.lower() in (".txt", ".csv") and args.rate is None:
         raise MocapkitError("a point-cloud text file has no frame rate: give --rate", path)
     trial = read(path, rate=args.rate or 100.0, units=args.units)
-    server = ReplayServer(trial, rate=args.rate, host=args.host, port=args.port,
-                          loop=args.loop)
+    if args.protocol == "natnet":
+        return _replay_natnet(trial, path, args)
+    server = ReplayServer(trial, rate=args.rate, host=args.host,
+                          port=22223 if args.port is None else args.port, loop=args.loop)
 
     async def serve() -> None:
         # SIGTERM cancels the serving task inside the loop (raised from a signal handler
@@ -147,12 +155,50 @@ def _replay(args) -> int:
     return 0
 
 
+def _replay_natnet(trial, path: Path, args) -> int:
+    """``replay --protocol natnet``: serve until Ctrl-C or SIGTERM (exit 143)."""
+    import signal
+    import threading
+
+    from mocapkit.live import NatNetReplayServer
+
+    server = NatNetReplayServer(trial, rate=args.rate, host=args.host,
+                                port=1510 if args.port is None else args.port,
+                                loop=args.loop, multicast=args.multicast,
+                                data_port=args.data_port)
+    stop, why = threading.Event(), []
+    signal.signal(signal.SIGTERM, lambda *_: (why.append("term"), stop.set()))
+    with server:
+        print(f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
+              f"{server.rate:g} Hz) on natnet://{server.host}:{server.port}"
+              f"{f' (frames to {args.multicast}:{args.data_port})' if args.multicast else ''}"
+              "; Ctrl-C stops", file=sys.stderr, flush=True)
+        try:
+            while not stop.wait(0.5):
+                pass
+        except KeyboardInterrupt:
+            print("mocapkit replay: stopped", file=sys.stderr)
+            return 0
+    print("mocapkit replay: terminated", file=sys.stderr)
+    return 143
+
+
 def _add_replay_parser(sub) -> None:
     p = sub.add_parser("replay", help="serve a recorded capture over the QTM real-time "
-                                      "protocol (to test live labeling without a system)")
+                                      "protocol or NatNet (to test live labeling without "
+                                      "a system)")
     p.add_argument("input", help="C3D/TRC trajectories or point-cloud text")
-    p.add_argument("--port", type=int, default=22223,
-                   help="TCP port (default 22223, QTM's; 0: any free port)")
+    p.add_argument("--protocol", choices=("qtm", "natnet"), default="qtm",
+                   help="QTM's real-time protocol (TCP, default) or OptiTrack's NatNet "
+                        "(UDP)")
+    p.add_argument("--port", type=int, default=None,
+                   help="TCP port for qtm (default 22223, QTM's), UDP command port for "
+                        "natnet (default 1510, Motive's); 0: any free port")
+    p.add_argument("--multicast", default=None, metavar="GROUP",
+                   help="natnet: send frames to this multicast group (e.g. 239.255.42.99) "
+                        "instead of to each client")
+    p.add_argument("--data-port", type=int, default=1511,
+                   help="natnet: the multicast data port (1511)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="frames per second (default the file's; required for point-cloud "

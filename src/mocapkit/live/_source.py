@@ -1,5 +1,5 @@
 """Where live frames come from: the :class:`Source` interface, a paced file source, and
-:func:`open_source` for ``qtm://``, ``file://`` URLs."""
+:func:`open_source` for ``qtm://``, ``natnet://``, ``file://`` URLs."""
 
 from __future__ import annotations
 
@@ -144,8 +144,10 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
     """The :class:`Source` of a URL.
 
     ``qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres]``: Qualisys Track Manager's
-    real-time protocol (port 22223 by default). ``file://PATH[?rate=HZ&speed=X]``: a
-    recorded capture paced at its rate. A plain path is taken as ``file://``.
+    real-time protocol (port 22223 by default). ``natnet://HOST[:PORT][?rate=HZ]``:
+    OptiTrack Motive's NatNet stream (command port 1510 by default).
+    ``file://PATH[?rate=HZ&speed=X]``: a recorded capture paced at its rate. A plain
+    path is taken as ``file://``.
     """
     parts = urlsplit(url)
     query = dict(q.split("=", 1) if "=" in q else (q, "") for q in parts.query.split("&")
@@ -154,13 +156,7 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
     if scheme == "qtm":
         from mocapkit.live._qtm import QtmSource
 
-        host = parts.hostname
-        if not host:
-            raise LiveError(f"no host in {url!r} (qtm://HOST[:PORT])")
-        try:
-            port = parts.port
-        except ValueError:
-            raise LiveError(f"bad port in {url!r}") from None
+        host, port = _host_port(parts, url, "qtm://HOST[:PORT]")
         return QtmSource(host, port, component=query.pop("component", "3dnolabels"),
                          timeout=timeout, **_no_more(query, url))
     if scheme == "file" or (scheme == "" and parts.path):
@@ -175,9 +171,26 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
             raise LiveError("no such file", path)
         return FileSource(path, rate=rate, speed=speed)
     if scheme == "natnet":
-        raise LiveError("natnet:// (OptiTrack NatNet) is not implemented yet; stream "
-                        "from QTM (qtm://) or replay a file")
-    raise LiveError(f"unknown source {url!r}: use qtm://HOST[:PORT] or file://PATH")
+        from mocapkit.live._natnet import NatNetSource
+
+        host, port = _host_port(parts, url, "natnet://HOST[:PORT]")
+        try:
+            rate = float(query.pop("rate")) if "rate" in query else None
+        except ValueError:
+            raise LiveError(f"the rate of {url!r} must be a number") from None
+        _no_more(query, url)
+        return NatNetSource(host, port, rate=rate, timeout=timeout)
+    raise LiveError(f"unknown source {url!r}: use qtm://HOST[:PORT], "
+                    "natnet://HOST[:PORT] or file://PATH")
+
+
+def _host_port(parts, url: str, form: str) -> tuple[str, int | None]:
+    if not parts.hostname:
+        raise LiveError(f"no host in {url!r} ({form})")
+    try:
+        return parts.hostname, parts.port
+    except ValueError:
+        raise LiveError(f"bad port in {url!r}") from None
 
 
 def _no_more(query: dict, url: str) -> dict:
