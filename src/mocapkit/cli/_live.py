@@ -30,6 +30,7 @@ def _live(args) -> int:
                        publisher=publisher, queue_size=args.queue,
                        record=args.output is not None,
                        interim=args.interim / 1000.0 if args.interim > 0 else None,
+                       lsl=args.publish_lsl,
                        **_label_options(args))
     finally:
         if publisher is not None:
@@ -88,7 +89,8 @@ def _add_live_parser(sub) -> None:
                                     "protocol, NatNet, or a file paced at its rate)")
     p.add_argument("source", metavar="SOURCE",
                    help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres], "
-                        "natnet://HOST[:PORT][?rate=HZ] or file://PATH[?rate=HZ&speed=X]")
+                        "natnet://HOST[:PORT][?rate=HZ], lsl://NAME[?rate=HZ&units=mm] or "
+                        "file://PATH[?rate=HZ&speed=X]")
     p.add_argument("-t", "--template", action="append", required=True,
                    help="template file (repeat for several); a labeled C3D/TRC is learned")
     p.add_argument("--subjects", type=int, default=1,
@@ -101,6 +103,9 @@ def _add_live_parser(sub) -> None:
                    help="stop after labeling N frames")
     p.add_argument("--publish", default=None, metavar="ws://HOST:PORT",
                    help="send each labeled frame as JSON to websocket clients")
+    p.add_argument("--publish-lsl", default=None, metavar="NAME",
+                   help="publish each labeled frame as a Lab Streaming Layer stream (x, y, "
+                        "z of every marker; needs pylsl: pip install 'mocapkit[lsl]')")
     p.add_argument("--queue", type=_positive_int, default=None, metavar="N",
                    help="frames waiting for the labeler at most; the oldest are dropped "
                         "(and counted) beyond (default: half a second of frames)")

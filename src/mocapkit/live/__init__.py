@@ -14,6 +14,7 @@ replay``) serves a recorded capture over QTM's real-time protocol, and
 """
 
 from mocapkit.live._interim import DEFAULT_INTERIM, Interim
+from mocapkit.live._lsl import LslOutlet, LslSource
 from mocapkit.live._natnet import NatNetSource
 from mocapkit.live._natreplay import NatNetReplayServer
 from mocapkit.live._publish import Publisher, frame_message
@@ -32,6 +33,6 @@ from mocapkit.live._source import FileSource, Source, SourceInfo, open_source
 
 __all__ = ["DEFAULT_INTERIM", "DEFAULT_QUEUE", "DEFAULT_QUEUE_SECONDS", "FileSource",
            "Frame", "FrameQueue", "Interim", "LatencyStats", "LiveError", "LiveResult",
-           "NatNetReplayServer", "NatNetSource", "Publisher", "QtmSource",
-           "ReplayServer", "Source", "SourceInfo", "frame_message", "open_source",
-           "run_live"]
+           "LslOutlet", "LslSource", "NatNetReplayServer", "NatNetSource", "Publisher",
+           "QtmSource", "ReplayServer", "Source", "SourceInfo", "frame_message",
+           "open_source", "run_live"]

@@ -196,6 +196,7 @@ class _Loop:
         self.labeler, self.result, self.publisher = labeler, result, publisher
         self.record = record
         self.interim: Interim | None = None
+        self.outlet = None  # an LslOutlet
         self.dropped = 0  # frames the queue dropped so far (for the messages)
         self.prev = np.zeros(labeler.n_slots, dtype=bool)
         self.n_slots = labeler.n_slots
@@ -229,6 +230,8 @@ class _Loop:
         res.frames_whole += n_labeled == self.n_slots
         if self.record:
             res.records.append(_Record(frame, labels, flags))
+        if self.outlet is not None and first:
+            self.outlet.push(frame.points, labels)
         if self.publisher is not None and first:
             self.publisher.publish(frame_message(
                 frame.number, frame.time, self.labeler.names, frame.points, labels,
@@ -247,6 +250,8 @@ class _Loop:
 
     def deliver(self, frame: Frame, labels: np.ndarray) -> None:
         """Publish a frame with interim labels (from the :class:`Interim` thread)."""
+        if self.outlet is not None:
+            self.outlet.push(frame.points, labels)
         if self.publisher is not None:
             self.publisher.publish(frame_message(
                 frame.number, frame.time, self.labeler.names, frame.points, labels,
@@ -257,7 +262,8 @@ class _Loop:
 def run_live(source: Source, templates: Sequence[Template], instances=1, *,
              max_frames: int | None = None, publisher: Publisher | None = None,
              queue_size: int | None = None, record: bool = True,
-             interim: float | None = DEFAULT_INTERIM, **options) -> LiveResult:
+             interim: float | None = DEFAULT_INTERIM, lsl: str | None = None,
+             **options) -> LiveResult:
     """Label a live stream frame by frame until it ends.
 
     The source is opened here; its frames wait in a :class:`FrameQueue` of
@@ -286,6 +292,9 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     interim : float or None
         Deadline in seconds for interim labels (default 1 ms; ``None`` or 0: every
         frame waits for the labeler).
+    lsl : str, optional
+        Also publish each labeled frame as this Lab Streaming Layer stream
+        (:class:`~mocapkit.live.LslOutlet`; needs ``pylsl``).
     **options
         Passed to :class:`~mocapkit.track.Labeler` (``model``, ``acceleration``,
         ``identify_options``...).
@@ -309,6 +318,14 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     if queue_size is None:
         queue_size = max(8, round(DEFAULT_QUEUE_SECONDS * info.rate))
     loop = _Loop(labeler, result, record, publisher)
+    if lsl:
+        from mocapkit.live._lsl import LslOutlet
+
+        try:
+            loop.outlet = LslOutlet(lsl, list(labeler.names), info.rate, info.units)
+        except BaseException:
+            source.stop()
+            raise
     if interim:
         loop.interim = Interim(interim, loop.deliver, result.latency).start()
     queue = FrameQueue(queue_size, keep_dropped=record,

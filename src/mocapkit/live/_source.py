@@ -146,6 +146,7 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
     ``qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres]``: Qualisys Track Manager's
     real-time protocol (port 22223 by default). ``natnet://HOST[:PORT][?rate=HZ]``:
     OptiTrack Motive's NatNet stream (command port 1510 by default).
+    ``lsl://NAME[?rate=HZ&units=mm]``: a Lab Streaming Layer stream of x, y, z channels.
     ``file://PATH[?rate=HZ&speed=X]``: a recorded capture paced at its rate. A plain
     path is taken as ``file://``.
     """
@@ -180,8 +181,21 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
             raise LiveError(f"the rate of {url!r} must be a number") from None
         _no_more(query, url)
         return NatNetSource(host, port, rate=rate, timeout=timeout)
+    if scheme == "lsl":
+        from mocapkit.live._lsl import LslSource
+
+        name = unquote(parts.netloc + parts.path)
+        if not name:
+            raise LiveError(f"no stream name in {url!r} (lsl://NAME)")
+        try:
+            rate = float(query.pop("rate")) if "rate" in query else None
+        except ValueError:
+            raise LiveError(f"the rate of {url!r} must be a number") from None
+        units = query.pop("units", None)
+        _no_more(query, url)
+        return LslSource(name, rate=rate, units=units, timeout=timeout)
     raise LiveError(f"unknown source {url!r}: use qtm://HOST[:PORT], "
-                    "natnet://HOST[:PORT] or file://PATH")
+                    "natnet://HOST[:PORT], lsl://NAME or file://PATH")
 
 
 def _host_port(parts, url: str, form: str) -> tuple[str, int | None]:
