@@ -102,7 +102,7 @@ def test_synthetic_label_report_equals_output(tmp_path):
     assert fig["labels"][:len(names)] == names == read(out).labels[:len(names)]
 
 
-@pytest.mark.parametrize("rate", [60, 100])
+@pytest.mark.parametrize("rate", [30, 60, 100])
 def test_8board_label_report_equals_output(tmp_path, data, rate):
     frames = data(BOARDS + "8Board1.txt")
     table = data(BOARDS + "8Board_marker_templates.txt")
@@ -112,3 +112,8 @@ def test_8board_label_report_equals_output(tmp_path, data, rate):
     assert_report_is_output(rep, fig)
     assert fig["labels"][:2] == ["Board4_1_1", "Board4_1_2"]
     assert all(isinstance(v["ambiguous_frames"], list) for v in rep["instances"].values())
+    # tracking does not hinge on the stated rate: at 60 Hz (the seed paper's) two boards
+    # once took each other's points early on and stayed partial for the whole trial (0 %
+    # of frames with all 8 whole, 2486 frames); anchored identification on wrong labels
+    # cannot complete them, a fresh one does (Recovery._unstick)
+    assert rep["rf"] >= {30: 0.92, 60: 0.99, 100: 0.996}[rate]

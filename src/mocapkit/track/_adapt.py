@@ -11,7 +11,6 @@ import copy
 import numpy as np
 
 from mocapkit.errors import MocapkitError
-
 from mocapkit.template.model import Template
 from mocapkit.trial import PointCloudSequence
 

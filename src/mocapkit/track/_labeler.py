@@ -303,6 +303,17 @@ def carry_relabel(assigned: np.ndarray, frame: int,
     assigned[rows] = new
 
 
+def drop_released(assigned: np.ndarray, released) -> np.ndarray:
+    """Unlabel, in ``assigned`` (F, T), what tracks that the labeler gave up for a fresh
+    identification labeled since they started: ``released`` lists (frame, slots, start
+    frames) (:attr:`Labeler.released`)."""
+    out = assigned.copy()
+    for frame, slots, starts in released:
+        for s, start in zip(slots, starts, strict=True):
+            out[start:frame, s] = -1
+    return out
+
+
 def drop_unconfirmed(assigned: np.ndarray, confirmed: np.ndarray) -> tuple[np.ndarray, int]:
     """Unlabel each slot before the run of labeled frames through its ``confirmed`` frame
     (T,) (no change where that is -1 or the slot is unlabeled there).
@@ -452,6 +463,9 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         for f, moves, _ in fwd.exchanges:
             carry_relabel(assigned, f, moves)
         labels = _labels_of(assigned, len(seq.points))
+    if fwd.released:
+        labels = _labels_of(drop_released(_assigned(labels, seq, T), fwd.released),
+                            len(seq.points))
     groups = [i.slots for i in fwd.instances]
     metre = unit_scale(seq.units)
     swap_jump = max(SWAP_ACCELERATION / seq.rate**2, 0.01) * metre

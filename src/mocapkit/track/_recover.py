@@ -8,6 +8,10 @@ import numpy as np
 
 from mocapkit.template.model import Template
 
+# failed anchored identifications in a row (the back-off doubles: 1, 2, 4...) after which
+# an instance is identified afresh, its tracked labels in doubt (see Recovery._unstick)
+STUCK_TRIES = 4
+
 
 def _identify(points: np.ndarray, templates: list[Template], **kwargs):
     """Single-frame identification (graph matching, :mod:`mocapkit.identify`)."""
@@ -265,7 +269,8 @@ class Recovery:
         return free
 
     def _reidentify(self, assigned: np.ndarray, pts: np.ndarray) -> None:
-        """Anchored identification near instances that lost markers."""
+        """Anchored identification near instances that lost markers; fresh identification
+        of those that it keeps failing to complete (:meth:`_unstick`)."""
         for k, inst in enumerate(self.instances):
             if self.frame < inst.next_reid:  # backing off (the cheap test first)
                 continue
@@ -274,43 +279,121 @@ class Recovery:
             missing = ~have & ~self.active[slots]
             if have.all() or not have.any() or not missing.any():
                 continue
-            free = self._free_mask(assigned, len(pts))
-            if not free.any():
+            if not self._free_mask(assigned, len(pts)).any():
                 return
-            tpl = self.templates[inst.template]
-            lab = pts[assigned[slots[have]]]
-            margin = self._margins[k]
-            lo, hi = lab.min(axis=0) - margin, lab.max(axis=0) + margin
-            near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & \
-                ~self._contested(assigned, pts)
-            if not near.any():
-                continue
-            self.flags.add("reid")
-            self.stats["reid"] += 1
-            anchor = np.where(have, assigned[slots], -1)
-            res = _identify(pts, [tpl], instances=1, anchors=[(0, anchor)],
-                            candidates=near | ~free, **self.identify_options)
-            found = False
-            for match in res.instances:
-                idx = np.asarray(match.indices, dtype=np.int64)
-                if idx.shape != slots.shape:
-                    continue
-                # keep only new labels on free nearby points; anchors stay as tracked
-                take = missing & (idx >= 0)
-                take[take] = near[idx[take]]
-                if take.any():
-                    trial = assigned.copy()
-                    trial[slots[take]] = idx[take]
-                    if np.unique(trial[trial >= 0]).size == np.count_nonzero(trial >= 0):
-                        self._reject_links(trial, pts, assigned >= 0, np.zeros(self.n_slots))
-                        found |= bool(((trial >= 0) & (assigned < 0)).any())
-                        assigned[:] = trial
-                break
+            found = self._anchored(k, assigned, pts, have, missing)
+            if not found and inst.reid_wait >= STUCK_TRIES:
+                found = self._unstick(inst, assigned, pts)
             # a marker that anchored identification keeps failing to find (hidden, or
             # its point off the template's ranges) is looked for less often, down to
             # twice a second: each try is an identification
             inst.reid_wait = 1 if found else min(inst.reid_wait * 2, 5 * self.max_wait)
             inst.next_reid = self.frame + inst.reid_wait
+
+    def _anchored(self, k: int, assigned: np.ndarray, pts: np.ndarray, have: np.ndarray,
+                  missing: np.ndarray) -> bool:
+        """Identify instance ``k`` anchored on its labeled markers (``have`` (M,)) among
+        the free points near them, for its ``missing`` (M,) markers. Whether any was
+        found (``assigned`` gains them, in place)."""
+        inst = self.instances[k]
+        slots = inst.slots
+        free = self._free_mask(assigned, len(pts))
+        lab = pts[assigned[slots[have]]]
+        margin = self._margins[k]
+        lo, hi = lab.min(axis=0) - margin, lab.max(axis=0) + margin
+        near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & \
+            ~self._contested(assigned, pts)
+        if not near.any():
+            return False
+        self.flags.add("reid")
+        self.stats["reid"] += 1
+        anchor = np.where(have, assigned[slots], -1)
+        res = _identify(pts, [self.templates[inst.template]], instances=1,
+                        anchors=[(0, anchor)], candidates=near | ~free,
+                        **self.identify_options)
+        match = next((m for m in res.instances
+                      if np.shape(m.indices) == slots.shape), None)
+        if match is None:
+            return False
+        idx = np.asarray(match.indices, dtype=np.int64)
+        # keep only new labels on free nearby points; anchors stay as tracked
+        take = missing & (idx >= 0)
+        take[take] = near[idx[take]]
+        if not take.any():
+            return False
+        trial = assigned.copy()
+        trial[slots[take]] = idx[take]
+        if np.unique(trial[trial >= 0]).size != np.count_nonzero(trial >= 0):
+            return False
+        self._reject_links(trial, pts, assigned >= 0, np.zeros(self.n_slots))
+        found = bool(((trial >= 0) & (assigned < 0)).any())
+        assigned[:] = trial
+        return found
+
+    def _unstick(self, inst, assigned: np.ndarray, pts: np.ndarray) -> bool:
+        """An instance that anchored identification keeps failing to complete may be
+        tracked on wrong points: two markers of a board that took each other's points in
+        a frame where their links were rejected keep every distance between them, and no
+        point completes the board with them; after a jump in the data (or a stated rate
+        too low, whose gates are wide) whole boards follow their neighbours' points.
+        Identify the instance afresh on the free points and those of instances that are
+        not whole; when that finds every marker, and the next try finds the same, the
+        tracks give way to it. Whether markers were found."""
+        slots = inst.slots
+        held = np.zeros(len(pts), dtype=bool)
+        for other in self.instances:
+            mine = assigned[other.slots]
+            if (mine < 0).any():
+                held[mine[mine >= 0]] = True
+        cand = self._free_mask(assigned, len(pts)) | held
+        res = _identify(pts, [self.templates[inst.template]], instances=1,
+                        candidates=cand, **self.identify_options)
+        idx = np.asarray(res.instances[0].indices, dtype=np.int64) if res.instances \
+            else np.empty(0, dtype=np.int64)
+        if idx.shape != slots.shape or (idx < 0).any():
+            inst.unstick = None
+            return False  # not the whole instance
+        # one frame's identification against tracks: only when two tries agree on which
+        # tracked slot's point (or a free one) each marker has
+        owner = {int(p): int(j) for j, p in enumerate(assigned) if p >= 0}
+        key, inst.unstick = inst.unstick, tuple(owner.get(int(p), -1) for p in idx)
+        if key != inst.unstick:
+            return False
+        inst.unstick = None
+        mine = assigned[slots]
+        if all(int(p) in idx for p in mine[mine >= 0]) and \
+                all(owner.get(int(p), s) in slots for p, s in zip(idx, slots, strict=True)):
+            # its own points in another order: relabel (carried back to where the tracks
+            # began by the batch labeler)
+            moves = {(owner[int(p)], int(s)) for p, s in zip(idx, slots, strict=True)
+                     if owner.get(int(p), s) != s}
+            if moves:
+                self._relabel(inst, idx, moves, assigned)
+        else:
+            self._release(assigned, idx, slots)
+        take = assigned[slots] < 0
+        assigned[slots[take]] = idx[take]
+        self._start(slots[take], assigned, pts)
+        self.flags.add("unstuck")
+        self.stats["unstuck"] = self.stats.get("unstuck", 0) + 1
+        return True
+
+    def _release(self, assigned: np.ndarray, idx: np.ndarray, slots: np.ndarray) -> None:
+        """Drop the tracks of ``slots`` that are not on their point of ``idx`` (M,), and of
+        every other slot on one of those points: they start afresh (lost, no last
+        position, no link lengths)."""
+        wrong = slots[assigned[slots] != idx]
+        others = np.flatnonzero(np.isin(assigned, idx))
+        group = np.union1d(wrong, others[~np.isin(others, slots[assigned[slots] == idx])])
+        # their labels since the tracks started are as doubtful (the batch labeler drops
+        # them, and its backward pass labels those frames again from the new tracks)
+        self.released.append((self.frame, group, self.track_start[group].copy()))
+        assigned[group] = -1
+        self.active[group] = False
+        self.last[group] = np.nan
+        self.miss[group] = self.max_coast + 1
+        self.agreements[group] = 0
+        self.prev_len[np.isin(self.link, group).any(axis=1)] = np.nan
 
     def _search(self, assigned: np.ndarray, pts: np.ndarray) -> None:
         """Full identification of instances with no labeled marker left."""

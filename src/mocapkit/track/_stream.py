@@ -44,6 +44,7 @@ class _Instance:
     slots: np.ndarray  # (M,) slot of each template marker
     next_reid: int = 0  # first frame at which anchored identification may run again
     reid_wait: int = 1
+    unstick: tuple | None = None  # the last fresh identification of it (Recovery._unstick)
 
 
 def instance_names(templates: Sequence[Template], counts: Sequence[int]) -> list[str]:
@@ -260,6 +261,8 @@ class Labeler(Recovery):
         # relabelings by the checks: (frame, ((from slot, to slot, since frame), ...),
         # slots relabeled)
         self.exchanges: list[tuple[int, tuple, tuple]] = []
+        # tracks given up for a fresh identification: (frame, slots, frames they started)
+        self.released: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._agreed = np.full(T, -1, dtype=np.int64)
         # first frame a check agreed with each slot's label (-1: none yet)
         self.first_agreed = np.full(T, -1, dtype=np.int64)
