@@ -12,7 +12,10 @@ the reference run in the same process, the labeler's time per frame on the same 
 without network or threads (``push_ms``).
 
     python benchmarks/bench_live.py [TRIAL] [--frames N] [--rates 120,240,480] [--ghosts 3]
-        [--drop 0]
+        [--drop 0] [--interim 1,0] [--protocol qtm|natnet]
+
+``--interim``: the interim deadlines in ms to run at each rate (0: off, every frame waits
+for the labeler, as before interim labels).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numpy as np
 
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.io import read, write
-from mocapkit.live import QtmSource, ReplayServer, run_live
+from mocapkit.live import NatNetSource, QtmSource, ReplayServer, run_live
 from mocapkit.template import build_template
 from mocapkit.track import Labeler
 from mocapkit.trial import PointCloudSequence, Trial
@@ -62,34 +65,43 @@ def push_times(seq: PointCloudSequence, templates, rate: float) -> np.ndarray:
     return out
 
 
-def serve(path: Path, rate: float) -> tuple[subprocess.Popen, int]:
+def serve(path: Path, rate: float, protocol: str = "qtm") -> tuple[subprocess.Popen, int]:
     """``mocapkit replay PATH --rate RATE --port 0`` in its own process (as QTM runs on
     its own machine), and its port."""
     proc = subprocess.Popen([sys.executable, "-m", "mocapkit.cli", "replay", str(path),
-                             "--port", "0", "--rate", str(rate)], stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                             "--port", "0", "--rate", str(rate), "--protocol", protocol],
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     line = proc.stderr.readline()
-    match = re.search(r"qtm://127\.0\.0\.1:(\d+)", line)
+    match = re.search(protocol + r"://127\.0\.0\.1:(\d+)", line)
     if match is None:
         proc.kill()
         raise SystemExit(f"replay did not start: {line!r}")
     return proc, int(match.group(1))
 
 
-def run_rate(path: Path, templates, rate: float) -> dict:
-    proc, port = serve(path, rate)
+def run_rate(path: Path, templates, rate: float, interim: float = 1.0,
+             protocol: str = "qtm") -> dict:
+    proc, port = serve(path, rate, protocol)
+    source = QtmSource("127.0.0.1", port) if protocol == "qtm" else \
+        NatNetSource("127.0.0.1", port)
     try:
         cpu = time.process_time()
-        res = run_live(QtmSource("127.0.0.1", port), templates, record=False)
+        res = run_live(source, templates, record=False,
+                       interim=interim / 1000.0 if interim > 0 else None)
         cpu = time.process_time() - cpu
     finally:
         proc.terminate()
         proc.wait(timeout=10)
     seq = ReplayServer(read(path), rate=rate).seq  # the frames it sent
+    if protocol == "natnet":  # (float32 metres on the wire)
+        seq = PointCloudSequence((seq.points / 1000.0).astype(np.float32) * 1000.0,
+                                 seq.offsets, rate=rate, units="mm")
     push = push_times(seq, templates, rate)
     lat = res.latency.summary()
     return {
-        "rate": rate, "frames_sent": seq.n_frames,
+        "rate": rate, "interim_ms": interim, "protocol": protocol,
+        "frames_sent": seq.n_frames,
         "frames_received": res.frames_received, "frames_dropped": res.frames_dropped,
         "frames_labeled": res.frames_labeled, "end": res.reason,
         "latency_ms": {k: lat[k] for k in ("p50", "p95", "p99", "max")},
@@ -112,6 +124,8 @@ def main() -> None:
     ap.add_argument("--rates", default="120,240,480")
     ap.add_argument("--ghosts", type=int, default=3, help="ghost points per frame (3)")
     ap.add_argument("--drop", type=int, default=0, help="markers occluded per frame (0)")
+    ap.add_argument("--interim", default="1", help="interim deadlines in ms (1; 0: off)")
+    ap.add_argument("--protocol", choices=("qtm", "natnet"), default="qtm")
     args = ap.parse_args()
     full = read(args.trial)
     trial = Trial(full.positions[:args.frames], full.labels, rate=full.rate,
@@ -128,7 +142,9 @@ def main() -> None:
         path = Path(tmp) / "capture.c3d"
         write(case.data, path)
         for rate in (float(r) for r in args.rates.split(",")):
-            out["runs"].append(run_rate(path, templates, rate))
+            for interim in (float(m) for m in args.interim.split(",")):
+                out["runs"].append(run_rate(path, templates, rate, interim,
+                                            args.protocol))
     out["load_average_after"] = os.getloadavg()[0]  # other jobs on the machine
     print(json.dumps(out, indent=2))
 

@@ -327,13 +327,19 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
             source.stop()
             raise
     if interim:
-        loop.interim = Interim(interim, loop.deliver, result.latency).start()
-    queue = FrameQueue(queue_size, keep_dropped=record,
-                       on_put=loop.interim.add if loop.interim else None)
+        loop.interim = Interim(interim, loop.deliver, result.latency)
+    try:
+        queue = FrameQueue(queue_size, keep_dropped=record,
+                           on_put=loop.interim.add if loop.interim else None)
+    except BaseException:
+        source.stop()
+        raise
     switch = sys.getswitchinterval()
     sys.setswitchinterval(min(switch, SWITCH_INTERVAL))
     t0 = time.perf_counter()
     try:
+        if loop.interim is not None:
+            loop.interim.start()
         source.start(queue)
         result.reason = _consume(queue, loop, max_frames)
     except KeyboardInterrupt:
