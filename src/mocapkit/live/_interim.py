@@ -26,7 +26,9 @@ class Interim:
     frame since (an id the labeler has not labeled, a new one, one that went away in
     between or -1 stays unlabeled: a system may give a freed id to another point), and
     is handed to ``deliver`` from this object's thread, unless none of its ids has a
-    label (then it waits for the labeler). The labeler still labels every frame it
+    label (then it waits for the labeler). A frame that comes while the labeler has been
+    busy longer than ``after``, or with another frame already waiting, gets them at once
+    (from the source's thread). The labeler still labels every frame it
     gets; its labels are the recorded ones, and no frame is delivered twice (see
     :meth:`claim`).
 
@@ -50,6 +52,7 @@ class Interim:
         self._map = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), -1)
         self._seq = 0  # frames added
         self._runs: dict[int, int] = {}  # id -> first frame of its current run
+        self._busy: tuple[int, float] | None = None  # the labeler's frame (seq), since
         self.frames = 0  # frames delivered with interim labels
         self._thread = threading.Thread(target=self._run, name="mocapkit-interim",
                                         daemon=True)
@@ -65,14 +68,25 @@ class Interim:
         # (the runs of the last frame's ids only: one missing there starts a new run)
         self._runs = {i: run.get(i, seq) for i in ids}
         frame.seq, frame.since = seq, np.array([self._runs[i] for i in ids], np.int64)
+        busy = self._busy
+        late = busy is not None and (seq - busy[0] > 1 or
+                                     time.perf_counter() - busy[1] > self.after)
         with self._cond:
             self._seq = seq + 1
-            self._pending.append(frame)
-            self._cond.notify()
+            if not (late and self._label(frame)):
+                self._pending.append(frame)
+                self._cond.notify()
+                return
+        self._delivered(frame)
+
+    def begin(self, frame: Frame) -> None:
+        """The labeler starts on ``frame``."""
+        self._busy = (frame.seq, time.perf_counter())
 
     def claim(self, frame: Frame, ready: float) -> bool:
         """The labeler labeled ``frame`` at ``ready``: whether its labels are the ones
         to deliver (False when interim labels went out first)."""
+        self._busy = None
         with self._cond:
             if frame.delivered is not None:
                 return False
@@ -123,12 +137,23 @@ class Interim:
                 self._cond.wait(wait)
                 continue
             self._pending.popleft()
-            labels = self.labels_of(frame)
-            if (labels >= 0).any():  # else it waits for the labeler: nothing to give
-                frame.interim = labels
-                frame.delivered = time.perf_counter()
+            if self._label(frame):
                 return frame
         return None
+
+    def _label(self, frame: Frame) -> bool:
+        """Give ``frame`` its interim labels, if it has any (with the lock held)."""
+        labels = self.labels_of(frame)
+        if not (labels >= 0).any():  # it waits for the labeler: nothing to give
+            return False
+        frame.interim = labels
+        frame.delivered = time.perf_counter()
+        self.frames += 1
+        self.latency.add(frame.delivered - frame.received)
+        return True
+
+    def _delivered(self, frame: Frame) -> None:
+        self.deliver(frame, frame.interim)
 
     def _run(self) -> None:
         while True:
@@ -136,6 +161,4 @@ class Interim:
                 frame = self._next_due()
             if frame is None:
                 return
-            self.frames += 1
-            self.latency.add(frame.delivered - frame.received)
-            self.deliver(frame, frame.interim)
+            self._delivered(frame)

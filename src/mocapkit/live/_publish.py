@@ -79,6 +79,7 @@ class Publisher:
         self._clients: set = set()
         self.sent = 0
         self.skipped = 0
+        self._count = threading.Lock()  # (frames are published from several threads)
 
     @property
     def url(self) -> str:
@@ -144,7 +145,8 @@ class Publisher:
         """Send ``message`` to every client (from any thread; returns at once)."""
         if self._loop is None:
             return
-        self.sent += 1
+        with self._count:
+            self.sent += 1
         self._loop.call_soon_threadsafe(self._send, message)
 
     def _send(self, message: str) -> None:

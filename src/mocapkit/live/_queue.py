@@ -75,7 +75,7 @@ class FrameQueue:
     keep_dropped : bool
         Keep the dropped frames (their points still go to the recorded output).
     on_put : callable, optional
-        Called with each frame put, in the putting thread, after it is queued.
+        Called with each frame put, in the putting thread, before it is queued.
     """
 
     def __init__(self, maxlen: int = DEFAULT_QUEUE, keep_dropped: bool = False,
@@ -96,6 +96,8 @@ class FrameQueue:
 
     def put(self, frame: Frame) -> None:
         """Add a frame, dropping the oldest waiting one if the queue is full."""
+        if self.on_put is not None and not self.closed:
+            self.on_put(frame)
         with self._cond:
             if self.closed:
                 return
@@ -107,8 +109,6 @@ class FrameQueue:
                     self.dropped_frames.append(old)
             self._items.append(frame)
             self._cond.notify()
-        if self.on_put is not None:
-            self.on_put(frame)
 
     def get(self, timeout: float | None = None) -> Frame | None:
         """The oldest waiting frame; ``None`` when none came within ``timeout`` seconds or

@@ -203,6 +203,8 @@ class _Loop:
 
     def frame(self, frame: Frame, dropped: int) -> None:
         res = self.result
+        if self.interim is not None:
+            self.interim.begin(frame)
         start = time.perf_counter()
         try:
             labels = self.labeler.push(frame.points)
