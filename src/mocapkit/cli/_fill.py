@@ -46,6 +46,9 @@ def _fill_step_arguments(p) -> None:
                    help="leave gaps longer than N frames empty (they are reported)")
     p.add_argument("--smoothing", type=float, default=None,
                    help="Woltring spline penalty (default: generalised cross-validation)")
+    p.add_argument("--max-sigma", type=float, default=None, metavar="MM",
+                   help="leave filled samples whose stated 1-sigma uncertainty is above MM "
+                   "empty (they are reported)")
 
 
 def _eval_fill(args) -> int:

@@ -17,8 +17,10 @@ from mocapkit.errors import MocapkitError
 __all__ = ["check_fill_options", "fill_file"]
 
 
-def check_fill_options(output: str | os.PathLike, smoothing: float | None = None) -> None:
-    """Before any work: a finite positive smoothing and an output type that can be written.
+def check_fill_options(output: str | os.PathLike, smoothing: float | None = None,
+                       max_sigma: float | None = None) -> None:
+    """Before any work: a finite positive smoothing and max sigma, and an output type that
+    can be written.
 
     Raises
     ------
@@ -29,6 +31,8 @@ def check_fill_options(output: str | os.PathLike, smoothing: float | None = None
 
     if smoothing is not None and not (math.isfinite(smoothing) and smoothing > 0):
         raise MocapkitError(f"--smoothing must be a finite number > 0, got {smoothing}")
+    if max_sigma is not None and not (math.isfinite(max_sigma) and max_sigma > 0):
+        raise MocapkitError(f"--max-sigma must be a finite number of mm > 0, got {max_sigma}")
     out = Path(output)
     if out.suffix.lower() not in (".c3d", ".trc", *POINTCLOUD_SUFFIXES):
         raise MocapkitError(f"unknown output type {out.suffix!r} (use .c3d, .trc, .txt or "
@@ -38,7 +42,8 @@ def check_fill_options(output: str | os.PathLike, smoothing: float | None = None
 def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
               template: str | os.PathLike | None = None, method: str = "auto",
               max_gap: int | None = None, smoothing: float | None = None,
-              rate: float | None = None, units: str = "mm", progress: bool = True) -> dict:
+              max_sigma: float | None = None, rate: float | None = None, units: str = "mm",
+              progress: bool = True) -> dict:
     """Fill the gaps of a file and write the result, as ``mocapkit fill`` does.
 
     Parameters
@@ -48,8 +53,8 @@ def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
     template : path, optional
         Template file: rigid groups give segments, links give bone lengths. Refused when
         none of its markers is in the trial.
-    method, max_gap, smoothing
-        As :func:`~mocapkit.fill.fill`.
+    method, max_gap, smoothing, max_sigma
+        As :func:`~mocapkit.fill.fill` (``max_sigma`` in mm).
     rate, units
         Of a point-cloud text input.
     progress : bool
@@ -66,7 +71,7 @@ def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
     from mocapkit.gaps import find_gaps
     from mocapkit.io import read, write
 
-    check_fill_options(output, smoothing)
+    check_fill_options(output, smoothing, max_sigma)
     trial = read(input, rate=rate, units=units)
     templates = None
     if template:
@@ -80,7 +85,8 @@ def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
     with tqdm(total=n_gaps, desc="fill", unit="gap", file=sys.stderr,
               disable=None if progress else True) as bar:
         filled, report = fill(trial, method=method, max_gap=max_gap, template=templates,
-                              smoothing=smoothing, progress=bar.update)
+                              smoothing=smoothing, max_sigma=max_sigma,
+                              progress=bar.update)
     report["input"], report["output"] = str(input), str(output)
     write(filled, output)
     return report

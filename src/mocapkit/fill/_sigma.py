@@ -32,7 +32,11 @@ INFLATION = 1.0  # c: set from the calibration captures (benchmarks/bench_fill_u
 EXPONENT = 0.75  # p when the trial has too few stretches to fit it
 EXPONENT_RANGE = (0.0, 1.5)
 PRIOR_WEIGHT = 1.0  # the pooled scale counts as this many stretches of the gap's own
-STRETCHES_PER_GAP = 2
+STRETCHES_PER_GAP = 3
+BETA = 1.0  # scale ~ (activity + offset)^beta when the trial has too few stretches to fit
+BETA_RANGE = (0.25, 1.5)
+ACTIVITY_OFFSET = 0.1  # of the trial's median body speed: a still body is not error-free
+MIN_FIT = 6
 TRIM = 0.1  # the pooled scale leaves out the worst tenth of the trial's stretches
 ROUNDS = 2  # refills at most
 TOLERATED = 2  # markers a stretch may find hidden, or hide, beyond its gap's own
@@ -50,6 +54,7 @@ class Stretch:
     b: int
     round: int = 0
     errors: dict[int, np.ndarray] = field(default_factory=dict)  # marker -> (b - a,)
+    bends: dict[int, float] = field(default_factory=dict)  # marker -> :func:`activity`
 
 
 def edge_distance(length: int) -> np.ndarray:
@@ -169,12 +174,33 @@ def hidden_copy(base: Trial, stretches: list[Stretch]) -> tuple[Trial, np.ndarra
     return t, mask
 
 
-def score_stretches(truth: np.ndarray, filled: np.ndarray, stretches: list[Stretch]) -> None:
-    """3D errors of each stretch's markers (NaN where the fill left it empty)."""
+def body_speed(x: np.ndarray) -> np.ndarray:
+    """(F,) mean frame-to-frame displacement of the markers with a position in both
+    frames (the first frame repeats the second): how fast the body moves."""
+    step = np.linalg.norm(np.diff(x, axis=0), axis=2)
+    ok = np.isfinite(step)
+    n = ok.sum(axis=1)
+    v = np.where(n > 0, np.where(ok, step, 0.0).sum(axis=1) / np.maximum(n, 1), np.nan)
+    v = np.concatenate([v[:1], v]) if v.size else np.zeros(x.shape[0])
+    return np.where(np.isfinite(v), v, np.nanmedian(v) if np.isfinite(v).any() else 0.0)
+
+
+def activity(speed: np.ndarray, a: int, b: int) -> float:
+    """Mean :func:`body_speed` over rows ``a - 1 .. b``: a gap while the body moves fast
+    is harder than a calm one of the same length (stretches found in the calm part of a
+    capture would otherwise under-state a gap in its fast part)."""
+    return float(np.mean(speed[max(a - 1, 0):b + 1]))
+
+
+def score_stretches(truth: np.ndarray, filled: np.ndarray, stretches: list[Stretch],
+                    speed: np.ndarray) -> None:
+    """3D errors of each stretch's markers (NaN where the fill left it empty) and the
+    :func:`activity` during it."""
     for st in stretches:
         for m in st.markers:
             diff = filled[st.a:st.b, m] - truth[st.a:st.b, m]
             st.errors[m] = np.linalg.norm(diff, axis=1)
+            st.bends[m] = activity(speed, st.a, st.b)
 
 
 def fit_exponent(stretches: list[Stretch]) -> float:
@@ -215,41 +241,74 @@ def _family(method: str | None) -> str:
 
 @dataclass
 class SigmaModel:
-    """What the trial's stretches taught: the exponent, the per-(group, marker) scales and
-    the pooled scale of each method family."""
+    """What the trial's stretches taught: the exponent ``p``, the bend exponent ``beta``
+    and offset of the activity, the per-(group, marker) scales and the pooled scale of each method
+    family, all scales divided by ``(bend + offset)^(2 beta)``."""
 
     exponent: float
+    beta: float
+    offset: float
     local: dict[tuple[int, int], list[float]]
     pooled: dict[str, float]
     overall: float | None
 
-    def scale2(self, k: int, g: GapInfo, weight: float = PRIOR_WEIGHT) -> tuple[float, str]:
-        """``k^2`` of gap ``g`` of group ``k`` and where it comes from."""
+    def scale2(self, k: int, g: GapInfo, bend_gap: float,
+               weight: float = PRIOR_WEIGHT) -> tuple[float, str]:
+        """``k^2`` of gap ``g`` of group ``k`` (the body's :func:`activity` during it
+        ``bend_gap``) and where it comes from."""
         own = self.local.get((k, g.marker), [])
         prior = self.pooled.get(_family(g.method), self.overall)
+        if prior is None and not own:
+            return float("nan"), "none"
         if prior is None:
-            return (float(np.mean(own)), "validation") if own else (float("nan"), "none")
-        if not own:
-            return prior, "pooled"
-        return (sum(own) + weight * prior) / (len(own) + weight), "validation"
+            k2, source = float(np.mean(own)), "validation"
+        elif not own:
+            k2, source = prior, "pooled"
+        else:
+            k2, source = (sum(own) + weight * prior) / (len(own) + weight), "validation"
+        b = bend_gap if np.isfinite(bend_gap) else 0.0
+        return k2 * (b + self.offset) ** (2 * self.beta), source
 
 
-def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch]) -> SigmaModel:
-    """Exponent, local and pooled scales from scored stretches."""
+def fit_beta(pairs: list[tuple[float, float]], offset: float) -> float:
+    """``beta`` of ``k ~ (activity + offset)^beta``: least squares of ``log k^2`` on
+    ``log(activity + offset)`` over the trial's stretch-markers; :data:`BETA` with few."""
+    if len(pairs) < MIN_FIT:
+        return BETA
+    k2, b = np.array(pairs).T
+    ok = np.isfinite(k2) & (k2 > 0) & np.isfinite(b)
+    if ok.sum() < MIN_FIT:
+        return BETA
+    x, y = np.log(b[ok] + offset), np.log(k2[ok])
+    x = x - x.mean()
+    if float(x @ x) <= 1e-12:
+        return BETA
+    return float(np.clip(0.5 * (x @ (y - y.mean())) / (x @ x), *BETA_RANGE))
+
+
+def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
+              offset: float) -> SigmaModel:
+    """Exponents, local and pooled scales from scored stretches."""
     p = fit_exponent(stretches)
-    local: dict[tuple[int, int], list[float]] = {}
-    fam: dict[str, list[float]] = {}
+    raw = []  # (group, marker, family, k^2, bend)
     for st in stretches:
         for m, e in st.errors.items():
             k2 = _scale2(e, p)
             if k2 is None:
                 continue
-            local.setdefault((st.group, m), []).append(k2)
             method = next(g.method for g in groups[st.group] if g.marker == m)
-            fam.setdefault(_family(method), []).append(k2)
+            b = st.bends.get(m, float("nan"))
+            raw.append((st.group, m, _family(method), k2, b if np.isfinite(b) else 0.0))
+    beta = fit_beta([(r[3], r[4]) for r in raw], offset)
+    local: dict[tuple[int, int], list[float]] = {}
+    fam: dict[str, list[float]] = {}
+    for k, m, name, k2, b in raw:
+        k2n = k2 / (b + offset) ** (2 * beta)
+        local.setdefault((k, m), []).append(k2n)
+        fam.setdefault(name, []).append(k2n)
     pooled = {name: _trimmed_mean(v) for name, v in fam.items()}
     every = [k2 for v in fam.values() for k2 in v]
-    return SigmaModel(p, local, pooled, _trimmed_mean(every) if every else None)
+    return SigmaModel(p, beta, offset, local, pooled, _trimmed_mean(every) if every else None)
 
 
 def _trimmed_mean(values: list[float], cut: float = TRIM) -> float:
@@ -290,15 +349,17 @@ def state_sigma(trial: Trial, out: Trial, gaps: list[GapInfo],
         return sigma
     groups = gap_groups(gaps)
     stretches = choose_stretches(~trial.missing, groups)
+    speed = body_speed(out.positions)
     for r in sorted({st.round for st in stretches}):
         batch = [st for st in stretches if st.round == r]
         hidden, _ = hidden_copy(out, batch)
-        score_stretches(trial.positions, refill(hidden).positions, batch)
-    model = fit_model(groups, stretches)
-    floor = 1e-3 / max(_mm(trial.units), 1e-12)  # a micrometre: no fill is exact
+        score_stretches(trial.positions, refill(hidden).positions, batch, speed)
+    mm = max(_mm(trial.units), 1e-12)
+    model = fit_model(groups, stretches, ACTIVITY_OFFSET * float(np.median(speed)))
+    floor = 1e-3 / mm  # a micrometre: no fill is exact
     for k, group in enumerate(groups):
         for g in group:
-            k2, source = model.scale2(k, g)
+            k2, source = model.scale2(k, g, activity(speed, g.start, g.stop))
             if not np.isfinite(k2):
                 k2, source = _prior_scale2(trial, g), "prior"
             if not np.isfinite(k2):  # a marker seen in too few frames to move
