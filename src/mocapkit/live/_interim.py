@@ -75,7 +75,8 @@ class Interim:
             self._seq = seq + 1
             if not (late and self._label(frame)):
                 self._pending.append(frame)
-                self._cond.notify()
+                if len(self._pending) == 1:  # (else it waits for an earlier deadline)
+                    self._cond.notify()
                 return
         self._delivered(frame)
 
