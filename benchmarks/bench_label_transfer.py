@@ -427,7 +427,9 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
                missed=float(((truth >= 0) & ~lab).sum() / max(m["marker_frames"], 1)),
                seconds=sec, fps=target.n_frames / sec,
                left_out_by_labeler=list(res.left_out),
-               adapted=sorted(res.stats.get("adapted", {})))
+               adapted=sorted(res.stats.get("adapted", {})),
+               calibrated="calibrated" in res.stats,
+               relearned=res.stats.get("relearned"))
     if spec["protocol"] == "b" and mode == "shuffle":
         out["stage"] = "identify"
         out["identify_ms"] = _identify_timing(case.data, templates)

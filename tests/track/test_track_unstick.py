@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from mocapkit.trial import PointCloudSequence
-from mocapkit.track import label
-
 from test_track_report import _board
+
+from mocapkit.track import label
+from mocapkit.trial import PointCloudSequence
 
 SHAPES = [np.array([[0, 0, 0], [90, 0, 0], [0, 60, 0], [70, 80, 15]], float),
           np.array([[0, 0, 0], [100, 10, 0], [20, 75, 0], [-20, 50, 20]], float),

@@ -4,6 +4,7 @@ repair, fragment voting and a last link check."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -15,6 +16,12 @@ from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._adapt import adapt_templates
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
+from mocapkit.track._relearn import (
+    RELEARN_SHARE,
+    learned_template,
+    merge_assigned,
+    widened,
+)
 from mocapkit.track._rigid import learn_references
 from mocapkit.track._shape import repair_by_shape
 from mocapkit.track._stream import Labeler, instance_names
@@ -349,7 +356,7 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
           instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
           fragments: bool | None = None, progress: bool = False,
           learn_reference: bool = True, adapt: bool | None = None,
-          calibrate: bool | None = None, **options) -> LabelResult:
+          calibrate: bool | None = None, relearn: bool = True, **options) -> LabelResult:
     """Label a whole trial.
 
     Parameters
@@ -399,6 +406,10 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         labeling with the template's own ranges labels less than half of its
         marker-frames (one template, one subject, with a reference pose): label,
         calibrate, relabel. ``result.stats["calibrated"]`` says when it was used.
+    relearn : bool
+        Without calibration: learn the link ranges this labeling measured, and where they
+        exceed the template's, label again with the wider ranges and merge the two
+        (:mod:`~mocapkit.track._relearn`; ``result.stats["relearned"]``).
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -423,19 +434,90 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         # label as the template says; a template from elsewhere labels little (and one
         # whose ranges identify no probe frame at all is not worth trying): calibrate
         calibrate = True if fit_share(seq, templates[0]) == 0 else None
+    def run(tpls, adapt=adapt) -> LabelResult:
+        return _label_with_ranges(seq, tpls, instances, backward=backward, repair=repair,
+                                  fragments=fragments, progress=progress, options=options,
+                                  learn_reference=learn_reference, adapt=adapt)
+
     if calibrate is None and can_calibrate(templates, counts):
-        first = label(seq, templates, instances, backward=backward, repair=repair,
-                      fragments=fragments, progress=progress,
-                      learn_reference=learn_reference, adapt=adapt, calibrate=False,
-                      **options)
+        first = run(templates)
         if labeled_share(first) >= KEEP_SHARE:
-            return first
+            return _relearned(run, first, counts) if relearn else first
         calibrate = True
     if calibrate:
         if not can_calibrate(templates, counts):
             raise MocapkitError("calibration labels one subject with one template that "
                                 "has a reference pose", seq.source.get("path"))
-        return label_by_reference(seq, templates[0], fragments=fragments)
+        first = label_by_reference(seq, templates[0], fragments=fragments)
+        return _relabeled(run, first) if relearn else first
+    first = run(templates)
+    return _relearned(run, first, counts) if relearn else first
+
+
+def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
+    """Label again with the link ranges ``first`` measured, where they exceed the
+    template's, and merge the two labelings (:mod:`~mocapkit.track._relearn`)."""
+    mm = unit_scale(first.sequence.units) / 1000.0
+    wide, n_widened, n_measured = widened(first.templates, counts, first.instances,
+                                          first.positions, mm=mm)
+    info = {"links_widened": n_widened, "links": n_measured}
+    if n_widened == 0 or n_widened < RELEARN_SHARE * n_measured:
+        first.stats["relearned"] = info
+        return first
+    second = run(wide, adapt=False)
+    out = _merged(first, second, second.assigned, info)
+    if out is not first:
+        out.templates = second.templates  # the ranges that labeled it
+    return out
+
+
+def _relabeled(run, first: LabelResult) -> LabelResult:
+    """Label one subject again with the template learned from ``first``'s labels (a
+    calibrated labeling: its template's links and groups are of another pose or body),
+    and merge the two labelings."""
+    seq = first.sequence
+    template = first.templates[0]
+    # a labeling of less than half the marker-frames (another subject's template) holds
+    # too many wrong labels to learn from: its template spreads them (CMU subjects on
+    # bench_label_transfer (d): 34-52 % right but 1.8-2.5 -> 4.3-4.5 % wrong)
+    share = labeled_share(first)
+    learned = None if share < KEEP_SHARE else learned_template(
+        template, first.positions, seq.rate, seq.units)
+    if learned is None:
+        first.stats["relearned"] = {"learned_markers": 0, "first_share": share}
+        return first
+    second = run([learned], adapt=False)
+    # second's slots are the learned template's markers: first's, less those unlearned
+    assigned = np.full_like(first.assigned, -1)
+    assigned[:, [template.index(m) for m in learned.marker_names]] = second.assigned
+    return _merged(first, second, assigned, {"learned_markers": learned.n_markers})
+
+
+def _merged(first: LabelResult, second: LabelResult, second_assigned: np.ndarray,
+            info: dict) -> LabelResult:
+    """``first`` with its labels merged with ``second``'s (given as ``first``'s slots),
+    or ``first`` as it is when their conflicts take away more labels than the second
+    adds: a second labeling that disagrees that much is no better evidence (on the
+    seed's identical boards at 30 Hz it exchanged two of them for the whole trial)."""
+    seq = first.sequence
+    merged, conflicts = merge_assigned(first.assigned, second_assigned)
+    n_first, n_merged = int((first.labels >= 0).sum()), int((merged >= 0).sum())
+    info = {**info, "conflicts": conflicts, "first_labeled": n_first,
+            "second_labeled": int((second.labels >= 0).sum()), "merged_labeled": n_merged,
+            "kept": "merged" if n_merged > n_first else "first"}
+    out = first if n_merged <= n_first else dataclasses.replace(
+        first, labels=_labels_of(merged, len(seq.points)),
+        seconds=first.seconds + second.seconds, stats=dict(first.stats))
+    out.stats["relearned"] = info
+    return out
+
+
+def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], instances, *,
+                       backward: bool, repair: bool, fragments: bool, progress: bool,
+                       learn_reference: bool, adapt: bool | None,
+                       options: dict) -> LabelResult:
+    """:func:`label` by the templates' link ranges: forward pass, repairs, backward pass,
+    fragment votes and the final link check."""
     t0 = time.perf_counter()
     learned: dict[str, int] = {}
     adapted: dict[str, dict] = {}

@@ -1,0 +1,147 @@
+"""Label, learn this trial's link ranges from the labels, relabel.
+
+A template's link ranges come from other frames (the first part of a capture, another
+session): poses they never saw stretch some links a few millimetres past them. Tracking
+lets a tracked link stretch by a slack (:class:`~mocapkit.track.Labeler`'s
+``link_slack``) but identification and re-acquisition do not, so markers are lost where
+the trial leaves the template's poses. The first labeling measures every link over the
+whole trial; ranges widened to what it measured label the trial again, and the two
+labelings are merged: a label both give, or one gives where the other has none, is kept;
+where they disagree the point is left unlabeled (on protocol (c) of
+``bench_label_transfer``, the second labeling alone mirrored the pelvis of a CMU subject
+in frames the first had right).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from mocapkit.template import build_template
+from mocapkit.template.model import Template
+from mocapkit.trial import Trial
+
+# links whose learned range exceeds the template's by less than this (mm) are not worth a
+# second labeling
+WIDEN_MM = 1.0
+# the learned range: these quantiles of the measured lengths (a few wrong labels in the
+# first labeling stretch the extremes)
+QUANTILES = (0.002, 0.998)
+MIN_SAMPLES = 20  # frames with both ends labeled needed to learn a link's range
+# relabel when at least this share of the links measured were widened: a template learned
+# on the trial's own frames has 0-6 % (tracking lets links stretch by its slack), one
+# from the first 30 % of the capture 40-86 % (bench_label_transfer protocol c)
+RELEARN_SHARE = 0.1
+# tolerance (mm) of a template learned from a labeling, as of one saved from a labeled
+# output (``label --save-template``): the labeled frames hold most of the trial's poses
+LEARNED_STRETCH_MM = 3.0
+MIN_LABELED = 0.2  # share of a marker's frames a labeling must hold to learn from it
+
+
+def link_samples(positions: np.ndarray, slots: np.ndarray, template: Template) -> list:
+    """Lengths of each of ``template``'s links in one instance's labeled positions:
+    ``positions`` (F, T, 3), NaN where unlabeled, ``slots`` (M,) the instance's. A list
+    of (K_l,) arrays, one per link."""
+    out = []
+    for link in template.links:
+        a, b = slots[template.index(link.a)], slots[template.index(link.b)]
+        d = np.linalg.norm(positions[:, a] - positions[:, b], axis=1)
+        out.append(d[np.isfinite(d)])
+    return out
+
+
+def widened(templates: Sequence[Template], counts: Sequence[int],
+            instances: Sequence[np.ndarray], positions: np.ndarray,
+            mm: float = 1.0) -> tuple[list[Template], int, int]:
+    """Templates whose link ranges also cover what a labeling measured.
+
+    Parameters
+    ----------
+    templates : list of Template
+    counts : list of int
+        Instances of each template; ``instances`` (list of (M,) int arrays) are the slots
+        of each instance, the copies of one template in turn (as
+        :attr:`~mocapkit.track.LabelResult.instances`).
+    positions : (F, T, 3) ndarray
+        Labeled position of every slot, NaN where unlabeled.
+    mm : float
+        Millimetres in the data's units (``WIDEN_MM`` is in mm).
+
+    Returns
+    -------
+    templates : list of Template
+    n_widened : int
+        Links widened by more than :data:`WIDEN_MM`.
+    n_measured : int
+        Links measured in enough frames (:data:`MIN_SAMPLES`) to learn from.
+    """
+    out, n_widened, n_measured, k = [], 0, 0, 0
+    for tpl, n in zip(templates, counts, strict=True):
+        samples = [link_samples(positions, instances[k + i], tpl) for i in range(n)]
+        k += n
+        links = []
+        for j, link in enumerate(tpl.links):
+            d = np.concatenate([s[j] for s in samples])
+            if d.size < MIN_SAMPLES:
+                links.append(link)
+                continue
+            n_measured += 1
+            lo, hi = np.quantile(d, QUANTILES)
+            new_min, new_max = min(link.min, float(lo)), max(link.max, float(hi))
+            if link.min - new_min > WIDEN_MM * mm or new_max - link.max > WIDEN_MM * mm:
+                n_widened += 1
+            links.append(dataclasses.replace(link, min=new_min, max=new_max))
+        out.append(dataclasses.replace(tpl, links=links))
+    return out, n_widened, n_measured
+
+
+def merge_assigned(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, int]:
+    """Merge two labelings, (F, T) point of each slot (-1 for none): a slot keeps the
+    point both give it or the one either gives alone; a slot they give different points,
+    and a point given to two slots, are left unlabeled. Returns the merge and the number
+    of conflicts."""
+    out = np.where(first < 0, second, first)
+    clash = (first >= 0) & (second >= 0) & (first != second)
+    out[clash] = -1
+    # a point one labeling gave slot s and the other slot s' (each leaving the other
+    # slot empty) is now held twice in its frame
+    frames, slots = np.nonzero(out >= 0)
+    key = frames.astype(np.int64) * (int(out.max(initial=0)) + 1) + out[frames, slots]
+    _, inverse, n = np.unique(key, return_inverse=True, return_counts=True)
+    twice = n[inverse] > 1
+    out[frames[twice], slots[twice]] = -1
+    return out, int(clash.sum() + twice.sum())
+
+
+def learned_template(template: Template, positions: np.ndarray, rate: float,
+                     units: str) -> Template | None:
+    """A template learned afresh from one subject's labeled positions (its links, ranges,
+    rigid groups and reference pose of this motion), with ``template``'s marker order.
+
+    A template from a static trial or another subject holds links and rigid groups of
+    another pose or body (a static trial's whole body is rigid): widening its ranges is
+    not enough, the labeling's own frames are a better template for the trial.
+
+    Parameters
+    ----------
+    template : Template
+    positions : (F, M, 3) ndarray
+        Labeled position of each of ``template``'s markers, NaN where unlabeled.
+    rate : float
+    units : str
+
+    Returns
+    -------
+    Template or None
+        None when fewer than half the markers were labeled in half the frames.
+    """
+    seen = np.isfinite(positions).all(axis=2).mean(axis=0) >= MIN_LABELED
+    if seen.sum() < max(3, 0.5 * template.n_markers):
+        return None
+    keep = [m for m, s in zip(template.marker_names, seen, strict=True) if s]
+    trial = Trial(positions[:, seen], keep, rate=rate, units=units)
+    learned = build_template(trial, stretch=LEARNED_STRETCH_MM)[0]
+    return dataclasses.replace(learned, name=template.name)
+
