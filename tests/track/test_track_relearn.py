@@ -71,7 +71,12 @@ def test_relearning_labels_more_of_a_trial_beyond_the_templates_poses(first_part
     m1, m2 = name_metrics(once, truth), name_metrics(twice, truth)
     info = twice.stats["relearned"]
     assert info["links_widened"] >= 0.1 * info["links"] and info["merged_labeled"] > 0
-    # measured on this case: 95.4 % -> 98.0 % right, 0.03 % wrong both
+    # then labeled again with the template learned from the merged labels
+    again = twice.stats["relabeled"]
+    assert again["kept"] == "merged" and again["learned_markers"] == templates[0].n_markers
+    assert again["merged_labeled"] == int((twice.labels >= 0).sum())
+    # measured on this case: 95.4 % -> 98.0 % (wider ranges) -> 99.8 % right (and the
+    # learned template), 0.03 % wrong throughout
     assert m2["accuracy"] >= m1["accuracy"] + 0.015
     assert m2["wrong_rate"] <= max(m1["wrong_rate"], 0.001)
     # the result holds the wider ranges (what --save-template and the C3D keep)
@@ -84,7 +89,7 @@ def test_a_template_learned_on_the_frames_is_not_relabeled(first_part):
     res = label(case.data, build_template(rest))
     info = res.stats["relearned"]
     assert info["links"] > 0 and info["links_widened"] < 0.1 * info["links"]
-    assert "merged_labeled" not in info  # labeled once
+    assert "merged_labeled" not in info and "relabeled" not in res.stats  # labeled once
 
 
 def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned(data):
@@ -98,7 +103,7 @@ def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned(data
     once = label(case.data, templates, relearn=False)
     twice = label(case.data, templates)
     assert "calibrated" in once.stats and "calibrated" in twice.stats
-    info = twice.stats["relearned"]
+    info = twice.stats["relabeled"]
     assert info["kept"] == "merged" and info["learned_markers"] >= 25
     assert info["merged_labeled"] == int((twice.labels >= 0).sum())
     m1, m2 = name_metrics(once, truth), name_metrics(twice, truth)

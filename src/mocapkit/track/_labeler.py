@@ -407,9 +407,12 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         marker-frames (one template, one subject, with a reference pose): label,
         calibrate, relabel. ``result.stats["calibrated"]`` says when it was used.
     relearn : bool
-        Without calibration: learn the link ranges this labeling measured, and where they
-        exceed the template's, label again with the wider ranges and merge the two
-        (:mod:`~mocapkit.track._relearn`; ``result.stats["relearned"]``).
+        Label, learn, relabel: where the link ranges this labeling measured exceed the
+        template's, label again with the wider ranges and merge the two
+        (:mod:`~mocapkit.track._relearn`; ``result.stats["relearned"]``); then, for one
+        subject, and after calibration, label again with the template learned from the
+        labels and merge (``result.stats["relabeled"]``). A template learned on the
+        trial's own frames is used once.
     **options
         Passed to :class:`Labeler` (``model``, ``acceleration``, ``gate``, ``max_coast``,
         ``identify_options``...).
@@ -456,7 +459,11 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
 
 def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
     """Label again with the link ranges ``first`` measured, where they exceed the
-    template's, and merge the two labelings (:mod:`~mocapkit.track._relearn`)."""
+    template's, and merge the two labelings (:mod:`~mocapkit.track._relearn`); one
+    subject's merged labeling is then labeled again with the template learned from it
+    (:func:`_relabeled`: links and rigid groups of this motion, not only wider ranges;
+    bench_label_transfer (c) shuffle, mean of 10 captures: 94.3 -> 96.1 % right,
+    0.25 -> 0.30 % wrong)."""
     mm = unit_scale(first.sequence.units) / 1000.0
     wide, n_widened, n_measured = widened(first.templates, counts, first.instances,
                                           first.positions, mm=mm)
@@ -465,10 +472,11 @@ def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
         first.stats["relearned"] = info
         return first
     second = run(wide, adapt=False)
-    out = _merged(first, second, second.assigned, info)
-    if out is not first:
-        out.templates = second.templates  # the ranges that labeled it
-    return out
+    out = _merged(first, second, second.assigned, info, "relearned")
+    if out is first:
+        return first
+    out.templates = second.templates  # the ranges that labeled it
+    return _relabeled(run, out) if counts == [1] else out
 
 
 def _relabeled(run, first: LabelResult) -> LabelResult:
@@ -484,17 +492,18 @@ def _relabeled(run, first: LabelResult) -> LabelResult:
     learned = None if share < KEEP_SHARE else learned_template(
         template, first.positions, seq.rate, seq.units)
     if learned is None:
-        first.stats["relearned"] = {"learned_markers": 0, "first_share": share}
+        first.stats["relabeled"] = {"learned_markers": 0, "first_share": share}
         return first
     second = run([learned], adapt=False)
     # second's slots are the learned template's markers: first's, less those unlearned
     assigned = np.full_like(first.assigned, -1)
     assigned[:, [template.index(m) for m in learned.marker_names]] = second.assigned
-    return _merged(first, second, assigned, {"learned_markers": learned.n_markers})
+    return _merged(first, second, assigned, {"learned_markers": learned.n_markers},
+                   "relabeled")
 
 
 def _merged(first: LabelResult, second: LabelResult, second_assigned: np.ndarray,
-            info: dict) -> LabelResult:
+            info: dict, key: str) -> LabelResult:
     """``first`` with its labels merged with ``second``'s (given as ``first``'s slots),
     or ``first`` as it is when their conflicts take away more labels than the second
     adds: a second labeling that disagrees that much is no better evidence (on the
@@ -508,7 +517,7 @@ def _merged(first: LabelResult, second: LabelResult, second_assigned: np.ndarray
     out = first if n_merged <= n_first else dataclasses.replace(
         first, labels=_labels_of(merged, len(seq.points)),
         seconds=first.seconds + second.seconds, stats=dict(first.stats))
-    out.stats["relearned"] = info
+    out.stats[key] = info
     return out
 
 
