@@ -1,5 +1,15 @@
-"""Geometry shared by the layers: batched weighted rigid fits (Kabsch), with the C++
-twin ``mocapkit._core.rigid_fits`` where it is built and a NumPy reference."""
+"""Geometry shared by the layers: the one Kabsch (least-squares rotation) of mocapkit.
+
+- :func:`rigid_align`: the rigid motion (rotation, translation) of one or a batch of
+  point pairings, optionally weighted (identify's reference poses, fill's rigid and
+  pattern fills, the tests);
+- :func:`kabsch_svd`: the rotation (or the best reflection) of a cross-covariance by SVD,
+  reflections fixed (the above, template symmetries, CPD's rigid step in track);
+- :func:`rigid_fits` / :func:`kabsch_rotations`: batched weighted fits by the Newton
+  iteration for the polar factor, with the C++ twin ``mocapkit._core.rigid_fits`` where it
+  is built and the NumPy reference :func:`rigid_fits_numpy`; the rows the iteration cannot
+  take go to :func:`kabsch_svd`.
+"""
 
 from __future__ import annotations
 
@@ -40,15 +50,75 @@ def rigid_fits_numpy(P: np.ndarray, Y: np.ndarray,
     return out, np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
 
 
-def _kabsch_svd(H: np.ndarray) -> np.ndarray:
-    """(R, 3, 3) rotations of :func:`kabsch_rotations` by SVD (reflections handled)."""
-    # R = V diag(1, 1, det(V U^T)) U^T  with  H = U S V^T
+def kabsch_svd(H: np.ndarray, sign: float | np.ndarray = 1.0) -> np.ndarray:
+    """(..., 3, 3) orthogonal ``R`` with ``det R = sign`` maximising ``trace(R H)`` for
+    (..., 3, 3) covariances ``H = sum_i p_i y_i^T`` of centred points (Kabsch by SVD:
+    ``p -> R p`` maps the ``p`` onto the ``y``).
+
+    Parameters
+    ----------
+    H : (..., 3, 3) ndarray
+        Cross-covariances, source points first.
+    sign : float or (...) ndarray, default 1.0
+        ``1.0``: the best proper rotation (reflections fixed); ``-1.0``: the best
+        reflection (an orthogonal matrix of determinant -1).
+
+    Returns
+    -------
+    R : (..., 3, 3) ndarray
+        ``V diag(1, 1, sign d) U^T`` with ``H = U S V^T`` and ``d = sign(det(V U^T))``
+        (1 where that is 0).
+    """
     U, _, Vt = np.linalg.svd(H)
-    V, Ut = np.swapaxes(Vt, 1, 2), np.swapaxes(U, 1, 2)
-    D = np.zeros((len(H), 3, 3))
-    D[:, 0, 0] = D[:, 1, 1] = 1.0
-    D[:, 2, 2] = np.sign(np.linalg.det(V @ Ut))
+    V, Ut = np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2)
+    d = np.sign(np.linalg.det(V @ Ut))
+    D = np.zeros(np.shape(H)[:-2] + (3, 3))
+    D[..., 0, 0] = D[..., 1, 1] = 1.0
+    D[..., 2, 2] = np.where(d == 0, 1.0, d) * sign
     return V @ D @ Ut
+
+
+def rigid_align(src: np.ndarray, dst: np.ndarray,
+                weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rotation and translation (no reflection, no scaling) with
+    ``dst ~ R @ src + t``, batched over leading axes (Kabsch).
+
+    Parameters
+    ----------
+    src, dst : (..., k, 3) ndarray
+        Corresponding points (broadcast against each other); ``k >= 3`` and not collinear
+        for a unique answer (otherwise one of the best rotations).
+    weights : (..., k) ndarray, optional
+        Non-negative weights of the pairs (normalised per fit), minimising
+        ``sum_i w_i |R src_i + t - dst_i|^2``; uniform by default.
+
+    Returns
+    -------
+    R : (..., 3, 3) ndarray
+        Proper rotations (det +1), by :func:`kabsch_svd`.
+    t : (..., 3) ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> src = np.array([[0.0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]])
+    >>> turn = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # 90 degrees about z
+    >>> R, t = rigid_align(src, src @ turn.T + [10, 0, 0])
+    >>> bool(np.allclose(R, turn) and np.allclose(t, [10, 0, 0]))
+    True
+    """
+    src, dst = np.broadcast_arrays(np.asarray(src, float), np.asarray(dst, float))
+    if weights is None:
+        cs, cd = src.mean(axis=-2), dst.mean(axis=-2)
+        Sc = src - cs[..., None, :]
+    else:
+        w = np.broadcast_to(np.asarray(weights, float), src.shape[:-1])
+        w = w / w.sum(axis=-1, keepdims=True)
+        cs, cd = (w[..., None, :] @ src)[..., 0, :], (w[..., None, :] @ dst)[..., 0, :]
+        Sc = w[..., None] * (src - cs[..., None, :])
+    # H = sum_i w_i (s_i - cs)(d_i - cd)^T ;  R = V diag(1, 1, det(V U^T)) U^T
+    R = kabsch_svd(np.swapaxes(Sc, -1, -2) @ (dst - cd[..., None, :]))
+    return R, cd - (R @ cs[..., None])[..., 0]
 
 
 _NEXT, _LAST = [1, 2, 0], [2, 0, 1]
@@ -103,7 +173,7 @@ def kabsch_rotations(H: np.ndarray, iterations: int = POLAR_ITERATIONS,
     slow = ~newton
     slow[np.flatnonzero(newton)[~done]] = True
     if slow.any():
-        R[slow] = _kabsch_svd(H[slow])
+        R[slow] = kabsch_svd(H[slow])
     return R
 
 

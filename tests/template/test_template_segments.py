@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from mocapkit._geometry import rigid_align
 from mocapkit.cli import main
 from mocapkit.errors import MocapkitError
 from mocapkit.io import read
@@ -155,14 +156,6 @@ def test_vsk_composes_the_chain(write):
                                              [100, 0, -700]], atol=1e-9)
 
 
-def _kabsch(a, b):
-    ca, cb = a.mean(0), b.mean(0)
-    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
-    d = np.sign(np.linalg.det(u @ vt))
-    r = (u @ np.diag([1.0, 1.0, d]) @ vt).T
-    return r, cb - r @ ca
-
-
 def test_vsk_plug_in_gait_reference_pose(data):
     (t,) = read_template(data("pycgm/SampleData/ROM/Sample_SM.vsk"))
     assert len(t.rigid_groups) == 9 and np.isfinite(t.reference).all()
@@ -173,7 +166,7 @@ def test_vsk_plug_in_gait_reference_pose(data):
     for group in t.rigid_groups:  # each segment fits the subject (the thorax to 20 mm)
         k = [t.index(n) for n in group]
         if len(k) >= 3:
-            r, p = _kabsch(t.reference[k], x[k])
+            r, p = rigid_align(t.reference[k], x[k])
             assert np.linalg.norm(t.reference[k] @ r.T + p - x[k], axis=1).max() < 25
     # the legs hang below the pelvis, the head above it
     z = t.reference[:, 2]

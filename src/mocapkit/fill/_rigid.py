@@ -4,34 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares rotation and translation with ``dst ~ R @ src + t`` (Kabsch/Umeyama,
-    without scaling), batched over leading axes.
-
-    Parameters
-    ----------
-    src, dst : (..., k, 3) ndarray
-        Corresponding points, ``k >= 3`` not collinear for a unique answer.
-
-    Returns
-    -------
-    R : (..., 3, 3) ndarray
-        Proper rotations (det +1).
-    t : (..., 3) ndarray
-    """
-    src, dst = np.broadcast_arrays(np.asarray(src, float), np.asarray(dst, float))
-    cs, cd = src.mean(axis=-2), dst.mean(axis=-2)
-    # H = sum_i (s_i - cs)(d_i - cd)^T ;  H = U S V^T  ->  R = V diag(1, 1, det(V U^T)) U^T
-    h = np.einsum("...ki,...kj->...ij", src - cs[..., None, :], dst - cd[..., None, :])
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.swapaxes(-1, -2) @ u.swapaxes(-1, -2)))
-    d = np.where(d == 0, 1.0, d)
-    fix = np.ones(h.shape[:-2] + (3,))
-    fix[..., 2] = d
-    r = vt.swapaxes(-1, -2) @ (fix[..., :, None] * u.swapaxes(-1, -2))
-    t = cd - np.einsum("...ij,...j->...i", r, cs)
-    return r, t
+from mocapkit._geometry import rigid_align as kabsch  # the one Kabsch; fill's public name
 
 
 def _blend(s: int, e: int) -> np.ndarray:

@@ -8,6 +8,7 @@ The search runs in the C++ core; ``_reference.py`` is the pure Python reference 
 gives identical results.
 """
 
+from mocapkit._geometry import rigid_align
 from mocapkit.identify._compile import CompiledTemplate, compile_template, default_max_missing
 from mocapkit.identify._hierarchy import identify_by_parts, plate_templates, rigid_pairs
 from mocapkit.identify._output import (
@@ -16,7 +17,7 @@ from mocapkit.identify._output import (
     to_trial,
     trajectory_labels,
 )
-from mocapkit.identify._pose import estimate_reference, rigid_align
+from mocapkit.identify._pose import estimate_reference
 from mocapkit.identify._search import (
     DEFAULT_BUDGET,
     Identification,

@@ -9,31 +9,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mocapkit._geometry import rigid_align
 from mocapkit.errors import MocapkitError
 from mocapkit.identify._search import Matcher
 from mocapkit.template.model import Template
 from mocapkit.trial import PointCloudSequence
-
-
-def rigid_align(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation and translation (no reflection) that best map ``src`` onto ``dst``.
-
-    Parameters
-    ----------
-    src, dst : (M, 3) ndarray
-        Corresponding points (Kabsch: minimise ``sum |R src_i + t - dst_i|^2``).
-
-    Returns
-    -------
-    R : (3, 3) ndarray
-    t : (3,) ndarray
-    """
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    H = (src - cs).T @ (dst - cd)
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
-    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T  # R = V diag(1, 1, det) U^T
-    return R, cd - R @ cs
 
 
 def _median_pose(samples: np.ndarray, iterations: int = 3) -> np.ndarray:

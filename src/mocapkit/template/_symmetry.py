@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocapkit._geometry import kabsch_svd
 from mocapkit.template.model import Template
 
 MAX_NODES = 200_000  # search steps; templates of a few hundred links finish far below
@@ -258,15 +259,13 @@ def rigid_motion(template: Template, perm: tuple[int, ...]) -> str:
         return "unknown"
     a = ref[seen] - ref[seen].mean(axis=0)
     b = ref[p][seen] - ref[p][seen].mean(axis=0)
-    u, _, vt = np.linalg.svd(a.T @ b)
     size = float(np.sqrt((a ** 2).sum(axis=1).mean()))
     tol = template.tolerance * (size if template.tolerance_mode != "absolute" else 1.0)
     rms = {}
     for sign in (1.0, -1.0):
-        # R = U diag(1, 1, s) V^T, with s fixing det R to +1 (rotation) or -1 (reflection)
-        s = sign * np.sign(np.linalg.det(u @ vt)) or sign
-        r = u @ np.diag([1.0, 1.0, s]) @ vt
-        rms[sign] = float(np.sqrt(((a @ r - b) ** 2).sum(axis=1).mean()))
+        # the best orthogonal R with det R = +1 (rotation) or -1 (reflection): R a_i ~ b_i
+        r = kabsch_svd(a.T @ b, sign)
+        rms[sign] = float(np.sqrt(((a @ r.T - b) ** 2).sum(axis=1).mean()))
     if rms[1.0] <= max(tol, 1e-9 * size):
         return "rotation"
     if rms[-1.0] <= max(tol, 1e-9 * size):

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mocapkit._geometry import kabsch_svd
+
 OUTLIER_WEIGHT = 0.2  # CPD's w: share of the frame's points taken for ghosts or others
 RIGID_ITERATIONS = 40
 SCOUT_ITERATIONS = 8  # iterations that rank the starting orientations
@@ -111,9 +113,7 @@ def rigid_cpd(x: np.ndarray, y: np.ndarray, *, iterations: int = RIGID_ITERATION
         mu_y = p.sum(axis=1) @ y / n_p
         xh, yh = x - mu_x, y - mu_y
         a = xh.T @ p.T @ yh  # A = X^T P^T Y (centred)
-        u, _, vt = np.linalg.svd(a)
-        c = np.diag([1.0, 1.0, np.linalg.det(u @ vt)])
-        r = u @ c @ vt  # R = U C V^T
+        r = kabsch_svd(a.T)  # the weighted Kabsch rotation of y onto x (CPD's R = U C V^T)
         yy = (p.sum(axis=1) * (yh**2).sum(axis=1)).sum()
         s = np.trace(a.T @ r) / max(yy, 1e-12) if scale else 1.0
         t = s * yh @ r.T + mu_x

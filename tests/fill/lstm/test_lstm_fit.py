@@ -9,7 +9,7 @@ import pytest
 from test_lstm_segment import _setup
 
 from mocapkit import _backend
-from mocapkit._geometry import _kabsch_svd, kabsch_rotations, rigid_fits, rigid_fits_numpy
+from mocapkit._geometry import kabsch_rotations, kabsch_svd, rigid_fits, rigid_fits_numpy
 from mocapkit.fill.lstm._fit import (
     distance_spread,
     distance_spread_numpy,
@@ -32,7 +32,7 @@ def test_newton_rotations_match_the_svd_reference():
     H[20:40] *= -1.0                                     # reflections: SVD path
     H[40] = 0.0                                          # degenerate
     R = kabsch_rotations(H)
-    np.testing.assert_allclose(R, _kabsch_svd(H), atol=1e-9)
+    np.testing.assert_allclose(R, kabsch_svd(H), atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(R[41:]), 1.0, atol=1e-12)
     np.testing.assert_allclose(R[41:] @ np.swapaxes(R[41:], 1, 2),
                                np.broadcast_to(np.eye(3), (n - 41, 3, 3)), atol=1e-12)
