@@ -9,9 +9,9 @@ whose 3D error is at most ``2.795 * sigma``) and the median stated sigma (mm). S
   model never saw;
 - ``whole_files``: the scenarios of ``bench_fill.py`` (the seed protocol on each CMU file,
   Kucherenko's on the first, the tennis serve's own gaps);
-- ``calibration`` (``--calibration``): random gaps in captures that no benchmark scores
-  (HDM05, Qualisys, a run, KneeltoProne, a sprint), where
-  :data:`mocapkit.fill._sigma.INFLATION` was chosen.
+- ``calibration`` (``--parts calibration``): random gaps in captures that neither a
+  benchmark nor a test scores (two runs, a sprint, a stair descent, a sprint start), where
+  :data:`mocapkit.fill._sigma.INFLATION` and ``TRIAL_WEIGHT`` were chosen.
 
 ``--png`` draws the reliability diagram (RMS error per coordinate against the stated
 sigma, samples binned by sigma) of the test parts.
@@ -45,10 +45,12 @@ from mocapkit.io import read  # noqa: E402
 from mocapkit.units import mm_per_unit  # noqa: E402
 
 METHODS = bench_fill.METHODS[:-1] + ("lstm", "auto")
-CALIBRATION = ("mocaprecovery/data/HDM_mm_01-02_03_120.c3d", "ezc3d-testFiles/Qualisys.c3d",
-               "opensim-models/Pipelines/Rajagopal/ExpData/motion_capture_run.trc",
-               "auto-marker-label/data/transfer_learning_data/KneeltoProne01.c3d",
-               "btkdata/Input/TRCSamples/SprintMotion.trc")
+# where INFLATION was chosen; the tests' capture (ezc3d-testFiles/Qualisys.c3d) is not here
+CALIBRATION = ("opensim-models/Pipelines/Rajagopal/ExpData/motion_capture_run.trc",
+               "btkdata/Input/TRCSamples/SprintMotion.trc",
+               "addbiomechanics/server/engine/tests/data/stairdown/markers.trc",
+               "nimblephysics/data/c3d/JA1Gait35.c3d",
+               "opensim-models/Pipelines/Hamner/subject02_running.trc")
 
 
 class Pool:
@@ -105,11 +107,12 @@ def run_scenarios(truth, scenarios, methods, pool: Pool | None) -> dict:
     return out
 
 
-def test_parts(data: Path, methods, repeats: int, files, pool: Pool) -> dict:
+def test_parts(data: Path, methods, repeats: int, files, pool: Pool,
+               protocol_names=("seed", "kucherenko")) -> dict:
     out = {}
     for key in files:
         truth = bench_lstm.test_part(read(data / bench_lstm.FILES[key]))
-        for protocol in ("seed", "kucherenko"):
+        for protocol in protocol_names:
             t = protocols.prepare_truth(truth, protocol)
             out[f"{key} {protocol}"] = run_scenarios(
                 t, bench_lstm.scenarios(t, protocol, repeats), methods, pool)
@@ -188,6 +191,7 @@ def main(argv=None) -> int:
     ap.add_argument("--parts", default="test_parts,whole_files",
                     help="test_parts, whole_files, calibration (comma-separated)")
     ap.add_argument("--repeats", type=int, default=6)
+    ap.add_argument("--protocols", default="seed,kucherenko", help="of the test parts")
     ap.add_argument("--png", help="reliability diagram of the test parts")
     args = ap.parse_args(argv)
     if not args.data.is_dir():
@@ -205,7 +209,8 @@ def main(argv=None) -> int:
         pools[part] = Pool()
         t0 = time.perf_counter()
         if part == "test_parts":
-            rows = test_parts(args.data, methods, repeats, keys, pools[part])
+            rows = test_parts(args.data, methods, repeats, keys, pools[part],
+                              args.protocols.split(","))
         elif part == "whole_files":
             rows = whole_files(args.data, methods, repeats, cmu, pools[part])
         else:

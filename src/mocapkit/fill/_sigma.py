@@ -1,20 +1,23 @@
 """Stated uncertainty of filled samples: a 1-sigma isotropic standard deviation per sample.
 
 Calibrated on the trial itself, the way ``auto`` chooses its method: for every group of
-filled gaps (the markers whose gap starts and ends on the same rows), up to two stretches
+filled gaps (the markers whose gap starts and ends on the same rows), up to three stretches
 of the same length (or half, a quarter) where those markers are observed are hidden
 elsewhere in the trial, together with every marker that is missing during the real gap
 (the stretch copies the gap's visibility); one more fill of the trial by the same method
-reconstructs them all. Their 3D errors ``e`` against the observed positions give, per
-marker, the scale ``k`` of
+(two at most, :data:`ROUNDS`) reconstructs them all. Their 3D errors ``e`` against the
+observed positions give, per marker, the scale ``k`` of
 
     sigma(d) = c * k * d ** p,   d = frames to the nearest observed edge of the gap,
 
 ``p`` fitted over all the trial's stretches (errors grow away from the gap's edges),
 ``k`` of a gap shrunk towards the trial's pooled value for the same method (one stretch is
-a noisy judge), and ``c`` the inflation that brings the pooled 95 % radius
-(:data:`RADIUS_95` sigma) to 95 % on captures of ``../shared/data`` not used by the
-benchmarks (:data:`INFLATION`).
+a noisy judge) and scaled by the body's activity during the gap, and ``c`` the inflation of
+the method's family: real fill errors have heavier tails than a Gaussian of the same RMS,
+so ``c`` is the factor that puts 95 % of the stretches' errors (each stretch judged without
+itself) inside the 95 % radius (:data:`RADIUS_95` sigma), averaged in log with
+:data:`INFLATION`, the value found on captures that neither the benchmarks nor the tests
+score (:func:`inflations`).
 """
 
 from __future__ import annotations
@@ -28,7 +31,10 @@ from mocapkit.fill._analysis import GapInfo
 from mocapkit.trial import Trial
 
 RADIUS_95 = 2.795  # sqrt of the chi-square(3) 95 % quantile: 95 % of 3D errors within it
-INFLATION = 1.0  # c: set from the calibration captures (benchmarks/bench_fill_uncertainty)
+INFLATION = 1.25  # c of the calibration captures (benchmarks/bench_fill_uncertainty)
+INFLATION_PRIOR = 8.0  # with fewer stretches than this the trial's own c counts less
+TRIAL_WEIGHT = 0.5  # at most this share of log c comes from the trial's own stretches
+INFLATION_RANGE = (0.5, 4.0)
 EXPONENT = 0.75  # p when the trial has too few stretches to fit it
 EXPONENT_RANGE = (0.0, 1.5)
 PRIOR_WEIGHT = 1.0  # the pooled scale counts as this many stretches of the gap's own
@@ -242,8 +248,10 @@ def _family(method: str | None) -> str:
 @dataclass
 class SigmaModel:
     """What the trial's stretches taught: the exponent ``p``, the bend exponent ``beta``
-    and offset of the activity, the per-(group, marker) scales and the pooled scale of each method
-    family, all scales divided by ``(bend + offset)^(2 beta)``."""
+    and offset of the activity, the per-(group, marker) scales and the pooled scale of each
+    method family, all scales divided by ``(bend + offset)^(2 beta)``; and the inflation
+    ``c`` of each family that puts 95 % of the stretches' own errors inside the 95 %
+    radius when each stretch is judged without itself (:func:`inflations`)."""
 
     exponent: float
     beta: float
@@ -251,23 +259,36 @@ class SigmaModel:
     local: dict[tuple[int, int], list[float]]
     pooled: dict[str, float]
     overall: float | None
+    inflation: dict[str, float] = field(default_factory=dict)
+    inflation_all: float = INFLATION
 
-    def scale2(self, k: int, g: GapInfo, bend_gap: float,
-               weight: float = PRIOR_WEIGHT) -> tuple[float, str]:
+    def combine(self, own: list[float], prior: float | None) -> float:
+        """``k^2`` from a gap's own stretches and the pooled scale (NaN with neither)."""
+        if prior is None and not own:
+            return float("nan")
+        if prior is None:
+            return float(np.mean(own))
+        if not own:
+            return prior
+        return (sum(own) + PRIOR_WEIGHT * prior) / (len(own) + PRIOR_WEIGHT)
+
+    def bend(self, bend: float) -> float:
+        b = bend if np.isfinite(bend) else 0.0
+        return (b + self.offset) ** (2 * self.beta)
+
+    def scale2(self, k: int, g: GapInfo, bend_gap: float) -> tuple[float, str]:
         """``k^2`` of gap ``g`` of group ``k`` (the body's :func:`activity` during it
         ``bend_gap``) and where it comes from."""
         own = self.local.get((k, g.marker), [])
         prior = self.pooled.get(_family(g.method), self.overall)
-        if prior is None and not own:
-            return float("nan"), "none"
-        if prior is None:
-            k2, source = float(np.mean(own)), "validation"
-        elif not own:
-            k2, source = prior, "pooled"
-        else:
-            k2, source = (sum(own) + weight * prior) / (len(own) + weight), "validation"
-        b = bend_gap if np.isfinite(bend_gap) else 0.0
-        return k2 * (b + self.offset) ** (2 * self.beta), source
+        k2 = self.combine(own, prior)
+        if not np.isfinite(k2):
+            return k2, "none"
+        return k2 * self.bend(bend_gap), "validation" if own else "pooled"
+
+    def factor(self, method: str | None) -> float:
+        """The inflation ``c`` of the method's family."""
+        return self.inflation.get(_family(method), self.inflation_all)
 
 
 def fit_beta(pairs: list[tuple[float, float]], offset: float) -> float:
@@ -286,11 +307,24 @@ def fit_beta(pairs: list[tuple[float, float]], offset: float) -> float:
     return float(np.clip(0.5 * (x @ (y - y.mean())) / (x @ x), *BETA_RANGE))
 
 
+@dataclass
+class _Scored:
+    """One stretch-marker: its gap group, marker, method family, ``k^2`` normalised by
+    the activity, the activity, and the 3D errors along the stretch."""
+
+    group: int
+    marker: int
+    family: str
+    k2n: float
+    bend: float
+    errors: np.ndarray
+
+
 def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
               offset: float) -> SigmaModel:
-    """Exponents, local and pooled scales from scored stretches."""
+    """Exponents, local and pooled scales, and inflations from scored stretches."""
     p = fit_exponent(stretches)
-    raw = []  # (group, marker, family, k^2, bend)
+    raw = []  # (group, marker, family, k^2, bend, errors)
     for st in stretches:
         for m, e in st.errors.items():
             k2 = _scale2(e, p)
@@ -298,17 +332,55 @@ def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
                 continue
             method = next(g.method for g in groups[st.group] if g.marker == m)
             b = st.bends.get(m, float("nan"))
-            raw.append((st.group, m, _family(method), k2, b if np.isfinite(b) else 0.0))
+            raw.append((st.group, m, _family(method), k2, b if np.isfinite(b) else 0.0, e))
     beta = fit_beta([(r[3], r[4]) for r in raw], offset)
+    scored = [_Scored(k, m, name, k2 / (b + offset) ** (2 * beta), b, e)
+              for k, m, name, k2, b, e in raw]
     local: dict[tuple[int, int], list[float]] = {}
     fam: dict[str, list[float]] = {}
-    for k, m, name, k2, b in raw:
-        k2n = k2 / (b + offset) ** (2 * beta)
-        local.setdefault((k, m), []).append(k2n)
-        fam.setdefault(name, []).append(k2n)
+    for s in scored:
+        local.setdefault((s.group, s.marker), []).append(s.k2n)
+        fam.setdefault(s.family, []).append(s.k2n)
     pooled = {name: _trimmed_mean(v) for name, v in fam.items()}
     every = [k2 for v in fam.values() for k2 in v]
-    return SigmaModel(p, beta, offset, local, pooled, _trimmed_mean(every) if every else None)
+    model = SigmaModel(p, beta, offset, local, pooled,
+                       _trimmed_mean(every) if every else None)
+    model.inflation, model.inflation_all = inflations(model, scored)
+    return model
+
+
+def inflations(model: SigmaModel, scored: list[_Scored]) -> tuple[dict[str, float], float]:
+    """The inflation ``c`` per method family and over all: each stretch is judged as a gap
+    would be, by its group's other stretches and the pooled scale (not by itself); ``c``
+    is the 95 % quantile of its errors over the stated sigma, in units of the 95 % radius
+    (the errors of real fills have heavier tails than a Gaussian of the same RMS),
+    and averaged in log with :data:`INFLATION` (the calibration captures' value), the
+    trial's own share :data:`TRIAL_WEIGHT` ``* n / (n +`` :data:`INFLATION_PRIOR` ``)``
+    for ``n`` stretches: a stretch is judged by one own stretch fewer than a gap, and the
+    margin it needs and the markers hidden around it make it a little harder than the
+    gaps (alone, the trial's ``c`` states 98-99 % for the splines)."""
+    ratios: dict[str, list[np.ndarray]] = {}
+    for s in scored:
+        own = list(model.local.get((s.group, s.marker), []))
+        own.remove(s.k2n)
+        k2 = model.combine(own, model.pooled.get(s.family, model.overall))
+        if not (np.isfinite(k2) and k2 > 0):
+            continue
+        sig = np.sqrt(k2 * model.bend(s.bend)) * edge_distance(s.errors.size) ** model.exponent
+        r = s.errors / sig
+        ratios.setdefault(s.family, []).append(r[np.isfinite(r)])
+
+    def shrunk(parts: list[np.ndarray]) -> float:
+        r = np.concatenate(parts) if parts else np.empty(0)
+        if r.size == 0:
+            return INFLATION
+        c = max(float(np.quantile(r, 0.95)) / RADIUS_95, 1e-6)
+        w = TRIAL_WEIGHT * len(parts) / (len(parts) + INFLATION_PRIOR)
+        return float(np.clip(np.exp(w * np.log(c) + (1 - w) * np.log(INFLATION)),
+                             *INFLATION_RANGE))
+
+    per = {name: shrunk(parts) for name, parts in ratios.items()}
+    return per, shrunk([r for parts in ratios.values() for r in parts])
 
 
 def _trimmed_mean(values: list[float], cut: float = TRIM) -> float:
@@ -365,7 +437,8 @@ def state_sigma(trial: Trial, out: Trial, gaps: list[GapInfo],
             if not np.isfinite(k2):  # a marker seen in too few frames to move
                 k2 = model.overall if model.overall is not None else (1.0 / _mm(trial.units))
             g.sigma_source = source
-            s = INFLATION * np.sqrt(max(k2, 0.0)) * edge_distance(g.length) ** model.exponent
+            c = model.factor(g.method)
+            s = c * np.sqrt(max(k2, 0.0)) * edge_distance(g.length) ** model.exponent
             sigma[g.start:g.stop, g.marker] = np.maximum(s, floor)
     return sigma
 
