@@ -2,27 +2,20 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+# the real captures: one folder, one registry with their sha256 (tests/_data.py); this
+# folder is on sys.path (pytest puts it there for this file), so every copy of this
+# conftest shares one module and one cache of hashes
+from _data import DATA, data_file  # noqa: F401  (re-exported for the helpers)
 from mocapkit.trial import Trial
-
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
-def data_file(relpath: str) -> Path:
-    """A file of ``../shared/data``, or a skip saying which is missing."""
-    path = DATA / relpath
-    if not path.exists():
-        pytest.skip(f"real data not available: {path} (../shared/data is absent)")
-    return path
 
 
 @pytest.fixture
 def data():
-    """``data("btkdata/...c3d")`` returns the path or skips with the reason."""
+    """``data("btkdata/...c3d")`` returns the path, checked against its sha256 in
+    tests/data_registry.sha256, or skips saying that it is missing."""
     return data_file
 
 

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _data import DATA
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.template import build_template
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "bench_label_transfer.py"
-DATA = ROOT.parent / "shared" / "data"
-STATIC = DATA / "btkdata/Input/C3DSamples/PiG/PiG_Calibration3_FF.c3d"
-MOTION = DATA / "btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF.c3d"
+STATIC = "btkdata/Input/C3DSamples/PiG/PiG_Calibration3_FF.c3d"  # of the shared data folder
+MOTION = "btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF.c3d"
 
 CASE_KEYS = {"case", "protocol", "template_source", "target", "mode", "frames", "markers",
              "right", "wrong", "labeled_points", "seconds", "fps", "peak_rss_mb", "error",
@@ -26,9 +26,11 @@ CASE_KEYS = {"case", "protocol", "template_source", "target", "mode", "frames", 
 SUMMARY_KEYS = {"target", "runs", "scored", "failed", "failed_cases", "meets_target"}
 
 
-@pytest.mark.skipif(not (STATIC.exists() and MOTION.exists()),
-                    reason=f"real data not found under {DATA}")
-def test_one_tiny_case_prints_strict_json():
+def test_one_tiny_case_prints_strict_json(data):
+    data(STATIC)  # skips without them, fails if they changed
+    data(MOTION)
+    if DATA != ROOT.parent / "shared" / "data":
+        pytest.skip(f"the script reads ../shared/data only, not {DATA}")
     proc = subprocess.run(
         [sys.executable, str(SCRIPT), "--protocol", "a", "--cases", "PiG_Calibration3_FF",
          "--max-frames", "60", "--extras", "", "--timeout", "300"],

@@ -2,7 +2,8 @@
 cases per failure class of issue 13, and the commands each case is run through.
 
 ``build_corpus(folder)`` writes the files and returns the cases; files of ``../shared/data``
-that are absent leave their cases out. Run ``python tests/hardening/table.py`` to count the
+(tests/_data.py: registered with their sha256, a changed one fails) that are absent leave
+their cases out. Run ``python tests/hardening/table.py`` to count the
 outcomes (tried, clean exit 2, traceback, signal, hang, partial output, input modified).
 """
 
@@ -12,6 +13,7 @@ import json
 import os
 import stat
 import struct
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +21,10 @@ import numpy as np
 
 from mocapkit.io._c3d_layout import parse_layout
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+if str(Path(__file__).resolve().parents[1]) not in sys.path:  # run by table.py, not pytest
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _data import data_path  # noqa: E402
+
 PC_REAL = "btkdata/Input/C3DSamples/c3d.org/sample02/pc_real.c3d"
 OPTOTRAK = "ezc3d-testFiles/Optotrak.c3d"
 WALK_TRC = "opensim-models/Pipelines/Gait2354_Simbody/subject01_walk1.trc"
@@ -104,8 +109,8 @@ def patch_label_bytes(buf: bytes, raw: bytes) -> bytes:
 
 # -- builders ---------------------------------------------------------------------------------
 def _src(rel: str) -> Path | None:
-    path = DATA / rel
-    return path if path.exists() else None
+    """The shared file ``rel``, checked against its sha256; None when absent."""
+    return data_path(rel)
 
 
 def _write(folder: Path, name: str, data: bytes | str) -> Path:
@@ -297,7 +302,7 @@ def _class3(folder: Path) -> list[Case]:
                  ["label", str(path), "-t", str(tmpl), "-o", "{out}/l.c3d"]]
     cases.append(Case("c3_frames_20000_points", 3, [path], cmds))
     if tmpl:
-        pc = DATA / PC_REAL
+        pc = _src(PC_REAL)  # there: the template is learned from it
         cases.append(Case("c3_subjects_1000", 3, [pc, tmpl],
                           [["label", str(pc), "-t", str(tmpl), "--subjects", "1000",
                             "-o", "{out}/l.c3d"]]))
@@ -305,7 +310,7 @@ def _class3(folder: Path) -> list[Case]:
                           [["identify", str(pc), "-t", str(folder / "c3_huge.toml"),
                             "-o", "{out}/o.c3d"]]))  # past the 500-marker limit: refused
     if _src(PC_REAL):
-        b = (DATA / PC_REAL).read_bytes()
+        b = _src(PC_REAL).read_bytes()
         p = _write(folder, "c3_labels_7dims.c3d",
                    patch_dims(b, "POINT", "LABELS", [255] * 7))
         cases.append(Case("c3_labels_7x255", 3, [p], _c3d_commands(p)))

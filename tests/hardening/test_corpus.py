@@ -17,8 +17,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from corpus import DATA, build_corpus  # noqa: E402
+from corpus import build_corpus  # noqa: E402
 from harness import run_case  # noqa: E402
+
+from _data import DATA  # noqa: E402  (the shared data folder)
 
 FULL = bool(os.environ.get("MOCAPKIT_HARDENING_FULL"))
 

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from tests.conftest import data_file
+
+from _data import data_file
 
 HERE = Path(__file__).resolve().parent
 SOURCES = ["btkdata/Input/C3DSamples/c3d.org/sample02/pc_real.c3d",

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from _data import data_file
 from mocapkit._backend import core
 from mocapkit.identify import Matcher, estimate_reference, rigid_align
 from mocapkit.io import read, read_pointcloud
@@ -23,11 +22,8 @@ def _key(res):
 
 @pytest.fixture(scope="module")
 def boards():
-    folder = Path(__file__).resolve().parents[2].parent / "shared" / "data" / BOARDS
-    if not (folder / "8Board1.txt").exists():
-        pytest.skip(f"real data not available: {folder / '8Board1.txt'}")
-    seq = read_pointcloud(folder / "8Board1.txt")
-    seed = read_seed_links(folder / "8Board_marker_templates.txt", tolerance=3.0)
+    seq = read_pointcloud(data_file(BOARDS + "8Board1.txt"))
+    seed = read_seed_links(data_file(BOARDS + "8Board_marker_templates.txt"), tolerance=3.0)
     return seq, seed, estimate_reference(seq, seed, n_frames=200)
 
 

@@ -1,5 +1,8 @@
 """Read -> write -> read of every readable C3D and TRC in ../shared/data reproduces points,
-labels, rate, units, first frame, the NaN pattern and analog data."""
+labels, rate, units, first frame, the NaN pattern and analog data.
+
+"Every" is every one of tests/data_registry.sha256 (tests/_data.py), and a test checks
+that the folder holds no capture the registry misses."""
 
 from pathlib import Path
 
@@ -7,12 +10,11 @@ import ezc3d
 import numpy as np
 import pytest
 
+from _data import DATA, REGISTRY, registered
 from mocapkit.errors import InputFileError
 from mocapkit.io import read, write
 
-# The same folder the `data` fixture reads; importing it from conftest would pick whichever
-# conftest.py module pytest loaded last.
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+PATTERNS = {"c3d": ("*.c3d", "*.C3D"), "trc": ("*.trc",)}
 
 UNREADABLE = {  # ezc3d cannot read these; they are bad-input cases
     "btkdata/Input/C3DSamples/c3d.org/sample06/MACsample.c3d",
@@ -23,21 +25,27 @@ UNREADABLE = {  # ezc3d cannot read these; they are bad-input cases
 
 
 def _files(*patterns):
-    if not DATA.exists():
-        return [pytest.param(None, marks=pytest.mark.skip(
-            reason=f"real data not available: {DATA} is absent"))]
-    found = sorted({p for pat in patterns for p in DATA.rglob(pat)})
-    return [str(p.relative_to(DATA)) for p in found
-            if str(p.relative_to(DATA)) not in UNREADABLE]
+    """The registered captures (each test skips on its own when its file is absent)."""
+    return [rel for rel in registered(*patterns) if rel not in UNREADABLE]
 
 
-C3D_FILES = _files("*.c3d", "*.C3D")
-TRC_FILES = _files("*.trc")
+C3D_FILES = _files(*PATTERNS["c3d"])
+TRC_FILES = _files(*PATTERNS["trc"])
 CROSS = ["btkdata/Input/C3DSamples/PiG/PiG_Motion-FlatFoot-Full.c3d",
          "kineticstoolkit/data/kinematics_tennis_serve_nan.c3d",
          "opensim-automated-pipeline/tutorial/experimental_data/task.c3d",
          "opensim-core/OpenSim/Common/Test/dataWithBlanksForMissingMarkers.trc",
          "libmocap/box.trc"]
+
+
+def test_every_capture_of_the_folder_is_registered():
+    if not DATA.is_dir():
+        pytest.skip(f"real data not available: {DATA} is absent")
+    found = {str(p.relative_to(DATA)) for pats in PATTERNS.values() for pat in pats
+             for p in DATA.rglob(pat)}
+    new = sorted(found - set(REGISTRY))
+    assert not new, (f"captures of {DATA} missing from tests/data_registry.sha256 (print "
+                     f"their lines with `python tests/_data.py PATH...`): {new}")
 
 
 def _assert_same(a, b, exact: bool):

@@ -4,7 +4,6 @@ parts, template calibrated to the subject (``label(adapt=...)``)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from mocapkit.template import build_template
 from mocapkit.track import adapt_template, label
 from mocapkit.trial import Trial
 
-DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "auto-marker-label" / "data"
+AML = "auto-marker-label/data/"  # of the shared data folder (the `data` fixture)
 
 # segment: parent, joint offset in the parent (m), swing axis, amplitude (rad), frequency
 SEGMENTS = {
@@ -178,12 +177,11 @@ def test_label_command_adapts(template, tmp_path):
             assert set(template.marker_names) <= set(written.labels)
 
 
-@pytest.mark.skipif(not (DATA / "S09_KneeltoRun02.c3d").exists(),
-                    reason="needs ../shared/data/auto-marker-label (S09 and its "
-                           "transfer-learning trials), not in this checkout")
-def test_real_other_subject_is_labeled_with_rigid_plates():
-    tpl = build_template(read(DATA / "transfer_learning_data" / "KneeltoProne01.c3d"))[0]
-    res = label(read(DATA / "S09_KneeltoRun02.c3d"), [tpl], calibrate=False)
+def test_real_other_subject_is_labeled_with_rigid_plates(data):
+    # S09 and a transfer-learning trial of another subject (auto-marker-label)
+    subject = data(AML + "S09_KneeltoRun02.c3d")
+    tpl = build_template(read(data(AML + "transfer_learning_data/KneeltoProne01.c3d")))[0]
+    res = label(read(subject), [tpl], calibrate=False)
     assert tpl.name in res.stats["adapted"]
     a = res.assigned >= 0
     assert (a.mean(axis=1) >= 0.5).mean() > 0.9  # most frames, most kept markers
