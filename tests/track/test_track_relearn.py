@@ -104,10 +104,33 @@ def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned(data
     twice = label(case.data, templates)
     assert "calibrated" in once.stats and "calibrated" in twice.stats
     info = twice.stats["relabeled"]
-    assert info["kept"] == "merged" and info["learned_markers"] >= 25
+    assert info["kept"] == "merged" and info["learned_markers"] == 35
     assert info["merged_labeled"] == int((twice.labels >= 0).sum())
     m1, m2 = name_metrics(once, truth), name_metrics(twice, truth)
-    # measured: 86.76 % -> 88.96 % right, 0.83 % -> 0.79 % wrong
-    assert m2["accuracy"] >= m1["accuracy"] + 0.01
+    # measured: 86.76 % -> 98.69 % right, 0.83 % -> 0.79 % wrong: the right foot (RHEE,
+    # RTOE), which the calibrated labeling never found, joins the learned template by
+    # the static template's links to the ankle marker and is found
+    assert m2["accuracy"] >= m1["accuracy"] + 0.08
     assert m2["wrong_rate"] <= m1["wrong_rate"] + 0.001
     assert twice.names == once.names and twice.templates[0].name == templates[0].name
+
+
+def test_markers_never_labeled_join_the_learned_template_by_their_nearest_links():
+    from mocapkit.track._relearn import learned_template
+
+    # a, b, c learned from the labeling; d (never labeled) sits 50 mm from c, far from a
+    ref = np.array([[0.0, 0, 0], [100, 0, 0], [0, 100, 0], [0, 150, 0]])
+    tpl = Template("T", [Marker(m) for m in "abcd"],
+                   [Link("a", "b", 100, 100), Link("a", "c", 100, 100),
+                    Link("b", "c", 141, 142), Link("c", "d", 50, 50), Link("a", "d", 150, 150)],
+                   reference=ref, rigid_groups=[["c", "d"]])
+    rng = np.random.default_rng(1)
+    pos = np.repeat(ref[None], 100, axis=0) + rng.normal(0, 0.5, (100, 4, 3))
+    pos[:, 3] = np.nan  # d never labeled
+    out = learned_template(tpl, pos, rate=100.0, units="mm")
+    assert out.marker_names == ["a", "b", "c", "d"] and out.name == "T"
+    to_d = {ln.pair: ln for ln in out.links if "d" in ln.pair}
+    # c-d kept (the nearest, loosened by 4 mm + 5 %), a-d dropped (3 times farther)
+    assert set(to_d) == {frozenset("cd")}
+    assert to_d[frozenset("cd")].min == pytest.approx(50 - 4 - 2.5)
+    assert np.isnan(out.reference[3]).all() and np.isfinite(out.reference[:3]).all()

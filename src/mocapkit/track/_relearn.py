@@ -22,6 +22,7 @@ import numpy as np
 from mocapkit.template import build_template
 from mocapkit.template.model import Template
 from mocapkit.trial import Trial
+from mocapkit.units import mm_per_unit
 
 # links whose learned range exceeds the template's by less than this (mm) are not worth a
 # second labeling
@@ -38,6 +39,14 @@ RELEARN_SHARE = 0.1
 # output (``label --save-template``): the labeled frames hold most of the trial's poses
 LEARNED_STRETCH_MM = 3.0
 MIN_LABELED = 0.2  # share of a marker's frames a labeling must hold to learn from it
+# A marker the labeling never found joins the learned template by the template's links to
+# its nearest learned markers (within this factor of the nearest one's distance), loosened
+# by JOINT_MM + JOINT_REL of their length (the link may cross a joint: PiG's heel to the
+# ankle marker), and by its links within its rigid group. Looser (8 mm + 10 %) found as
+# many markers on bench_label_transfer (a) with more wrong labels (PiG Hole fragments
+# 1.7 -> 3.4 %)
+NEAR_FACTOR = 1.5
+JOINT_MM, JOINT_REL = 4.0, 0.05
 
 
 def link_samples(positions: np.ndarray, slots: np.ndarray, template: Template) -> list:
@@ -143,5 +152,56 @@ def learned_template(template: Template, positions: np.ndarray, rate: float,
     keep = [m for m, s in zip(template.marker_names, seen, strict=True) if s]
     trial = Trial(positions[:, seen], keep, rate=rate, units=units)
     learned = build_template(trial, stretch=LEARNED_STRETCH_MM)[0]
-    return dataclasses.replace(learned, name=template.name)
+    return _with_unlearned(dataclasses.replace(learned, name=template.name), template)
+
+
+def _with_unlearned(learned: Template, template: Template) -> Template:
+    """``learned`` with ``template``'s markers it lacks, tied by ``template``'s links
+    (see :data:`NEAR_FACTOR`); a marker with no such link is left out."""
+    have = set(learned.marker_names)
+    missing = [m for m in template.marker_names if m not in have]
+    if not missing or template.reference is None:
+        return learned
+    ref = {m: template.reference[template.index(m)] for m in template.marker_names}
+    group_of = {m: k for k, g in enumerate(template.rigid_groups) for m in g}
+    per_mm = 1.0 / mm_per_unit(template.units)
+    added, links = [], []
+    for m in missing:
+        own = []
+        for link in template.links:
+            if m not in link.pair:
+                continue
+            other = link.b if link.a == m else link.a
+            same = group_of.get(m) is not None and group_of.get(m) == group_of.get(other)
+            if same and other in missing:
+                own.append((link, 0.0, 0.0))
+            elif other in have:
+                own.append((link, float(np.linalg.norm(ref[m] - ref[other])), 1.0))
+        near = [d for _, d, to_learned in own if to_learned]
+        if not near:
+            continue
+        for link, d, to_learned in own:
+            if to_learned and d > NEAR_FACTOR * min(near):
+                continue
+            slack = to_learned * (JOINT_MM * per_mm + JOINT_REL * link.max)
+            links.append(dataclasses.replace(link, min=link.min - slack,
+                                             max=link.max + slack))
+        added.append(m)
+    if not added:
+        return learned
+    order = [m for m in template.marker_names if m in have or m in added]
+    marker = {mk.name: mk for mk in learned.markers}
+    marker.update({mk.name: mk for mk in template.markers if mk.name in added})
+    idx = {m: i for i, m in enumerate(learned.marker_names)}
+    reference = None
+    if learned.reference is not None:
+        reference = np.full((len(order), 3), np.nan)
+        for i, m in enumerate(order):
+            if m in idx:
+                reference[i] = learned.reference[idx[m]]
+    pairs = set()
+    links = [ln for ln in links if ln.a in order and ln.b in order
+             and not (ln.pair in pairs or pairs.add(ln.pair))]
+    return dataclasses.replace(learned, markers=[marker[m] for m in order],
+                               links=learned.links + links, reference=reference)
 
