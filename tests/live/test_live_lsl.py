@@ -79,9 +79,11 @@ def test_publish_lsl_delivers_every_frame(synthetic):
 
     reader = threading.Thread(target=read_stream, daemon=True)
     reader.start()
-    res = run_live(FileSource(trial, speed=1.0), templates, lsl="mocapkit-test-labels",
+    # at a quarter of its speed (8 s) the inlet has 100 frames (4 s) to resolve the
+    # stream and connect: at full speed (1 s) a loaded CI machine once missed it
+    res = run_live(FileSource(trial, speed=0.25), templates, lsl="mocapkit-test-labels",
                    interim=None)
-    reader.join(timeout=10)
+    reader.join(timeout=15)
     live = res.label_result()
     T, n = len(live.names), len(got)
     assert trial.n_frames - 100 <= n <= trial.n_frames  # the inlet connects in time
