@@ -21,7 +21,8 @@ import numpy as np
 
 from mocapkit.io import read
 from mocapkit.template import acceptance, build_template, find_symmetries, template_columns
-from mocapkit.template._lengths import MM_PER_UNIT, pair_lengths
+from mocapkit.template._lengths import pair_lengths
+from mocapkit.units import mm_per_unit
 
 TRIALS = [
     "btkdata/Input/C3DSamples/PiG/PiG_Motion-FlatFoot-Full.c3d",
@@ -43,7 +44,7 @@ def bench(path: Path) -> dict:
     t0 = time.perf_counter()
     (t,) = build_template(trial)
     t_build = time.perf_counter() - t0
-    mm = MM_PER_UNIT[t.units]
+    mm = mm_per_unit(t.units)
     acc = acceptance(t, trial)
     x = trial.positions[:, template_columns(t, trial)]
     full = ~np.isnan(x).any(axis=(1, 2))
