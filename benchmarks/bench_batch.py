@@ -33,9 +33,11 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-REAL = ["btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF_N18.c3d",
-        "btkdata/Input/C3DSamples/c3d.org/sample01/Eb015pr.c3d",
-        "btkdata/Input/TRCSamples/Gait.trc"]
+REAL = [
+    "btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF_N18.c3d",
+    "btkdata/Input/C3DSamples/c3d.org/sample01/Eb015pr.c3d",
+    "btkdata/Input/TRCSamples/Gait.trc",
+]
 
 
 def _study(root: Path, n: int) -> tuple[Path, list[str]]:
@@ -54,8 +56,9 @@ def _study(root: Path, n: int) -> tuple[Path, list[str]]:
         lines += [f'[folder."s{k}"]', f'template = ["{src}"]']
     manifest = root / "study.toml"
     manifest.write_text("\n".join(lines) + "\n")
-    return manifest, [str(s.relative_to(DATA)) if s.is_relative_to(DATA) else s.name
-                      for s in sources]
+    return manifest, [
+        str(s.relative_to(DATA)) if s.is_relative_to(DATA) else s.name for s in sources
+    ]
 
 
 def _synthetic(root: Path) -> Path:
@@ -100,8 +103,13 @@ def _on_cluster(manifest: Path, out: Path, workers: int, warm) -> dict:
         wall = time.perf_counter() - t1
     assert res.exit_code == 0, [t.error for t in res.failed]
     inside = sum(t.seconds for t in res.trials)
-    return {"workers": workers, "wall_s": round(wall, 3), "startup_s": round(start, 3),
-            "task_s": round(inside, 3), "cpu_s": res.summary.cpu_seconds}
+    return {
+        "workers": workers,
+        "wall_s": round(wall, 3),
+        "startup_s": round(start, 3),
+        "task_s": round(inside, 3),
+        "cpu_s": res.summary.cpu_seconds,
+    }
 
 
 def _warm_task(manifest: Path, out: Path):
@@ -130,21 +138,32 @@ def main() -> None:
         many = _on_cluster(manifest, root / "many", args.workers, warm)
     n = args.trials
     overhead = (one["wall_s"] - loop_wall) / n
-    print(json.dumps({
-        "trials": n, "sources": sources, "steps": "label,fill (auto)",
-        "loop": {"wall_s": round(loop_wall, 3), "cpu_s": round(loop_cpu, 3),
-                 "per_trial_s": round(loop_wall / n, 3)},
-        "one_worker": one, f"{args.workers}_workers": many,
-        "speedup": round(one["wall_s"] / many["wall_s"], 3),
-        "speedup_vs_loop": round(loop_wall / many["wall_s"], 3),
-        "overhead_per_trial_s": round(overhead, 4),
-        "overhead_pct": round(100 * overhead * n / loop_wall, 2),
-        "dispatch_per_trial_s": round((one["wall_s"] - one["task_s"]) / n, 4),
-        "dispatch_pct": round(100 * (one["wall_s"] - one["task_s"]) / one["task_s"], 2),
-        # CPU of the worker process (its event loop and heartbeats included) against the
-        # loop's: the overhead a busy shared machine does not blur
-        "cpu_overhead_pct": round(100 * (one["cpu_s"] - loop_cpu) / loop_cpu, 2),
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "trials": n,
+                "sources": sources,
+                "steps": "label,fill (auto)",
+                "loop": {
+                    "wall_s": round(loop_wall, 3),
+                    "cpu_s": round(loop_cpu, 3),
+                    "per_trial_s": round(loop_wall / n, 3),
+                },
+                "one_worker": one,
+                f"{args.workers}_workers": many,
+                "speedup": round(one["wall_s"] / many["wall_s"], 3),
+                "speedup_vs_loop": round(loop_wall / many["wall_s"], 3),
+                "overhead_per_trial_s": round(overhead, 4),
+                "overhead_pct": round(100 * overhead * n / loop_wall, 2),
+                "dispatch_per_trial_s": round((one["wall_s"] - one["task_s"]) / n, 4),
+                "dispatch_pct": round(100 * (one["wall_s"] - one["task_s"]) / one["task_s"], 2),
+                # CPU of the worker process (its event loop and heartbeats included) against the
+                # loop's: the overhead a busy shared machine does not blur
+                "cpu_overhead_pct": round(100 * (one["cpu_s"] - loop_cpu) / loop_cpu, 2),
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

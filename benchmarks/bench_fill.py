@@ -38,8 +38,11 @@ from mocapkit.io import read  # noqa: E402
 from mocapkit.trial import Trial  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-CMU = ("mocaprecovery/data/85_12.c3d", "mocaprecovery/data/135_02.c3d",
-       "nimblephysics/data/c3d/cmu_02_05.c3d")
+CMU = (
+    "mocaprecovery/data/85_12.c3d",
+    "mocaprecovery/data/135_02.c3d",
+    "nimblephysics/data/c3d/cmu_02_05.c3d",
+)
 METHODS = ("linear", "spline", "woltring", "pattern", "rigid", "pca", "average", "auto")
 
 
@@ -51,11 +54,16 @@ def _r(value: float | None, digits: int) -> float | None:
 def _summary(result: dict) -> dict:
     out = {}
     for sc in result["scenarios"]:
-        out[sc["name"]] = {m: {"rmse_cm": _r(r["rmse_cm"], 3),
-                               "rmse_coord_cm": _r(r["rmse_coord_cm"], 3),
-                               "mean_error_mm": _r(r["mean_error_mm"], 2),
-                               "unfilled": r["n_unfilled"], "seconds": r["seconds"]}
-                           for m, r in sc["results"].items()}
+        out[sc["name"]] = {
+            m: {
+                "rmse_cm": _r(r["rmse_cm"], 3),
+                "rmse_coord_cm": _r(r["rmse_coord_cm"], 3),
+                "mean_error_mm": _r(r["mean_error_mm"], 2),
+                "unfilled": r["n_unfilled"],
+                "seconds": r["seconds"],
+            }
+            for m, r in sc["results"].items()
+        }
     return out
 
 
@@ -64,8 +72,13 @@ def _synthetic_long_trial(minutes: float = 10.0, rate: float = 100.0, seed: int 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from conftest import make_body_trial
 
-    t = make_body_trial(n_frames=int(minutes * 60 * rate), rate=rate, seed=seed,
-                        n_segments=6, markers_per_segment=10)
+    t = make_body_trial(
+        n_frames=int(minutes * 60 * rate),
+        rate=rate,
+        seed=seed,
+        n_segments=6,
+        markers_per_segment=10,
+    )
     rng = np.random.default_rng(seed)
     t.positions += rng.normal(scale=0.5, size=t.positions.shape)
     return t
@@ -79,7 +92,7 @@ def _with_gaps(t: Trial, fraction: float, seed: int = 0) -> tuple[Trial, np.ndar
     for _ in range(n_gap):
         n = int(rng.choice(lengths))
         s = int(rng.integers(1, t.n_frames - n - 1))
-        mask[s:s + n, int(rng.integers(t.n_markers))] = True
+        mask[s : s + n, int(rng.integers(t.n_markers))] = True
     out = t.copy()
     out.positions[mask] = np.nan
     return out, mask
@@ -95,13 +108,20 @@ def speed(quick: bool) -> dict:
     out, report = fill(trial, method="auto", lstm=False)
     t_auto, c_auto = time.perf_counter() - t0, time.process_time() - c0
     # CPU time is the one-core figure: the machine is shared, wall time includes waiting
-    return {"frames": truth.n_frames, "markers": truth.n_markers, "rate": truth.rate,
-            "gaps": report["n_gaps"], "missing_fraction": round(float(mask.mean()), 4),
-            "auto_cpu_seconds": round(c_auto, 2), "auto_wall_seconds": round(t_auto, 2),
-            "spline_cpu_seconds": round(c_ref, 2), "spline_wall_seconds": round(t_ref, 2),
-            "auto_over_spline_cpu": round(c_auto / c_ref, 2),
-            "auto_rmse_mm": round(fill_errors(truth, out, mask)["rmse_cm"] * 10, 2),
-            "spline_rmse_mm": round(fill_errors(truth, ref, mask)["rmse_cm"] * 10, 2)}
+    return {
+        "frames": truth.n_frames,
+        "markers": truth.n_markers,
+        "rate": truth.rate,
+        "gaps": report["n_gaps"],
+        "missing_fraction": round(float(mask.mean()), 4),
+        "auto_cpu_seconds": round(c_auto, 2),
+        "auto_wall_seconds": round(t_auto, 2),
+        "spline_cpu_seconds": round(c_ref, 2),
+        "spline_wall_seconds": round(t_ref, 2),
+        "auto_over_spline_cpu": round(c_auto / c_ref, 2),
+        "auto_rmse_mm": round(fill_errors(truth, out, mask)["rmse_cm"] * 10, 2),
+        "spline_rmse_mm": round(fill_errors(truth, ref, mask)["rmse_cm"] * 10, 2),
+    }
 
 
 def tennis(data: Path) -> dict:
@@ -113,9 +133,13 @@ def tennis(data: Path) -> dict:
         t0 = time.perf_counter()
         filled, _ = fill(holes, method=m)
         e = fill_errors(truth, filled, mask)
-        out[m] = {"rmse_cm": _r(e["rmse_cm"], 3), "rmse_coord_cm": _r(e["rmse_coord_cm"], 3),
-                  "mean_error_mm": _r(e["mean_error_mm"], 2), "unfilled": e["n_unfilled"],
-                  "seconds": round(time.perf_counter() - t0, 2)}
+        out[m] = {
+            "rmse_cm": _r(e["rmse_cm"], 3),
+            "rmse_coord_cm": _r(e["rmse_coord_cm"], 3),
+            "mean_error_mm": _r(e["mean_error_mm"], 2),
+            "unfilled": e["n_unfilled"],
+            "seconds": round(time.perf_counter() - t0, 2),
+        }
     return out
 
 
@@ -133,8 +157,9 @@ def main(argv=None) -> int:
     result["tennis"] = tennis(args.data)
     result["seed"] = {}
     for k, rel in enumerate(CMU[:1] if args.quick else CMU):
-        res = protocols.run_protocol(read(args.data / rel), "seed", list(METHODS),
-                                     repeats=2 if args.quick else 6, seed=0)
+        res = protocols.run_protocol(
+            read(args.data / rel), "seed", list(METHODS), repeats=2 if args.quick else 6, seed=0
+        )
         result["seed"][rel] = _summary(res)
         if k == 0 and args.png:
             import matplotlib
@@ -144,8 +169,12 @@ def main(argv=None) -> int:
 
             fig, _ = plot_fill_errors(res, metric="rmse_coord_cm")
             fig.savefig(args.png, dpi=110, bbox_inches="tight")
-    res = protocols.run_protocol(read(args.data / CMU[0]), "kucherenko",
-                                 ["linear", "spline", "woltring", "pca", "auto"], seed=0)
+    res = protocols.run_protocol(
+        read(args.data / CMU[0]),
+        "kucherenko",
+        ["linear", "spline", "woltring", "pca", "auto"],
+        seed=0,
+    )
     result["kucherenko"] = {CMU[0]: _summary(res)}
     print(json.dumps(result, indent=1))
     return 0

@@ -46,11 +46,13 @@ from mocapkit.units import mm_per_unit  # noqa: E402
 
 METHODS = bench_fill.METHODS[:-1] + ("lstm", "auto")
 # where INFLATION was chosen; the tests' capture (ezc3d-testFiles/Qualisys.c3d) is not here
-CALIBRATION = ("opensim-models/Pipelines/Rajagopal/ExpData/motion_capture_run.trc",
-               "btkdata/Input/TRCSamples/SprintMotion.trc",
-               "addbiomechanics/server/engine/tests/data/stairdown/markers.trc",
-               "nimblephysics/data/c3d/JA1Gait35.c3d",
-               "opensim-models/Pipelines/Hamner/subject02_running.trc")
+CALIBRATION = (
+    "opensim-models/Pipelines/Rajagopal/ExpData/motion_capture_run.trc",
+    "btkdata/Input/TRCSamples/SprintMotion.trc",
+    "addbiomechanics/server/engine/tests/data/stairdown/markers.trc",
+    "nimblephysics/data/c3d/JA1Gait35.c3d",
+    "opensim-models/Pipelines/Hamner/subject02_running.trc",
+)
 
 
 class Pool:
@@ -80,8 +82,7 @@ def score(truth, trial, mask, method: str, pool: Pool | None) -> dict:
     ok = np.isfinite(err)
     if pool is not None:
         pool.add(method, err[ok], sig[ok])
-    return summary(err[ok], sig[ok]) | {"unfilled": int((~ok).sum()),
-                                        "seconds": round(seconds, 2)}
+    return summary(err[ok], sig[ok]) | {"unfilled": int((~ok).sum()), "seconds": round(seconds, 2)}
 
 
 def summary(err: np.ndarray, sig: np.ndarray) -> dict:
@@ -89,10 +90,13 @@ def summary(err: np.ndarray, sig: np.ndarray) -> dict:
         return {"rmse_coord_cm": None, "coverage_95": None, "median_sigma_mm": None, "n": 0}
     # the factor on sigma that would make the coverage exactly 95 % here
     factor = float(np.nanquantile(err / np.maximum(sig, 1e-12), 0.95)) / RADIUS_95
-    return {"rmse_coord_cm": round(float(np.sqrt(np.mean(err ** 2) / 3)) / 10, 3),
-            "coverage_95": round(float(np.mean(err <= RADIUS_95 * sig)), 3),
-            "median_sigma_mm": round(float(np.nanmedian(sig)), 2), "n": int(err.size),
-            "factor_for_95": round(factor, 3)}
+    return {
+        "rmse_coord_cm": round(float(np.sqrt(np.mean(err**2) / 3)) / 10, 3),
+        "coverage_95": round(float(np.mean(err <= RADIUS_95 * sig)), 3),
+        "median_sigma_mm": round(float(np.nanmedian(sig)), 2),
+        "n": int(err.size),
+        "factor_for_95": round(factor, 3),
+    }
 
 
 def run_scenarios(truth, scenarios, methods, pool: Pool | None) -> dict:
@@ -102,20 +106,24 @@ def run_scenarios(truth, scenarios, methods, pool: Pool | None) -> dict:
         trial = hide(truth, mask, note=sc.name)
         res = {m: score(truth, trial, mask, m, pool) for m in methods}
         out[sc.name] = res
-        print(json.dumps({"scenario": sc.name, **{m: r.get("coverage_95") for m, r in
-                                                  res.items()}}), file=sys.stderr)
+        print(
+            json.dumps({"scenario": sc.name, **{m: r.get("coverage_95") for m, r in res.items()}}),
+            file=sys.stderr,
+        )
     return out
 
 
-def test_parts(data: Path, methods, repeats: int, files, pool: Pool,
-               protocol_names=("seed", "kucherenko")) -> dict:
+def test_parts(
+    data: Path, methods, repeats: int, files, pool: Pool, protocol_names=("seed", "kucherenko")
+) -> dict:
     out = {}
     for key in files:
         truth = bench_lstm.test_part(read(data / bench_lstm.FILES[key]))
         for protocol in protocol_names:
             t = protocols.prepare_truth(truth, protocol)
             out[f"{key} {protocol}"] = run_scenarios(
-                t, bench_lstm.scenarios(t, protocol, repeats), methods, pool)
+                t, bench_lstm.scenarios(t, protocol, repeats), methods, pool
+            )
     return out
 
 
@@ -124,15 +132,16 @@ def whole_files(data: Path, methods, repeats: int, files, pool: Pool) -> dict:
     for rel in files:
         truth = read(data / rel)
         out[f"{rel} seed"] = run_scenarios(
-            truth, protocols.build_scenarios(truth, "seed", 0, repeats=repeats), methods, pool)
+            truth, protocols.build_scenarios(truth, "seed", 0, repeats=repeats), methods, pool
+        )
     truth = protocols.prepare_truth(read(data / bench_fill.CMU[0]), "kucherenko")
     out[f"{bench_fill.CMU[0]} kucherenko"] = run_scenarios(
-        truth, protocols.build_scenarios(truth, "kucherenko", 0), methods, pool)
+        truth, protocols.build_scenarios(truth, "kucherenko", 0), methods, pool
+    )
     truth = read(data / "kineticstoolkit/data/kinematics_tennis_serve.c3d")
     holes = read(data / "kineticstoolkit/data/kinematics_tennis_serve_nan.c3d")
     mask = holes.missing & ~truth.missing
-    out["tennis serve, its own gaps"] = {m: score(truth, holes, mask, m, pool)
-                                         for m in methods}
+    out["tennis serve, its own gaps"] = {m: score(truth, holes, mask, m, pool) for m in methods}
     return out
 
 
@@ -172,8 +181,14 @@ def reliability_png(pool: Pool, methods, path: str, title: str) -> None:
         bins = np.array_split(pairs[order], 10)
         s = [b[:, 1].mean() for b in bins]
         e = [np.sqrt(np.mean(b[:, 0] ** 2) / 3) for b in bins]
-        ax.loglog(s, e, "o-" if m == "auto" else ".-", lw=2.2 if m == "auto" else 1,
-                  label=m, ms=5 if m == "auto" else 3)
+        ax.loglog(
+            s,
+            e,
+            "o-" if m == "auto" else ".-",
+            lw=2.2 if m == "auto" else 1,
+            label=m,
+            ms=5 if m == "auto" else 3,
+        )
         top = max(top, max(s), max(e))
     ax.loglog([0.1, top * 1.5], [0.1, top * 1.5], "k--", lw=0.8, label="calibrated")
     ax.set_xlabel("stated sigma, mm (mean of a decile)")
@@ -188,8 +203,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="one CMU file, 2 repeats")
     ap.add_argument("--data", type=Path, default=bench_fill.DATA)
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--parts", default="test_parts,whole_files",
-                    help="test_parts, whole_files, calibration (comma-separated)")
+    ap.add_argument(
+        "--parts",
+        default="test_parts,whole_files",
+        help="test_parts, whole_files, calibration (comma-separated)",
+    )
     ap.add_argument("--repeats", type=int, default=6)
     ap.add_argument("--protocols", default="seed,kucherenko", help="of the test parts")
     ap.add_argument("--png", help="reliability diagram of the test parts")
@@ -202,25 +220,35 @@ def main(argv=None) -> int:
     keys = list(bench_lstm.FILES)[:1] if args.quick else list(bench_lstm.FILES)
     cmu = bench_fill.CMU[:1] if args.quick else bench_fill.CMU
     parts = args.parts.split(",")
-    result: dict = {"radius_95_sigmas": RADIUS_95, "methods": methods,
-                    "coverage": "share of hidden samples with 3D error <= 2.795 sigma"}
+    result: dict = {
+        "radius_95_sigmas": RADIUS_95,
+        "methods": methods,
+        "coverage": "share of hidden samples with 3D error <= 2.795 sigma",
+    }
     pools = {}
     for part in parts:
         pools[part] = Pool()
         t0 = time.perf_counter()
         if part == "test_parts":
-            rows = test_parts(args.data, methods, repeats, keys, pools[part],
-                              args.protocols.split(","))
+            rows = test_parts(
+                args.data, methods, repeats, keys, pools[part], args.protocols.split(",")
+            )
         elif part == "whole_files":
             rows = whole_files(args.data, methods, repeats, cmu, pools[part])
         else:
             rows = calibration(args.data, methods, pools[part])
-        result[part] = {"pooled": pooled(pools[part], methods), "scenarios": rows,
-                        "seconds": round(time.perf_counter() - t0, 1)}
+        result[part] = {
+            "pooled": pooled(pools[part], methods),
+            "scenarios": rows,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
     if args.png and "test_parts" in pools:
-        reliability_png(pools["test_parts"], methods, args.png,
-                        "CMU test parts (never seen by the learned model), seed + "
-                        "Kucherenko masks")
+        reliability_png(
+            pools["test_parts"],
+            methods,
+            args.png,
+            "CMU test parts (never seen by the learned model), seed + Kucherenko masks",
+        )
     print(json.dumps(result, indent=1))
     return 0
 

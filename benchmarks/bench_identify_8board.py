@@ -69,9 +69,12 @@ def label_swaps(tracks: list[np.ndarray]) -> int:
 
 
 def evaluate(seq, templates, **kwargs) -> dict:
-    matcher = Matcher(templates, max_missing=kwargs.pop("max_missing", None),
-                      relax=kwargs.pop("relax", 2.0),
-                      ambiguity=kwargs.pop("ambiguity", AMBIGUITY_MARGIN))
+    matcher = Matcher(
+        templates,
+        max_missing=kwargs.pop("max_missing", None),
+        relax=kwargs.pop("relax", 2.0),
+        ambiguity=kwargs.pop("ambiguity", AMBIGUITY_MARGIN),
+    )
     res = matcher.identify_sequence(seq, **kwargs)
     found = np.zeros((seq.n_frames, len(templates)), dtype=bool)
     complete = np.zeros_like(found)
@@ -91,8 +94,7 @@ def evaluate(seq, templates, **kwargs) -> dict:
         "flip_marker_jumps": flip_markers,
         "flip_frames_after_frame1": flips(tail)[0],
         "label_swap_frames": label_swaps(tracks),
-        "budget_exhausted_frames": int(sum("budget_exhausted" in r.flags
-                                           for r in res.frames)),
+        "budget_exhausted_frames": int(sum("budget_exhausted" in r.flags for r in res.frames)),
         "ms_per_frame_median": float(np.median(ms)),
         "ms_per_frame_p95": float(np.percentile(ms, 95)),
         "cpu_ms_per_frame_median": float(np.median(cpu_ms)),
@@ -103,12 +105,17 @@ def evaluate(seq, templates, **kwargs) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--data", default=str(Path(__file__).resolve().parents[1].parent
-                                         / "shared" / "data"))
+    p.add_argument(
+        "--data", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    )
     p.add_argument("--tolerance", type=float, default=3.0)
     p.add_argument("--reference-frames", type=int, default=300)
-    p.add_argument("--python-frames", type=int, default=100,
-                   help="frames timed with the Python reference for the speed ratio")
+    p.add_argument(
+        "--python-frames",
+        type=int,
+        default=100,
+        help="frames timed with the Python reference for the speed ratio",
+    )
     args = p.parse_args(argv)
     folder = Path(args.data) / FOLDER
     if not (folder / "8Board1.txt").exists():
@@ -117,16 +124,20 @@ def main(argv=None) -> int:
     seq = read_pointcloud(folder / "8Board1.txt")
     seed = read_seed_links(folder / "8Board_marker_templates.txt", tolerance=args.tolerance)
     learned = estimate_reference(seq, seed, n_frames=args.reference_frames)
-    out = {"frames": seq.n_frames, "points_per_frame": [int(seq.counts.min()),
-                                                         int(seq.counts.max())],
-           "tolerance_mm": args.tolerance, "core": has_core(),
-           "seed_links_only": evaluate(seq, seed),
-           "learned_reference_first_pass_only": evaluate(seq, learned, relax=None),
-           "learned_reference": evaluate(seq, learned),
-           # the first version, without the ambiguity check, in the same process
-           "learned_reference_no_ambiguity_check": evaluate(seq, learned, ambiguity=None)}
-    sub = seq.__class__(seq.points[:seq.offsets[args.python_frames]],
-                        seq.offsets[:args.python_frames + 1])
+    out = {
+        "frames": seq.n_frames,
+        "points_per_frame": [int(seq.counts.min()), int(seq.counts.max())],
+        "tolerance_mm": args.tolerance,
+        "core": has_core(),
+        "seed_links_only": evaluate(seq, seed),
+        "learned_reference_first_pass_only": evaluate(seq, learned, relax=None),
+        "learned_reference": evaluate(seq, learned),
+        # the first version, without the ambiguity check, in the same process
+        "learned_reference_no_ambiguity_check": evaluate(seq, learned, ambiguity=None),
+    }
+    sub = seq.__class__(
+        seq.points[: seq.offsets[args.python_frames]], seq.offsets[: args.python_frames + 1]
+    )
     m = Matcher(learned)
     t_core = m.identify_sequence(sub).seconds
     t_py = m.identify_sequence(sub, use_core=False).seconds

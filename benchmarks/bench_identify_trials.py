@@ -44,8 +44,7 @@ def learn(path: Path, split: bool, n_markers: int | None = None, degree: int = 8
     trial = read(path)
     if n_markers is not None:
         tpl = build_template(trial, degree=degree)[0]
-        trial = trial.select([trial.labels[k] for k in template_columns(tpl, trial)
-                              [:n_markers]])
+        trial = trial.select([trial.labels[k] for k in template_columns(tpl, trial)[:n_markers]])
     half = trial.n_frames // 2 if split else trial.n_frames
     first = trial.copy()
     first.positions = trial.positions[:half].copy()
@@ -73,8 +72,13 @@ def score(matcher: Matcher, frames: np.ndarray, rng, drops, ghosts, scale: float
     n_frames = identified = correct = wrong = present = 0
     nodes, budget = [], 0
     for x in frames:
-        pts, truth = scene(x, rng, int(rng.integers(drops[0], drops[1] + 1)),
-                           int(rng.integers(ghosts[0], ghosts[1] + 1)), scale)
+        pts, truth = scene(
+            x,
+            rng,
+            int(rng.integers(drops[0], drops[1] + 1)),
+            int(rng.integers(ghosts[0], ghosts[1] + 1)),
+            scale,
+        )
         res = matcher.identify(pts)
         n_frames += 1
         present += int((truth >= 0).sum())
@@ -88,14 +92,19 @@ def score(matcher: Matcher, frames: np.ndarray, rng, drops, ghosts, scale: float
         hit = truth[idx[got]] == np.flatnonzero(got)
         correct += int(hit.sum())
         wrong += int((~hit).sum())
-    return {"frames": n_frames, "identified": identified / max(n_frames, 1),
-            "marker_accuracy": correct / max(present, 1),
-            "wrong_label_rate": wrong / max(correct + wrong, 1),
-            "budget_exhausted_frames": budget, "nodes_median": float(np.median(nodes))}
+    return {
+        "frames": n_frames,
+        "identified": identified / max(n_frames, 1),
+        "marker_accuracy": correct / max(present, 1),
+        "wrong_label_rate": wrong / max(correct + wrong, 1),
+        "budget_exhausted_frames": budget,
+        "nodes_median": float(np.median(nodes)),
+    }
 
 
-def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40,
-           degree: int = 8) -> dict:
+def timing(
+    path: Path, n_markers: int, rng, n_points: int, repeats: int = 40, degree: int = 8
+) -> dict:
     """Median ms per frame (wall, and CPU time of the thread: one core, whatever else the
     machine runs) with two subjects (1.5 m apart, each wearing the trial's first markers,
     as many as fit) plus ghosts up to ``n_points``."""
@@ -117,21 +126,33 @@ def timing(path: Path, n_markers: int, rng, n_points: int, repeats: int = 40,
         cpu.append((time.thread_time() - c0) * 1e3)
         ms.append((time.perf_counter() - t0) * 1e3)
         both += len(res.instances) == 2
-    return {"markers_per_subject": tpl.n_markers, "ms_median": float(np.median(ms)),
-            "cpu_ms_median": float(np.median(cpu)), "both_identified": both / repeats}
+    return {
+        "markers_per_subject": tpl.n_markers,
+        "ms_median": float(np.median(ms)),
+        "cpu_ms_median": float(np.median(cpu)),
+        "both_identified": both / repeats,
+    }
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--data", default=str(Path(__file__).resolve().parents[1].parent
-                                         / "shared" / "data"))
+    p.add_argument(
+        "--data", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    )
     p.add_argument("--frames", type=int, default=150, help="test frames per trial")
     p.add_argument("--trials", nargs="*", default=TRIALS)
     p.add_argument("--degree", type=int, default=8, help="template links per marker")
-    p.add_argument("--split", action="store_true",
-                   help="learn the template on the first half, test on the second")
-    p.add_argument("--seed", type=int, default=1,
-                   help="corruption seed of the 3-ghost scene (and its baseline)")
+    p.add_argument(
+        "--split",
+        action="store_true",
+        help="learn the template on the first half, test on the second",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=1,
+        help="corruption seed of the 3-ghost scene (and its baseline)",
+    )
     p.add_argument("--no-timing", action="store_true", help="skip the points-vs-time rows")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
@@ -143,19 +164,34 @@ def main(argv=None) -> int:
             continue
         tpl, test, scale = learn(path, args.split, degree=args.degree)
         step = max(1, len(test) // args.frames)
-        frames = test[::step][:args.frames]
+        frames = test[::step][: args.frames]
         matcher = Matcher([tpl])
-        row = {"markers": tpl.n_markers, "links": len(tpl.links),
-               "drop0-5_ghosts3": score(matcher, frames, np.random.default_rng(args.seed),
-                                        (0, 5), (3, 3), scale),
-               "drop0-5_ghosts0-10": score(matcher, frames, rng, (0, 5), (0, 10), scale),
-               "ms_vs_points": {} if args.no_timing else {
-                   str(n): timing(path, tpl.n_markers, rng, n, degree=args.degree)
-                   for n in (40, 60, 100, 200)}}
+        row = {
+            "markers": tpl.n_markers,
+            "links": len(tpl.links),
+            "drop0-5_ghosts3": score(
+                matcher, frames, np.random.default_rng(args.seed), (0, 5), (3, 3), scale
+            ),
+            "drop0-5_ghosts0-10": score(matcher, frames, rng, (0, 5), (0, 10), scale),
+            "ms_vs_points": {}
+            if args.no_timing
+            else {
+                str(n): timing(path, tpl.n_markers, rng, n, degree=args.degree)
+                for n in (40, 60, 100, 200)
+            },
+        }
         old, old_test, _ = learn(path, args.split, degree=3)
-        row["baseline"] = {"links": len(old.links), "drop0-5_ghosts3": score(
-            Matcher([old], ambiguity=None), old_test[::step][:args.frames],
-            np.random.default_rng(args.seed), (0, 5), (3, 3), scale)}
+        row["baseline"] = {
+            "links": len(old.links),
+            "drop0-5_ghosts3": score(
+                Matcher([old], ambiguity=None),
+                old_test[::step][: args.frames],
+                np.random.default_rng(args.seed),
+                (0, 5),
+                (3, 3),
+                scale,
+            ),
+        }
         out["trials"][rel] = row
         print(rel, json.dumps(row), file=sys.stderr)
     json.dump(out, sys.stdout, indent=2)

@@ -40,28 +40,40 @@ def main(argv: list[str]) -> int:
         print(json.dumps({"benchmark": "label_8board", "skipped": f"{path} not found"}))
         return 0
     seq = read_frames(path, rate=args.rate)
-    templates = read_seed_links(FOLDER / "8Board_marker_templates.txt",
-                                tolerance=args.tolerance)
+    templates = read_seed_links(FOLDER / "8Board_marker_templates.txt", tolerance=args.tolerance)
     res = label(seq, templates)
     a = res.assigned >= 0
-    left = detect_swaps(res.assigned, seq.points, res.instances,
-                        jump=max(400.0 / args.rate**2, 0.01) * 1000.0)
+    left = detect_swaps(
+        res.assigned, seq.points, res.instances, jump=max(400.0 / args.rate**2, 0.01) * 1000.0
+    )
     boards = []
     for t, slots in zip(templates, res.instances, strict=True):
         n = a[:, slots].sum(axis=1)
-        boards.append({"board": t.name, "markers": t.n_markers,
-                       "whole": float((n == t.n_markers).mean()),
-                       "all_but_one": float((n >= t.n_markers - 1).mean()),
-                       "at_least_3": float((n >= 3).mean()),
-                       "labeled": float((n >= 1).mean())})
-    out = {"benchmark": "label_8board", "frames": seq.n_frames, "points": len(seq.points),
-           "boards": boards,
-           "min_whole": min(b["whole"] for b in boards),
-           "min_at_least_3": min(b["at_least_3"] for b in boards),
-           "min_labeled": min(b["labeled"] for b in boards),
-           "labeled_points": float(np.mean(res.labels >= 0)),
-           "flips_repaired": len(res.swaps), "flips_left": len(left),
-           "rf_all_boards": res.rf, "fps": res.fps, "stats": res.stats}
+        boards.append(
+            {
+                "board": t.name,
+                "markers": t.n_markers,
+                "whole": float((n == t.n_markers).mean()),
+                "all_but_one": float((n >= t.n_markers - 1).mean()),
+                "at_least_3": float((n >= 3).mean()),
+                "labeled": float((n >= 1).mean()),
+            }
+        )
+    out = {
+        "benchmark": "label_8board",
+        "frames": seq.n_frames,
+        "points": len(seq.points),
+        "boards": boards,
+        "min_whole": min(b["whole"] for b in boards),
+        "min_at_least_3": min(b["at_least_3"] for b in boards),
+        "min_labeled": min(b["labeled"] for b in boards),
+        "labeled_points": float(np.mean(res.labels >= 0)),
+        "flips_repaired": len(res.swaps),
+        "flips_left": len(left),
+        "rf_all_boards": res.rf,
+        "fps": res.fps,
+        "stats": res.stats,
+    }
     print(json.dumps(out, indent=2))
     return 0
 

@@ -42,12 +42,18 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--ghosts", type=int, default=3)
     ap.add_argument("--drop", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--acceleration", type=float, default=None,
-                    help="labeler's reachable acceleration, m/s^2 (default of Labeler)")
+    ap.add_argument(
+        "--acceleration",
+        type=float,
+        default=None,
+        help="labeler's reachable acceleration, m/s^2 (default of Labeler)",
+    )
     ap.add_argument("trials", nargs="*")
     args = ap.parse_args(argv)
-    results, pooled = [], {"marker_frames": 0, "correct": 0, "wrong": 0, "frames": 0,
-                           "seconds": 0.0}
+    results, pooled = (
+        [],
+        {"marker_frames": 0, "correct": 0, "wrong": 0, "frames": 0, "seconds": 0.0},
+    )
     for rel in args.trials or TRIALS:
         path = DATA / rel
         if not path.exists():
@@ -55,14 +61,21 @@ def main(argv: list[str]) -> int:
             continue
         trial = read(path)
         trial = trial.select(trial.labels)  # all columns; frames cut below
-        trial.positions = trial.positions[:args.frames].copy()
-        trial.filled = trial.filled[:args.frames].copy()
+        trial.positions = trial.positions[: args.frames].copy()
+        trial.filled = trial.filled[: args.frames].copy()
         trial.residuals = None
         templates = build_template(trial)
         t0 = time.perf_counter()
         opts = {} if args.acceleration is None else {"acceleration": args.acceleration}
-        r = evaluate_labeling(trial, templates, ghosts=args.ghosts, drop=args.drop,
-                              mode=args.mode, seed=args.seed, **opts)
+        r = evaluate_labeling(
+            trial,
+            templates,
+            ghosts=args.ghosts,
+            drop=args.drop,
+            mode=args.mode,
+            seed=args.seed,
+            **opts,
+        )
         r["seconds"] = time.perf_counter() - t0
         r["trial"] = rel
         results.append(r)
@@ -71,14 +84,32 @@ def main(argv: list[str]) -> int:
         pooled["wrong"] += round(r["wrong_rate"] * r["marker_frames"])
         pooled["frames"] += r["frames"]
         pooled["seconds"] += r["seconds"]
-        print(json.dumps({k: r[k] for k in ("trial", "accuracy", "wrong_rate", "rf",
-                                            "swaps", "fps")}), file=sys.stderr)
+        print(
+            json.dumps(
+                {k: r[k] for k in ("trial", "accuracy", "wrong_rate", "rf", "swaps", "fps")}
+            ),
+            file=sys.stderr,
+        )
     n = max(pooled["marker_frames"], 1)
-    summary = {"accuracy": pooled["correct"] / n, "wrong_rate": pooled["wrong"] / n,
-               "marker_frames": pooled["marker_frames"],
-               "fps": pooled["frames"] / max(pooled["seconds"], 1e-9)}
-    print(json.dumps({"benchmark": "label_accuracy", "mode": args.mode, "ghosts": args.ghosts,
-                      "drop": args.drop, "pooled": summary, "results": results}, indent=2))
+    summary = {
+        "accuracy": pooled["correct"] / n,
+        "wrong_rate": pooled["wrong"] / n,
+        "marker_frames": pooled["marker_frames"],
+        "fps": pooled["frames"] / max(pooled["seconds"], 1e-9),
+    }
+    print(
+        json.dumps(
+            {
+                "benchmark": "label_accuracy",
+                "mode": args.mode,
+                "ghosts": args.ghosts,
+                "drop": args.drop,
+                "pooled": summary,
+                "results": results,
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

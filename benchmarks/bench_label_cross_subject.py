@@ -29,8 +29,9 @@ from mocapkit.template import Template, build_template
 from mocapkit.track import label
 from mocapkit.trial import Trial
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "auto-marker-label" \
-    / "data"
+DATA = (
+    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "auto-marker-label" / "data"
+)
 SOURCE = DATA / "transfer_learning_data" / "KneeltoProne01.c3d"
 OTHER = DATA / "transfer_learning_data" / "PronetoRun01.c3d"
 RAW = DATA / "S09_KneeltoRun02.c3d"
@@ -53,8 +54,9 @@ def stability(result) -> dict:
     pos = result.positions
     tpl = result.templates[0]
     names = result.names
-    idx = [(names.index(l.a), names.index(l.b)) for l in tpl.links
-           if l.a in names and l.b in names]
+    idx = [
+        (names.index(l.a), names.index(l.b)) for l in tpl.links if l.a in names and l.b in names
+    ]
     d = np.stack([np.linalg.norm(pos[:, a] - pos[:, b], axis=1) for a, b in idx], axis=1)
     step = np.abs(np.diff(d, axis=0))
     seen = np.isfinite(step)
@@ -63,15 +65,18 @@ def stability(result) -> dict:
     often = rigid & (np.isfinite(d).sum(axis=0) >= 10)
     spread = np.nanstd(d[:, often], axis=0) if often.any() else np.zeros(0)
     a = result.assigned >= 0
-    return {"frames": int(len(a)), "markers": len(names),
-            "frames_labeled_half": float((a.mean(axis=1) >= 0.5).mean()),
-            "frames_labeled_any": float(a.any(axis=1).mean()),
-            "labeled_points": int((result.labels >= 0).sum()),
-            "points": int(len(result.labels)),
-            "link_jump_rate": float((step[seen] > 10.0).mean()) if seen.any() else 0.0,
-            "plate_spread_mm_median": float(np.median(spread)) if spread.size else 0.0,
-            "plate_spread_mm_max": float(spread.max()) if spread.size else 0.0,
-            "left_out": tpl.extra.get("adapted", {}).get("left_out", [])}
+    return {
+        "frames": int(len(a)),
+        "markers": len(names),
+        "frames_labeled_half": float((a.mean(axis=1) >= 0.5).mean()),
+        "frames_labeled_any": float(a.any(axis=1).mean()),
+        "labeled_points": int((result.labels >= 0).sum()),
+        "points": int(len(result.labels)),
+        "link_jump_rate": float((step[seen] > 10.0).mean()) if seen.any() else 0.0,
+        "plate_spread_mm_median": float(np.median(spread)) if spread.size else 0.0,
+        "plate_spread_mm_max": float(spread.max()) if spread.size else 0.0,
+        "left_out": tpl.extra.get("adapted", {}).get("left_out", []),
+    }
 
 
 def run(data, template: Template, adapt) -> tuple:
@@ -92,20 +97,28 @@ def main(argv: list[str]) -> int:
     source = read(SOURCE)
     template = build_template(source)[0]
     out: dict = {"benchmark": "label_cross_subject", "template": SOURCE.name}
-    cases = {"PronetoRun01": read(OTHER),
-             f"scaled_{args.scale:g}": rescaled_subject(source, template, args.scale)}
+    cases = {
+        "PronetoRun01": read(OTHER),
+        f"scaled_{args.scale:g}": rescaled_subject(source, template, args.scale),
+    }
     for name, trial in cases.items():
         data, truth = with_truth(trial, template, args.frames, args.seed)
         for mode, adapt in MODES.items():
             res, seconds = run(data, template, adapt)
-            out[f"{name}/{mode}"] = {**name_metrics(res, truth), "seconds": seconds,
-                                     "adapted": "adapted" in res.stats}
+            out[f"{name}/{mode}"] = {
+                **name_metrics(res, truth),
+                "seconds": seconds,
+                "adapted": "adapted" in res.stats,
+            }
             print(json.dumps({name: mode, **out[f"{name}/{mode}"]}), file=sys.stderr)
     raw = read(RAW)
     for mode, adapt in MODES.items():
         res, seconds = run(raw, template, adapt)
-        out[f"S09/{mode}"] = {**stability(res), "seconds": seconds,
-                              "adapted": "adapted" in res.stats}
+        out[f"S09/{mode}"] = {
+            **stability(res),
+            "seconds": seconds,
+            "adapted": "adapted" in res.stats,
+        }
         print(json.dumps({"S09": mode, **out[f"S09/{mode}"]}), file=sys.stderr)
     print(json.dumps(out, indent=2))
     return 0

@@ -36,10 +36,13 @@ def main(argv: list[str]) -> int:
         return 0
     trial = read(path)
     tpl = build_template(trial)[0]
-    out = {"benchmark": "label_paper", "trial": args.trial, "markers": tpl.n_markers,
-           "rf_vs_tolerance": rf_vs_tolerance(trial, tpl, (2, 5, 10, 15, 20, 30, 40)),
-           "rf_vs_points": rf_vs_points(trial, tpl, (40, 80, 120, 160, 200),
-                                        n_frames=args.frames)}
+    out = {
+        "benchmark": "label_paper",
+        "trial": args.trial,
+        "markers": tpl.n_markers,
+        "rf_vs_tolerance": rf_vs_tolerance(trial, tpl, (2, 5, 10, 15, 20, 30, 40)),
+        "rf_vs_points": rf_vs_points(trial, tpl, (40, 80, 120, 160, 200), n_frames=args.frames),
+    }
     print(json.dumps(out, indent=2))
     return 0
 

@@ -51,8 +51,12 @@ def seed_tracker(frames: list[np.ndarray], first: np.ndarray, radius: float) -> 
 def run(path: Path) -> dict:
     trial = read(path)
     tpl = build_template(trial)[0]
-    cols = [trial.labels.index(n) if n in trial.labels else
-            [s.rpartition(":")[2] for s in trial.labels].index(n) for n in tpl.marker_names]
+    cols = [
+        trial.labels.index(n)
+        if n in trial.labels
+        else [s.rpartition(":")[2] for s in trial.labels].index(n)
+        for n in tpl.marker_names
+    ]
     pos = trial.positions[:, cols]
     rng = np.random.default_rng(0)
     frames, truth = [], []  # the visible markers of each frame, shuffled
@@ -62,8 +66,12 @@ def run(path: Path) -> dict:
         frames.append(p[perm])
         truth.append(perm)  # marker of each point
     seq = PointCloudSequence.from_frames(frames, rate=trial.rate, units=trial.units)
-    out = {"trial": str(path.relative_to(DATA)), "markers": tpl.n_markers,
-           "frames": len(frames), "rate": trial.rate}
+    out = {
+        "trial": str(path.relative_to(DATA)),
+        "markers": tpl.n_markers,
+        "frames": len(frames),
+        "rate": trial.rate,
+    }
 
     live = Labeler([tpl], rate=trial.rate, units=trial.units)
     live.push(frames[0])  # identification
@@ -73,8 +81,7 @@ def run(path: Path) -> dict:
     out["stream_fps"] = (len(frames) - 1) / dt
     # per CPU-second of this process: the one-core rate on a machine others share
     out["stream_fps_cpu"] = (len(frames) - 1) / cpu
-    out["stream_accuracy"] = float(np.mean(np.concatenate(labels) ==
-                                           np.concatenate(truth[1:])))
+    out["stream_accuracy"] = float(np.mean(np.concatenate(labels) == np.concatenate(truth[1:])))
     out["identify_calls"] = live.stats["identify"] + live.stats["reid"]
     out["fast_path_frames"] = live.stats["fast_frames"] / (len(frames) - 1)
 

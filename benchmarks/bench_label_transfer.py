@@ -103,39 +103,54 @@ PAIRS_A = [
     (f"{BTK}/PiG/PiG_Calibration3_FF.c3d", f"{BTK}/PiG/PiG_Motion3_FF.c3d"),
     ("btkdata/Input/TRCSamples/SprintCalib.trc", "btkdata/Input/TRCSamples/SprintMotion.trc"),
     (f"{BTK}/others/FunctionalStatic.c3d", f"{BTK}/others/FunctionalLHip.c3d"),
-    (f"{OSIM}/Gait2354_Simbody/subject01_static.trc",
-     f"{OSIM}/Gait2354_Simbody/subject01_walk1.trc"),
+    (
+        f"{OSIM}/Gait2354_Simbody/subject01_static.trc",
+        f"{OSIM}/Gait2354_Simbody/subject01_walk1.trc",
+    ),
     (f"{OSIM}/Hamner/subject02_static.trc", f"{OSIM}/Hamner/subject02_running.trc"),
-    (f"{OSIM}/Rajagopal/ExpData/static_walk_1.trc",
-     f"{OSIM}/Rajagopal/ExpData/motion_capture_walk.trc"),
-    (f"{OSIM}/Rajagopal/ExpData/static_run.trc",
-     f"{OSIM}/Rajagopal/ExpData/motion_capture_run.trc"),
+    (
+        f"{OSIM}/Rajagopal/ExpData/static_walk_1.trc",
+        f"{OSIM}/Rajagopal/ExpData/motion_capture_walk.trc",
+    ),
+    (
+        f"{OSIM}/Rajagopal/ExpData/static_run.trc",
+        f"{OSIM}/Rajagopal/ExpData/motion_capture_run.trc",
+    ),
 ]
 PAIRS_B = [
     ("libmocap/box.mars", "libmocap/box.trc", True),
     ("pycgm/SampleData/ROM/Sample_SM.vsk", "pycgm/SampleData/ROM/Sample_Static.c3d", True),
     ("pycgm/SampleData/Sample_2/RoboSM.vsk", "pycgm/SampleData/Sample_2/RoboStatic.c3d", True),
-    ("pycgm/SampleData/59993_Frame/59993_Frame_SM.vsk",
-     "pycgm/SampleData/59993_Frame/59993_Frame_Static.c3d", True),
+    (
+        "pycgm/SampleData/59993_Frame/59993_Frame_SM.vsk",
+        "pycgm/SampleData/59993_Frame/59993_Frame_Static.c3d",
+        True,
+    ),
     (f"{AML}/MarkerSet.xml", f"{AML}/transfer_learning_data/KneeltoProne01.c3d", True),
     (f"{AML}/MarkerSet.xml", f"{AML}/transfer_learning_data/PronetoRun01.c3d", True),
     (f"{AML}/MarkerSet.xml", f"{AML}/S09_KneeltoRun02.c3d", False),
     (BOARD_TABLE, BOARD_FRAMES, False),
 ]
-CMU = ["mocaprecovery/data/135_02.c3d", "mocaprecovery/data/85_12.c3d",
-       "nimblephysics/data/c3d/cmu_02_05.c3d"]
+CMU = [
+    "mocaprecovery/data/135_02.c3d",
+    "mocaprecovery/data/85_12.c3d",
+    "nimblephysics/data/c3d/cmu_02_05.c3d",
+]
 BELT_C = f"{BTK}/PiG/PiG_Motion-FlatFoot-Full.c3d"
 ANTO_M = [f"{BTK}/PiG/PiG_Motion-FlatFoot-Hole.c3d", f"{BTK}/PiG/PiG_Motion-FlatFoot-One.c3d"]
-PAIRS_D = [(s, t) for s in CMU for t in CMU if s != t] + \
-    [(BELT_C, ANTO_M[0]), (BELT_C, ANTO_M[1]), (ANTO_M[0], BELT_C)]
+PAIRS_D = [(s, t) for s in CMU for t in CMU if s != t] + [
+    (BELT_C, ANTO_M[0]),
+    (BELT_C, ANTO_M[1]),
+    (ANTO_M[0], BELT_C),
+]
 TARGETS = {"a": (0.995, 0.001), "b": (0.99, 0.001), "c": (0.995, 0.001), "d": (0.98, 0.002)}
 DESCRIPTION = {
     "a": "static -> motion, same subject: build_template(static trial)",
     "b": "a system's template file -> its trial: read_template(file)",
     "c": "first 30 % of a capture -> the rest: build_template(frames [0, 0.3F)), "
-         "scored on [0.3F, F)",
+    "scored on [0.3F, F)",
     "d": "another subject, same marker set: build_template(the other subject's whole "
-         "motion trial)",
+    "motion trial)",
 }
 GHOSTS = 3
 FRAGMENT_RANGE = (20, 200)
@@ -147,7 +162,8 @@ def _accuracy_trials() -> list[str]:
     import importlib.util
 
     spec = importlib.util.spec_from_file_location(
-        "_bench_label_accuracy", Path(__file__).with_name("bench_label_accuracy.py"))
+        "_bench_label_accuracy", Path(__file__).with_name("bench_label_accuracy.py")
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return list(mod.TRIALS)
@@ -156,24 +172,37 @@ def _accuracy_trials() -> list[str]:
 def case_list(protocols: list[str]) -> list[dict]:
     cases = []
     if "a" in protocols:
-        cases += [{"protocol": "a", "template": {"kind": "build", "path": s}, "target": t,
-                   "truth": True} for s, t in PAIRS_A]
+        cases += [
+            {"protocol": "a", "template": {"kind": "build", "path": s}, "target": t, "truth": True}
+            for s, t in PAIRS_A
+        ]
     if "b" in protocols:
-        cases += [{"protocol": "b", "template": {"kind": "read", "path": s}, "target": t,
-                   "truth": truth} for s, t, truth in PAIRS_B]
+        cases += [
+            {"protocol": "b", "template": {"kind": "read", "path": s}, "target": t, "truth": truth}
+            for s, t, truth in PAIRS_B
+        ]
     if "c" in protocols:
-        cases += [{"protocol": "c", "template": {"kind": "first30", "path": t}, "target": t,
-                   "truth": True} for t in _accuracy_trials()]
+        cases += [
+            {
+                "protocol": "c",
+                "template": {"kind": "first30", "path": t},
+                "target": t,
+                "truth": True,
+            }
+            for t in _accuracy_trials()
+        ]
     if "d" in protocols:
-        cases += [{"protocol": "d", "template": {"kind": "build", "path": s}, "target": t,
-                   "truth": True} for s, t in PAIRS_D]
+        cases += [
+            {"protocol": "d", "template": {"kind": "build", "path": s}, "target": t, "truth": True}
+            for s, t in PAIRS_D
+        ]
     for c in cases:
-        c["name"] = f"{c['protocol']}:{Path(c['template']['path']).name}->" \
-                    f"{Path(c['target']).name}"
+        c["name"] = f"{c['protocol']}:{Path(c['template']['path']).name}->{Path(c['target']).name}"
     return cases
 
 
 # ----------------------------------------------------------------------------- child side
+
 
 def _cut(trial, a: int, b: int):
     """A copy of frames [a, b) of ``trial``."""
@@ -197,13 +226,16 @@ def _restrict(template, names: list[str]):
             out = copy.deepcopy(t)
             out.markers = [out.markers[i] for i in idx]
             out.links = [lk for lk in out.links if lk.a in keep and lk.b in keep]
-            out.rigid_groups = [g for g in ([n for n in g if n in keep]
-                                            for g in out.rigid_groups) if len(g) > 1]
-            out.chains = [c for c in ([n for n in c if n in keep] for c in out.chains)
-                          if len(c) > 1]
+            out.rigid_groups = [
+                g for g in ([n for n in g if n in keep] for g in out.rigid_groups) if len(g) > 1
+            ]
+            out.chains = [
+                c for c in ([n for n in c if n in keep] for c in out.chains) if len(c) > 1
+            ]
             if out.reference is not None:
                 out.reference = out.reference[idx]
             return out
+
     return restricted(template, names)
 
 
@@ -212,9 +244,13 @@ def _present(trial) -> set[str]:
     import numpy as np
 
     from mocapkit.trial import split_subject
+
     seen = np.isfinite(trial.positions).all(axis=2).any(axis=0)
-    return {split_subject(n)[1] for n, s in zip(trial.labels, seen, strict=True)
-            if s and not n.startswith("*")}
+    return {
+        split_subject(n)[1]
+        for n, s in zip(trial.labels, seen, strict=True)
+        if s and not n.startswith("*")
+    }
 
 
 def _templates(spec: dict, max_frames: int | None):
@@ -269,13 +305,17 @@ def _fragment_stats(data, truth) -> dict:
             (ghosts if owner[a, ch] < 0 else lengths).append(int(b - a))
     lengths = np.array(lengths or [0])
     lo, hi = FRAGMENT_RANGE
-    return {"marker_fragments": int(len(lengths)),
-            "marker_fragment_frames_min_median_max": [int(lengths.min()),
-                                                      float(np.median(lengths)),
-                                                      int(lengths.max())],
-            "marker_fragments_in_range": float(((lengths >= lo) & (lengths <= hi)).mean()),
-            "ghost_fragments": int(len(ghosts)),
-            "ghost_fragment_frames_median": float(np.median(ghosts)) if ghosts else 0.0}
+    return {
+        "marker_fragments": int(len(lengths)),
+        "marker_fragment_frames_min_median_max": [
+            int(lengths.min()),
+            float(np.median(lengths)),
+            int(lengths.max()),
+        ],
+        "marker_fragments_in_range": float(((lengths >= lo) & (lengths <= hi)).mean()),
+        "ghost_fragments": int(len(ghosts)),
+        "ghost_fragment_frames_median": float(np.median(ghosts)) if ghosts else 0.0,
+    }
 
 
 def _identify_timing(seq, templates) -> dict:
@@ -285,8 +325,7 @@ def _identify_timing(seq, templates) -> dict:
     from mocapkit.track import scaled_template
 
     tpls = [scaled_template(t, seq.units) for t in templates]
-    frames = np.unique(np.linspace(0, seq.n_frames - 1, min(ID_FRAMES, seq.n_frames))
-                       .astype(int))
+    frames = np.unique(np.linspace(0, seq.n_frames - 1, min(ID_FRAMES, seq.n_frames)).astype(int))
     identify(seq.frame(int(frames[0])), tpls)  # warm-up (core import, caches)
     ms, pts, nodes, exhausted, found = [], [], [], 0, 0
     for f in frames:
@@ -298,11 +337,15 @@ def _identify_timing(seq, templates) -> dict:
         nodes.append(r.nodes)
         exhausted += "budget_exhausted" in r.flags
         found += bool(r.instances)
-    return {"frames": int(len(frames)), "median_ms": float(np.median(ms)),
-            "p95_ms": float(np.percentile(ms, 95)), "points_median": float(np.median(pts)),
-            "nodes_median": float(np.median(nodes)),
-            "budget_exhausted": exhausted / len(frames),
-            "frames_with_an_instance": found / len(frames)}
+    return {
+        "frames": int(len(frames)),
+        "median_ms": float(np.median(ms)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "points_median": float(np.median(pts)),
+        "nodes_median": float(np.median(nodes)),
+        "budget_exhausted": exhausted / len(frames),
+        "frames_with_an_instance": found / len(frames),
+    }
 
 
 _CHECKPOINT: list[str] = []  # the child's result file
@@ -316,6 +359,7 @@ def _checkpoint(out: dict) -> None:
 
 def _maxrss_mb() -> float:
     import resource
+
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -326,10 +370,12 @@ def _board_counts(assigned, instances, n_markers) -> dict:
     a = assigned >= 0
     n = np.stack([a[:, s].sum(axis=1) for s in instances], axis=1)  # (F, boards)
     whole = n == np.asarray(n_markers)[None, :]
-    return {"all_whole": float(whole.all(axis=1).mean()),
-            "all_partial": float((n > 0).all(axis=1).mean()),
-            "whole_per_board": [float(x) for x in whole.mean(axis=0)],
-            "min_whole": float(whole.mean(axis=0).min())}
+    return {
+        "all_whole": float(whole.all(axis=1).mean()),
+        "all_partial": float((n > 0).all(axis=1).mean()),
+        "whole_per_board": [float(x) for x in whole.mean(axis=0)],
+        "min_whole": float(whole.mean(axis=0).min()),
+    }
 
 
 def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
@@ -351,13 +397,16 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
             data = read_frames(tpath, rate=BOARD_RATE)
             if opts["max_frames"]:
                 from mocapkit.trial import PointCloudSequence
+
                 n = min(data.n_frames, opts["max_frames"])
                 data = PointCloudSequence.from_frames(
-                    [data.frame(f) for f in range(n)], rate=data.rate, units=data.units)
+                    [data.frame(f) for f in range(n)], rate=data.rate, units=data.units
+                )
             seq = data
             out["rate"] = BOARD_RATE
         else:
             from mocapkit.trial import PointCloudSequence
+
             data = read(tpath)
             data = _cut(data, 0, min(data.n_frames, opts["max_frames"] or data.n_frames))
             seq = PointCloudSequence.from_trial(data)
@@ -370,14 +419,21 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
         res = label(data, templates, **opts["label_options"])
         sec = time.perf_counter() - t0
         out["stage"] = "score"
-        out.update(seconds=sec, fps=seq.n_frames / sec, labeled_points=int(
-            (res.labels >= 0).sum()), labeled_share=float((res.labels >= 0).mean()),
-            right=None, wrong=None, truth="none (raw capture)")
+        out.update(
+            seconds=sec,
+            fps=seq.n_frames / sec,
+            labeled_points=int((res.labels >= 0).sum()),
+            labeled_share=float((res.labels >= 0).mean()),
+            right=None,
+            wrong=None,
+            truth="none (raw capture)",
+        )
         a = res.assigned >= 0
         out["frames_half_labeled"] = float((a.mean(axis=1) >= 0.5).mean())
         if len(templates) > 1:  # the seed's boards
-            out["seed_count"] = _board_counts(res.assigned, res.instances,
-                                              [len(s) for s in res.instances])
+            out["seed_count"] = _board_counts(
+                res.assigned, res.instances, [len(s) for s in res.instances]
+            )
             out["flips_repaired"] = len(res.swaps)
         out["left_out_by_labeler"] = list(res.left_out)
         out["stage"] = "identify"
@@ -393,8 +449,9 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
         common = [m for m in t.marker_names if m in present]
         absent += [m for m in t.marker_names if m not in present]
         if len(common) < 3:
-            raise RuntimeError(f"template {t.name!r}: {len(common)} of its markers are in "
-                               "the target")
+            raise RuntimeError(
+                f"template {t.name!r}: {len(common)} of its markers are in the target"
+            )
         restricted.append(t if len(common) == t.n_markers else _restrict(t, common))
     templates = restricted
     names = {m for t in templates for m in t.marker_names}
@@ -406,8 +463,7 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
     out.update(drop=drop, ghosts=GHOSTS)
     kw = {"fragment_range": FRAGMENT_RANGE} if mode == "fragment" else {}
     out["stage"] = "corrupt"
-    case = corrupt(target, templates, ghosts=GHOSTS, drop=drop, mode=mode,
-                   seed=opts["seed"], **kw)
+    case = corrupt(target, templates, ghosts=GHOSTS, drop=drop, mode=mode, seed=opts["seed"], **kw)
     if mode == "fragment":
         out["fragments"] = _fragment_stats(case.data, case.truth)
     out["frames"] = int(target.n_frames)
@@ -421,15 +477,21 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
     m = name_metrics(res, _truth_names(case, templates))
     truth = case.truth
     lab = res.labels >= 0
-    out.update(right=m["accuracy"], wrong=m["wrong_rate"], marker_frames=m["marker_frames"],
-               labeled_points=m["labeled_points"], points=int(len(truth)),
-               ghosts_labeled=int(((truth < 0) & lab).sum()),
-               missed=float(((truth >= 0) & ~lab).sum() / max(m["marker_frames"], 1)),
-               seconds=sec, fps=target.n_frames / sec,
-               left_out_by_labeler=list(res.left_out),
-               adapted=sorted(res.stats.get("adapted", {})),
-               calibrated="calibrated" in res.stats,
-               relearned=res.stats.get("relearned"))
+    out.update(
+        right=m["accuracy"],
+        wrong=m["wrong_rate"],
+        marker_frames=m["marker_frames"],
+        labeled_points=m["labeled_points"],
+        points=int(len(truth)),
+        ghosts_labeled=int(((truth < 0) & lab).sum()),
+        missed=float(((truth >= 0) & ~lab).sum() / max(m["marker_frames"], 1)),
+        seconds=sec,
+        fps=target.n_frames / sec,
+        left_out_by_labeler=list(res.left_out),
+        adapted=sorted(res.stats.get("adapted", {})),
+        calibrated="calibrated" in res.stats,
+        relearned=res.stats.get("relearned"),
+    )
     if spec["protocol"] == "b" and mode == "shuffle":
         out["stage"] = "identify"
         out["identify_ms"] = _identify_timing(case.data, templates)
@@ -440,6 +502,7 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
 def _body(rng, n_segments: int, per_segment: int):
     """Marker layout of a synthetic articulated body."""
     import numpy as np
+
     axes = rng.normal(size=(n_segments, 3))
     freq = rng.uniform(0.3, 1.2, size=n_segments)
     phase = rng.uniform(0, 6, size=n_segments)
@@ -450,6 +513,7 @@ def _body(rng, n_segments: int, per_segment: int):
 
 def _rotation(axis, angle):
     import numpy as np
+
     axis = axis / np.linalg.norm(axis)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     a = np.asarray(angle)[:, None, None]
@@ -459,11 +523,13 @@ def _rotation(axis, angle):
 def _move(body, n_frames: int, rate: float, seed: int, shift):
     """(F, M, 3) positions of ``body`` in a motion of its own (``seed``)."""
     import numpy as np
+
     axes, freq, phase, local, bone = body
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames) / rate
-    root = np.stack([400 * np.sin(0.5 * t + seed), 300 * t, 900 + 20 * np.sin(3 * t)],
-                    axis=1) + shift
+    root = (
+        np.stack([400 * np.sin(0.5 * t + seed), 300 * t, 900 + 20 * np.sin(3 * t)], axis=1) + shift
+    )
     rot = _rotation(np.array([0.0, 0.0, 1.0]), 0.4 * np.sin(0.7 * t + seed))
     joint = np.zeros((n_frames, 3))
     cols = []
@@ -490,30 +556,48 @@ def run_synthetic(opts: dict, out: dict) -> dict:
     names = [f"S{s}M{k}" for s in range(n_seg) for k in range(per)]
     clip = Trial(_move(body, 600, rate, 3, np.zeros(3)), names, rate=rate, units="mm")
     tpl = build_template(clip)[0]
-    scene = Trial(np.concatenate([_move(body, F, rate, 1, np.zeros(3)),
-                                  _move(body, F, rate, 2, np.array([2500.0, 0, 0]))], axis=1),
-                  [f"A:{n}" for n in names] + [f"B:{n}" for n in names], rate=rate,
-                  units="mm")
-    copies = [Template(p, tpl.markers, tpl.links, tpl.tolerance, tpl.tolerance_mode,
-                       units=tpl.units) for p in ("A", "B")]
+    scene = Trial(
+        np.concatenate(
+            [
+                _move(body, F, rate, 1, np.zeros(3)),
+                _move(body, F, rate, 2, np.array([2500.0, 0, 0])),
+            ],
+            axis=1,
+        ),
+        [f"A:{n}" for n in names] + [f"B:{n}" for n in names],
+        rate=rate,
+        units="mm",
+    )
+    copies = [
+        Template(p, tpl.markers, tpl.links, tpl.tolerance, tpl.tolerance_mode, units=tpl.units)
+        for p in ("A", "B")
+    ]
     case = corrupt(scene, copies, ghosts=100, drop=0, seed=opts["seed"])
-    out.update({"template_markers": tpl.n_markers, "rigid_groups": len(tpl.rigid_groups),
-                "instances": 2, "ghosts": 100, "frames": F,
-                "points_per_frame": float(np.mean(case.data.counts)),
-                "rss_before_label_mb": _maxrss_mb(), "stage": "label"})
+    out.update(
+        {
+            "template_markers": tpl.n_markers,
+            "rigid_groups": len(tpl.rigid_groups),
+            "instances": 2,
+            "ghosts": 100,
+            "frames": F,
+            "points_per_frame": float(np.mean(case.data.counts)),
+            "rss_before_label_mb": _maxrss_mb(),
+            "stage": "label",
+        }
+    )
     _checkpoint(out)
     t0 = time.perf_counter()
     res = label(case.data, [tpl], instances=2, **opts["label_options"])
     sec = time.perf_counter() - t0
     m = label_metrics(res, case.truth)
-    out.update(right=m["accuracy"], wrong=m["wrong_rate"], seconds=sec, fps=F / sec,
-               stage="done")
+    out.update(right=m["accuracy"], wrong=m["wrong_rate"], seconds=sec, fps=F / sec, stage="done")
     return out
 
 
 def child_main(spec_json: str, out_path: str) -> int:
     import resource
     import warnings
+
     warnings.simplefilter("ignore")
     job = json.loads(spec_json)
     _CHECKPOINT.append(out_path)
@@ -530,6 +614,7 @@ def child_main(spec_json: str, out_path: str) -> int:
         res["error"] = None
     except BaseException as e:  # noqa: BLE001 - every failure is a finding
         import traceback
+
         msg = f"{type(e).__name__}: {e}".replace("\n", " ")
         res["error"] = msg[:400]
         tb = traceback.extract_tb(e.__traceback__)
@@ -540,6 +625,7 @@ def child_main(spec_json: str, out_path: str) -> int:
 
 
 # ---------------------------------------------------------------------------- parent side
+
 
 def _clean(x):
     """Strict JSON: NaN/inf -> None, numpy scalars -> Python."""
@@ -559,8 +645,7 @@ def _spawn(cmd: list[str], timeout: float, **kw) -> tuple[int | None, float, str
     tail, wall seconds)."""
     with tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
-        p = subprocess.Popen(cmd, stdout=kw.pop("stdout", subprocess.DEVNULL), stderr=err,
-                             **kw)
+        p = subprocess.Popen(cmd, stdout=kw.pop("stdout", subprocess.DEVNULL), stderr=err, **kw)
         status, ru = None, None
         while True:
             pid, st, ru = os.wait4(p.pid, os.WNOHANG)
@@ -583,8 +668,7 @@ def run_child(job: dict, timeout: float) -> dict:
     """One job in a child process; retried once when it fails on an import or syntax
     error (the shared tree was caught mid-edit)."""
     res = _run_child_once(job, timeout)
-    if (res.get("error") or "").startswith(("ImportError", "SyntaxError",
-                                            "ModuleNotFoundError")):
+    if (res.get("error") or "").startswith(("ImportError", "SyntaxError", "ModuleNotFoundError")):
         time.sleep(5.0)
         first = res["error"]
         res = _run_child_once(job, timeout)
@@ -596,8 +680,16 @@ def _run_child_once(job: dict, timeout: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.json"
         status, rss, tail, wall = _spawn(
-            [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(job),
-             "--child-out", str(out)], timeout)
+            [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--child",
+                json.dumps(job),
+                "--child-out",
+                str(out),
+            ],
+            timeout,
+        )
         res = json.loads(out.read_text()) if out.exists() else {}
         if status is None:
             res["error"] = f"timeout after {timeout:.0f} s in stage {res.get('stage')}"
@@ -615,9 +707,13 @@ def summarize(rows: list[dict], protocol: str) -> dict:
     scored = [r for r in rows if r.get("right") is not None]
     failed = [r for r in rows if r.get("error")]
     lo_right, hi_wrong = TARGETS[protocol]
-    out = {"target": {"right_min": lo_right, "wrong_max": hi_wrong},
-           "runs": len(rows), "scored": len(scored), "failed": len(failed),
-           "failed_cases": [f"{r['case']} [{r['mode']}]: {r['error']}" for r in failed]}
+    out = {
+        "target": {"right_min": lo_right, "wrong_max": hi_wrong},
+        "runs": len(rows),
+        "scored": len(scored),
+        "failed": len(failed),
+        "failed_cases": [f"{r['case']} [{r['mode']}]: {r['error']}" for r in failed],
+    }
     if scored:
         n = sum(r["marker_frames"] for r in scored)
         out["mean_right"] = sum(r["right"] for r in scored) / len(scored)
@@ -625,20 +721,30 @@ def summarize(rows: list[dict], protocol: str) -> dict:
         out["pooled_right"] = sum(r["right"] * r["marker_frames"] for r in scored) / max(n, 1)
         out["pooled_wrong"] = sum(r["wrong"] * r["marker_frames"] for r in scored) / max(n, 1)
         w = min(scored, key=lambda r: r["right"])
-        out["worst_right"] = {"case": w["case"], "mode": w["mode"], "right": w["right"],
-                              "wrong": w["wrong"]}
+        out["worst_right"] = {
+            "case": w["case"],
+            "mode": w["mode"],
+            "right": w["right"],
+            "wrong": w["wrong"],
+        }
         w = max(scored, key=lambda r: r["wrong"])
-        out["worst_wrong"] = {"case": w["case"], "mode": w["mode"], "right": w["right"],
-                              "wrong": w["wrong"]}
-        out["cases_meeting_target"] = sum(r["right"] >= lo_right and r["wrong"] <= hi_wrong
-                                          for r in scored)
+        out["worst_wrong"] = {
+            "case": w["case"],
+            "mode": w["mode"],
+            "right": w["right"],
+            "wrong": w["wrong"],
+        }
+        out["cases_meeting_target"] = sum(
+            r["right"] >= lo_right and r["wrong"] <= hi_wrong for r in scored
+        )
     ok = [r for r in rows if not r.get("error") and r.get("fps")]
     if ok:
         out["fps_min"] = min(r["fps"] for r in ok)
         out["fps_median"] = sorted(r["fps"] for r in ok)[len(ok) // 2]
         out["peak_rss_mb_max"] = max(r["peak_rss_mb"] for r in ok)
-    out["meets_target"] = bool(scored) and not failed and \
-        out.get("cases_meeting_target") == len(scored) == len(rows)
+    out["meets_target"] = (
+        bool(scored) and not failed and out.get("cases_meeting_target") == len(scored) == len(rows)
+    )
     return out
 
 
@@ -670,12 +776,12 @@ def _output_counts(path: Path, templates, rate: float) -> dict:
         groups.append(np.array(cs, dtype=np.int64))
         sizes.append(t.n_markers)
     seen = np.isfinite(trial.positions).all(axis=2)
-    assigned = np.where(seen, np.arange(F)[:, None] * trial.n_markers +
-                        np.arange(trial.n_markers)[None, :], -1)
+    assigned = np.where(
+        seen, np.arange(F)[:, None] * trial.n_markers + np.arange(trial.n_markers)[None, :], -1
+    )
     out = _board_counts(assigned, groups, sizes)
     points = trial.positions.reshape(-1, 3)
-    swaps = detect_swaps(assigned, points, groups,
-                         jump=max(400.0 / rate**2, 0.01) * 1000.0)
+    swaps = detect_swaps(assigned, points, groups, jump=max(400.0 / rate**2, 0.01) * 1000.0)
     out["flips_in_output"] = len(swaps)
     out["labels_not_in_output"] = missing
     out["frames"] = F
@@ -689,9 +795,14 @@ def run_8board(max_frames: int | None, timeout: float) -> dict:
     if not frames.exists():
         return {"skipped": f"{frames} not found"}
     templates = read_template(table)
-    out: dict = {"input": BOARD_FRAMES, "template": BOARD_TABLE,
-                 "seed_reference": {"all_whole": 0.844, "source": "seed MATLAB code under "
-                                    "Octave 7.3, 3 mm (shared/data README)"}}
+    out: dict = {
+        "input": BOARD_FRAMES,
+        "template": BOARD_TABLE,
+        "seed_reference": {
+            "all_whole": 0.844,
+            "source": "seed MATLAB code under Octave 7.3, 3 mm (shared/data README)",
+        },
+    }
     with tempfile.TemporaryDirectory() as tmp:
         src = frames
         if max_frames:
@@ -704,14 +815,43 @@ def run_8board(max_frames: int | None, timeout: float) -> dict:
         for rate in (60, 100):
             for cmd in ("label", "identify"):
                 o, r = Path(tmp) / f"{cmd}{rate}.c3d", Path(tmp) / f"{cmd}{rate}.json"
-                argv = [sys.executable, "-m", "mocapkit.cli", cmd, str(src), "-t", str(table),
-                        "--rate", str(rate), "-o", str(o), "--report", str(r)]
+                argv = [
+                    sys.executable,
+                    "-m",
+                    "mocapkit.cli",
+                    cmd,
+                    str(src),
+                    "-t",
+                    str(table),
+                    "--rate",
+                    str(rate),
+                    "-o",
+                    str(o),
+                    "--report",
+                    str(r),
+                ]
                 status, rss, tail, wall = _spawn(argv, timeout)
                 key = f"{cmd}@{rate}Hz"
-                row = {"command": " ".join(["mocapkit", cmd, BOARD_FRAMES, "-t", BOARD_TABLE,
-                                            "--rate", str(rate), "-o", o.name, "--report",
-                                            r.name]),
-                       "exit": status, "seconds": wall, "peak_rss_mb": rss}
+                row = {
+                    "command": " ".join(
+                        [
+                            "mocapkit",
+                            cmd,
+                            BOARD_FRAMES,
+                            "-t",
+                            BOARD_TABLE,
+                            "--rate",
+                            str(rate),
+                            "-o",
+                            o.name,
+                            "--report",
+                            r.name,
+                        ]
+                    ),
+                    "exit": status,
+                    "seconds": wall,
+                    "peak_rss_mb": rss,
+                }
                 if status != 0 or not o.exists():
                     row["error"] = tail or f"exit {status}"
                     out[key] = row
@@ -720,27 +860,34 @@ def run_8board(max_frames: int | None, timeout: float) -> dict:
                 rep = json.loads(r.read_text())
                 if cmd == "label":
                     inst = rep.get("rf_instances") or []
-                    row["report"] = {"all_whole (rf)": rep.get("rf"),
-                                     "whole_per_board (rf_instances)": inst,
-                                     "min_whole": min(inst) if inst else None,
-                                     "all_partial": rep.get("all_partial"),
-                                     "flips_repaired (swaps_repaired)":
-                                         rep.get("swaps_repaired")}
+                    row["report"] = {
+                        "all_whole (rf)": rep.get("rf"),
+                        "whole_per_board (rf_instances)": inst,
+                        "min_whole": min(inst) if inst else None,
+                        "all_partial": rep.get("all_partial"),
+                        "flips_repaired (swaps_repaired)": rep.get("swaps_repaired"),
+                    }
                     said = [rep.get("rf"), inst]
                 else:
                     inst = [v.get("complete") for v in (rep.get("instances") or {}).values()]
-                    row["report"] = {"all_whole (all_identified)": rep.get("all_identified"),
-                                     "whole_per_board (instances.complete)": inst,
-                                     "min_whole": min(inst) if inst else None,
-                                     "all_partial": rep.get("all_partial"),
-                                     "timing": rep.get("timing")}
+                    row["report"] = {
+                        "all_whole (all_identified)": rep.get("all_identified"),
+                        "whole_per_board (instances.complete)": inst,
+                        "min_whole": min(inst) if inst else None,
+                        "all_partial": rep.get("all_partial"),
+                        "timing": rep.get("timing"),
+                    }
                     said = [rep.get("all_identified"), inst]
                 got = [row["output"]["all_whole"], row["output"]["whole_per_board"]]
                 row["report_equals_output"] = bool(
-                    said[0] is not None and abs(said[0] - got[0]) < 1e-9
+                    said[0] is not None
+                    and abs(said[0] - got[0]) < 1e-9
                     and len(said[1]) == len(got[1])
-                    and all(x is not None and abs(x - y) < 1e-9
-                            for x, y in zip(said[1], got[1], strict=True)))
+                    and all(
+                        x is not None and abs(x - y) < 1e-9
+                        for x, y in zip(said[1], got[1], strict=True)
+                    )
+                )
                 out[key] = row
     return out
 
@@ -748,14 +895,22 @@ def run_8board(max_frames: int | None, timeout: float) -> dict:
 def _git() -> dict:
     def g(*a):
         try:
-            return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True,
-                                  timeout=30).stdout.strip()
+            return subprocess.run(
+                ["git", *a], cwd=ROOT, capture_output=True, text=True, timeout=30
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
-    changed = [ln[3:] for ln in g("status", "--porcelain").splitlines()
-               if ln[3:].startswith(("src/", "cpp/"))]
-    return {"commit": g("rev-parse", "HEAD"), "subject": g("log", "-1", "--format=%s"),
-            "uncommitted_in_src_or_cpp": changed}
+
+    changed = [
+        ln[3:]
+        for ln in g("status", "--porcelain").splitlines()
+        if ln[3:].startswith(("src/", "cpp/"))
+    ]
+    return {
+        "commit": g("rev-parse", "HEAD"),
+        "subject": g("log", "-1", "--format=%s"),
+        "uncommitted_in_src_or_cpp": changed,
+    }
 
 
 def main(argv: list[str]) -> int:
@@ -764,17 +919,30 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--cases", default="", help="run only cases whose name holds this")
     ap.add_argument("--modes", default="shuffle,fragment")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-frames", type=int, default=None,
-                    help="cut every trial (template source and target) to its first N "
-                         "frames")
-    ap.add_argument("--options", default="{}",
-                    help="JSON object of keyword arguments for mocapkit.track.label")
-    ap.add_argument("--extras", default="synthetic,8board",
-                    help="comma list of synthetic, 8board; '' for none")
-    ap.add_argument("--timeout", type=float, default=180.0,
-                    help="seconds per case (a full run stays near 20 min on 2 cores)")
-    ap.add_argument("--mem-cap-gb", type=float, default=8.0,
-                    help="address-space cap of each case's process (0: none)")
+    ap.add_argument(
+        "--max-frames",
+        type=int,
+        default=None,
+        help="cut every trial (template source and target) to its first N frames",
+    )
+    ap.add_argument(
+        "--options", default="{}", help="JSON object of keyword arguments for mocapkit.track.label"
+    )
+    ap.add_argument(
+        "--extras", default="synthetic,8board", help="comma list of synthetic, 8board; '' for none"
+    )
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=180.0,
+        help="seconds per case (a full run stays near 20 min on 2 cores)",
+    )
+    ap.add_argument(
+        "--mem-cap-gb",
+        type=float,
+        default=8.0,
+        help="address-space cap of each case's process (0: none)",
+    )
     ap.add_argument("--out", default=None, help="also write the JSON here")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
@@ -787,31 +955,49 @@ def main(argv: list[str]) -> int:
     protocols = [p for p in args.protocol.split(",") if p]
     modes = [m for m in args.modes.split(",") if m]
     extras = [e for e in args.extras.split(",") if e]
-    bad = set(protocols) - set(TARGETS) or set(modes) - {"shuffle", "fragment"} or \
-        set(extras) - {"synthetic", "8board"}
+    bad = (
+        set(protocols) - set(TARGETS)
+        or set(modes) - {"shuffle", "fragment"}
+        or set(extras) - {"synthetic", "8board"}
+    )
     if bad:
         ap.error(f"unknown choice: {sorted(bad)}")
-    opts = {"seed": args.seed, "max_frames": args.max_frames, "label_options": options,
-            "mem_cap_gb": args.mem_cap_gb}
+    opts = {
+        "seed": args.seed,
+        "max_frames": args.max_frames,
+        "label_options": options,
+        "mem_cap_gb": args.mem_cap_gb,
+    }
     t_start = time.perf_counter()
     report: dict = {
-        "benchmark": "label_transfer", "git": _git(),
+        "benchmark": "label_transfer",
+        "git": _git(),
         "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "platform": platform.platform(), "nice": os.nice(0)},
+        "machine": {
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "nice": os.nice(0),
+        },
         "settings": {
-            "protocols": protocols, "modes": modes, "seed": args.seed,
-            "max_frames": args.max_frames, "label_options": options,
+            "protocols": protocols,
+            "modes": modes,
+            "seed": args.seed,
+            "max_frames": args.max_frames,
+            "label_options": options,
             "label_options_note": "mocapkit.track.label(input, templates, **label_options):"
-                                  " {} = the library's defaults",
-            "ghosts_per_frame": GHOSTS, "drop": "min(5, markers // 4) per frame",
+            " {} = the library's defaults",
+            "ghosts_per_frame": GHOSTS,
+            "drop": "min(5, markers // 4) per frame",
             "fragment_range": list(FRAGMENT_RANGE),
             "template_restriction": "template restricted to the markers the target holds "
-                                    "(mocapkit.track._adapt.restricted); markers only "
-                                    "the target has are not in the input",
+            "(mocapkit.track._adapt.restricted); markers only "
+            "the target has are not in the input",
             "scores": "by marker name per observed marker-frame: right = true name, "
-                      "wrong = another name or a ghost labeled",
-            "timeout_s": args.timeout, "mem_cap_gb": args.mem_cap_gb},
+            "wrong = another name or a ghost labeled",
+            "timeout_s": args.timeout,
+            "mem_cap_gb": args.mem_cap_gb,
+        },
         "protocols": {p: DESCRIPTION[p] for p in protocols},
     }
     rows = []
@@ -823,25 +1009,56 @@ def main(argv: list[str]) -> int:
         if args.cases not in spec["name"]:
             continue
         if not (DATA / spec["target"]).exists() or not (DATA / spec["template"]["path"]).exists():
-            rows.append({"case": spec["name"], "protocol": spec["protocol"], "mode": None,
-                         "error": "file not found"})
+            rows.append(
+                {
+                    "case": spec["name"],
+                    "protocol": spec["protocol"],
+                    "mode": None,
+                    "error": "file not found",
+                }
+            )
             continue
-        for mode in (modes if spec["truth"] else ["raw"]):
-            res = run_child({"kind": "case", "spec": spec, "mode": mode, "opts": opts},
-                            args.timeout)
-            row = {"case": spec["name"], "protocol": spec["protocol"],
-                   "template_source": spec["template"]["path"],
-                   "template_kind": spec["template"]["kind"], "target": spec["target"],
-                   "mode": mode, **res}
+        for mode in modes if spec["truth"] else ["raw"]:
+            res = run_child(
+                {"kind": "case", "spec": spec, "mode": mode, "opts": opts}, args.timeout
+            )
+            row = {
+                "case": spec["name"],
+                "protocol": spec["protocol"],
+                "template_source": spec["template"]["path"],
+                "template_kind": spec["template"]["kind"],
+                "target": spec["target"],
+                "mode": mode,
+                **res,
+            }
             rows.append(row)
-            print(json.dumps({k: row.get(k) for k in (
-                "case", "mode", "frames", "markers", "right", "wrong", "fps", "peak_rss_mb",
-                "error")}), file=sys.stderr, flush=True)
+            print(
+                json.dumps(
+                    {
+                        k: row.get(k)
+                        for k in (
+                            "case",
+                            "mode",
+                            "frames",
+                            "markers",
+                            "right",
+                            "wrong",
+                            "fps",
+                            "peak_rss_mb",
+                            "error",
+                        )
+                    }
+                ),
+                file=sys.stderr,
+                flush=True,
+            )
     report["cases"] = rows
-    report["summary"] = {p: summarize(rows, p) for p in protocols
-                         if any(r["protocol"] == p for r in rows)}
-    report["identify_ms_b"] = [{"case": r["case"], **r["identify_ms"]} for r in rows
-                               if r.get("identify_ms")]
+    report["summary"] = {
+        p: summarize(rows, p) for p in protocols if any(r["protocol"] == p for r in rows)
+    }
+    report["identify_ms_b"] = [
+        {"case": r["case"], **r["identify_ms"]} for r in rows if r.get("identify_ms")
+    ]
     if "synthetic" in extras:
         report["synthetic"] = run_child({"kind": "synthetic", "opts": opts}, args.timeout)
         print(json.dumps({"synthetic": report["synthetic"]}), file=sys.stderr, flush=True)

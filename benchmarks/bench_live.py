@@ -54,11 +54,11 @@ def push_times(seq: PointCloudSequence, templates, rate: float) -> np.ndarray:
     the wire), no network."""
     pts = seq.points.astype(np.float32).astype(np.float64)
     labeler = Labeler(templates, rate=rate, units="mm")
-    labeler.push(pts[seq.offsets[0]:seq.offsets[1]])  # (warm-up, as live does)
+    labeler.push(pts[seq.offsets[0] : seq.offsets[1]])  # (warm-up, as live does)
     labeler = Labeler(templates, rate=rate, units="mm")
     out = np.empty(seq.n_frames)
     for f in range(seq.n_frames):
-        frame = pts[seq.offsets[f]:seq.offsets[f + 1]]
+        frame = pts[seq.offsets[f] : seq.offsets[f + 1]]
         t = time.perf_counter()
         labeler.push(frame)
         out[f] = time.perf_counter() - t
@@ -68,10 +68,24 @@ def push_times(seq: PointCloudSequence, templates, rate: float) -> np.ndarray:
 def serve(path: Path, rate: float, protocol: str = "qtm") -> tuple[subprocess.Popen, int]:
     """``mocapkit replay PATH --rate RATE --port 0`` in its own process (as QTM runs on
     its own machine), and its port."""
-    proc = subprocess.Popen([sys.executable, "-m", "mocapkit.cli", "replay", str(path),
-                             "--port", "0", "--rate", str(rate), "--protocol", protocol],
-                            stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mocapkit.cli",
+            "replay",
+            str(path),
+            "--port",
+            "0",
+            "--rate",
+            str(rate),
+            "--protocol",
+            protocol,
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     line = proc.stderr.readline()
     match = re.search(protocol + r"://127\.0\.0\.1:(\d+)", line)
     if match is None:
@@ -80,39 +94,47 @@ def serve(path: Path, rate: float, protocol: str = "qtm") -> tuple[subprocess.Po
     return proc, int(match.group(1))
 
 
-def run_rate(path: Path, templates, rate: float, interim: float = 1.0,
-             protocol: str = "qtm") -> dict:
+def run_rate(
+    path: Path, templates, rate: float, interim: float = 1.0, protocol: str = "qtm"
+) -> dict:
     proc, port = serve(path, rate, protocol)
-    source = QtmSource("127.0.0.1", port) if protocol == "qtm" else \
-        NatNetSource("127.0.0.1", port)
+    source = QtmSource("127.0.0.1", port) if protocol == "qtm" else NatNetSource("127.0.0.1", port)
     try:
         cpu = time.process_time()
-        res = run_live(source, templates, record=False,
-                       interim=interim / 1000.0 if interim > 0 else None)
+        res = run_live(
+            source, templates, record=False, interim=interim / 1000.0 if interim > 0 else None
+        )
         cpu = time.process_time() - cpu
     finally:
         proc.terminate()
         proc.wait(timeout=10)
     seq = ReplayServer(read(path), rate=rate).seq  # the frames it sent
     if protocol == "natnet":  # (float32 metres on the wire)
-        seq = PointCloudSequence((seq.points / 1000.0).astype(np.float32) * 1000.0,
-                                 seq.offsets, rate=rate, units="mm")
+        seq = PointCloudSequence(
+            (seq.points / 1000.0).astype(np.float32) * 1000.0, seq.offsets, rate=rate, units="mm"
+        )
     push = push_times(seq, templates, rate)
     lat = res.latency.summary()
     return {
-        "rate": rate, "interim_ms": interim, "protocol": protocol,
+        "rate": rate,
+        "interim_ms": interim,
+        "protocol": protocol,
         "frames_sent": seq.n_frames,
-        "frames_received": res.frames_received, "frames_dropped": res.frames_dropped,
-        "frames_labeled": res.frames_labeled, "end": res.reason,
+        "frames_received": res.frames_received,
+        "frames_dropped": res.frames_dropped,
+        "frames_labeled": res.frames_labeled,
+        "end": res.reason,
         "latency_ms": {k: lat[k] for k in ("p50", "p95", "p99", "max")},
-        "exact_latency_ms": {k: res.exact_latency.summary()[k]
-                             for k in ("p50", "p95", "p99", "max")},
+        "exact_latency_ms": {
+            k: res.exact_latency.summary()[k] for k in ("p50", "p95", "p99", "max")
+        },
         "frames_interim": res.frames_interim,
         "interim": res.report()["interim"],
         "labeling_ms": {k: res.labeling.summary()[k] for k in ("p50", "p95", "p99", "max")},
         "push_ms": percentiles(push),
         "labeled_points": res.labeled_points / max(res.points, 1),
-        "seconds": res.seconds, "cpu_seconds": cpu,
+        "seconds": res.seconds,
+        "cpu_seconds": cpu,
         "labeler": res.stats,
     }
 
@@ -128,23 +150,34 @@ def main() -> None:
     ap.add_argument("--protocol", choices=("qtm", "natnet"), default="qtm")
     args = ap.parse_args()
     full = read(args.trial)
-    trial = Trial(full.positions[:args.frames], full.labels, rate=full.rate,
-                  units=full.units, first_frame=full.first_frame, source=full.source)
+    trial = Trial(
+        full.positions[: args.frames],
+        full.labels,
+        rate=full.rate,
+        units=full.units,
+        first_frame=full.first_frame,
+        source=full.source,
+    )
     templates = build_template(trial)
-    case = corrupt(trial, templates, ghosts=args.ghosts, drop=args.drop, mode="fragment",
-                   seed=0)
-    out = {"trial": os.path.relpath(args.trial, DATA) if args.trial.startswith(str(DATA))
-           else args.trial,
-           "markers": templates[0].n_markers, "ghosts": args.ghosts,
-           "occluded": args.drop, "frames": trial.n_frames,
-           "cpus": os.cpu_count(), "load_average_before": os.getloadavg()[0], "runs": []}
+    case = corrupt(trial, templates, ghosts=args.ghosts, drop=args.drop, mode="fragment", seed=0)
+    out = {
+        "trial": os.path.relpath(args.trial, DATA)
+        if args.trial.startswith(str(DATA))
+        else args.trial,
+        "markers": templates[0].n_markers,
+        "ghosts": args.ghosts,
+        "occluded": args.drop,
+        "frames": trial.n_frames,
+        "cpus": os.cpu_count(),
+        "load_average_before": os.getloadavg()[0],
+        "runs": [],
+    }
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "capture.c3d"
         write(case.data, path)
         for rate in (float(r) for r in args.rates.split(",")):
             for interim in (float(m) for m in args.interim.split(",")):
-                out["runs"].append(run_rate(path, templates, rate, interim,
-                                            args.protocol))
+                out["runs"].append(run_rate(path, templates, rate, interim, args.protocol))
     out["load_average_after"] = os.getloadavg()[0]  # other jobs on the machine
     print(json.dumps(out, indent=2))
 

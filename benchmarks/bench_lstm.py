@@ -21,10 +21,12 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-FILES = {"135_02": "mocaprecovery/data/135_02.c3d", "85_12": "mocaprecovery/data/85_12.c3d",
-         "cmu_02_05": "nimblephysics/data/c3d/cmu_02_05.c3d"}
-METHODS = ("linear", "spline", "average", "auto", "raw-lstm", "lstm", "bilstm",
-           "bilstm-noedge")
+FILES = {
+    "135_02": "mocaprecovery/data/135_02.c3d",
+    "85_12": "mocaprecovery/data/85_12.c3d",
+    "cmu_02_05": "nimblephysics/data/c3d/cmu_02_05.c3d",
+}
+METHODS = ("linear", "spline", "average", "auto", "raw-lstm", "lstm", "bilstm", "bilstm-noedge")
 
 
 def test_part(trial):
@@ -58,16 +60,20 @@ def scenarios(truth, protocol, repeats):
     from mocapkit.evaluate.protocols import SEED_LONG_GAPS, build_scenarios, seed_scenarios
 
     if protocol != "seed":  # another random marker set (and dropout) per repeat
-        return [sc for seed in range(repeats)
-                for sc in build_scenarios(truth, protocol, seed=seed, repeats=repeats)]
+        return [
+            sc
+            for seed in range(repeats)
+            for sc in build_scenarios(truth, protocol, seed=seed, repeats=repeats)
+        ]
     out = seed_scenarios(truth, 0, long_gaps=(), repeats=repeats)
     for g in SEED_LONG_GAPS:
         # a gap length of context on each side where the test part allows, else 2/3 of it
         # (300 frames need 1050 of the 1040 and 900 frames of the two long test parts)
         for context in (1.0, 2 / 3):
             try:
-                more = seed_scenarios(truth, 0, long_gaps=(g,), repeats=repeats,
-                                      context=context)[2:]
+                more = seed_scenarios(truth, 0, long_gaps=(g,), repeats=repeats, context=context)[
+                    2:
+                ]
             except MocapkitError:
                 more = []
             if more:
@@ -86,12 +92,23 @@ def run(truth, protocol, methods, tree_cols, repeats=6):
 
     rows = []
     for sc in score_methods(truth, scenarios(truth, protocol, repeats), methods, extra=bones):
-        res = {name: {"rmse_cm": round(r["rmse_cm"], 3),
-                      "rmse_coord_cm": round(r["rmse_coord_cm"], 3),
-                      "bone_dev_mm": r["bone_dev_mm"], "seconds": r["seconds"]}
-               for name, r in sc["results"].items()}
-        rows.append({"scenario": sc["name"], "group": sc["group"],
-                     "gap_frames": sc["gap_frames"], "results": res})
+        res = {
+            name: {
+                "rmse_cm": round(r["rmse_cm"], 3),
+                "rmse_coord_cm": round(r["rmse_coord_cm"], 3),
+                "bone_dev_mm": r["bone_dev_mm"],
+                "seconds": r["seconds"],
+            }
+            for name, r in sc["results"].items()
+        }
+        rows.append(
+            {
+                "scenario": sc["name"],
+                "group": sc["group"],
+                "gap_frames": sc["gap_frames"],
+                "results": res,
+            }
+        )
         print(json.dumps({"protocol": protocol, **rows[-1]}), file=sys.stderr)
     return rows
 
@@ -116,9 +133,14 @@ def speed(repeats: int = 5) -> dict:
     trial = hide(truth, mask, note="speed")
     model = load_model()
     fill_lstm(trial, model=model)  # warm up
-    out = {"frames": 7200, "markers": 41, "rate": 120.0, "torch_threads":
-           torch.get_num_threads(), "hidden_fraction": round(float(mask.mean()), 3),
-           "repeats": repeats}
+    out = {
+        "frames": 7200,
+        "markers": 41,
+        "rate": 120.0,
+        "torch_threads": torch.get_num_threads(),
+        "hidden_fraction": round(float(mask.mean()), 3),
+        "repeats": repeats,
+    }
 
     def timed(run) -> float:  # the median of `repeats` runs: the machine is shared
         times = []
@@ -129,15 +151,15 @@ def speed(repeats: int = 5) -> dict:
         return round(float(np.median(times)), 3)
 
     out["bilstm_seconds"] = timed(lambda: fill_lstm(trial, model=model))
-    out["bilstm_all_phases_seconds"] = timed(lambda: fill_lstm(trial, model=model,
-                                                               phases=None))
+    out["bilstm_all_phases_seconds"] = timed(lambda: fill_lstm(trial, model=model, phases=None))
     # the fast path: no neighbourhood fit
     out["bilstm_no_fit_seconds"] = timed(lambda: fill_lstm(trial, model=model, fit=False))
     out["linear_seconds"] = timed(lambda: REGISTRY["linear"](trial))
     out["x_real_time"] = round(60.0 / out["bilstm_seconds"], 1)
     for key in ("bilstm", "bilstm_no_fit"):
-        out[f"{key}_vs_linear"] = round(out[f"{key}_seconds"] / max(out["linear_seconds"],
-                                                                     1e-9), 1)
+        out[f"{key}_vs_linear"] = round(
+            out[f"{key}_seconds"] / max(out["linear_seconds"], 1e-9), 1
+        )
     out["bilstm_seconds_with_load"] = timed(lambda: fill_lstm(trial))  # loading the model
     return out
 
@@ -149,15 +171,18 @@ def summarize(results: dict, methods) -> dict:
         for r in rows:
             for m, v in r["results"].items():
                 table.setdefault(r["scenario"], {}).setdefault(m, []).append(v["rmse_cm"])
-    return {sc: {m: round(float(np.mean(v)), 3) for m, v in d.items()}
-            for sc, d in table.items()}
+    return {sc: {m: round(float(np.mean(v)), 3) for m, v in d.items()} for sc, d in table.items()}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--model", action="append", default=[],
-                    help="NAME=DIR: evaluate a model directory as NAME (and NAME-noedge)")
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        help="NAME=DIR: evaluate a model directory as NAME (and NAME-noedge)",
+    )
     ap.add_argument("--files", default=",".join(FILES))
     ap.add_argument("--protocols", default="seed,kucherenko")
     ap.add_argument("--repeats", type=int, default=6)
@@ -179,8 +204,11 @@ def main(argv=None) -> int:
         register_method(name, partial(_fill, Path(path)))
         register_method(f"{name}-noedge", partial(_fill, Path(path), match_edges=False))
     methods = args.methods.split(",")
-    report = {"data": "last 20 % of each file (the default model's test split)",
-              "methods": methods, "protocols": {}}
+    report = {
+        "data": "last 20 % of each file (the default model's test split)",
+        "methods": methods,
+        "protocols": {},
+    }
     for protocol in filter(None, args.protocols.split(",")):  # "": the speed alone
         per_file = {}
         for key in args.files.split(","):
@@ -188,8 +216,10 @@ def main(argv=None) -> int:
             tree = bone_tree([s for s in truth.stripped_labels], CMU41_CHAINS)
             tree_cols = [(k, int(p)) for k, p in enumerate(tree.parent) if p >= 0]
             per_file[key] = run(truth, protocol, methods, tree_cols, args.repeats)
-        report["protocols"][protocol] = {"mean_rmse_cm": summarize(per_file, methods),
-                                         "per_file": per_file}
+        report["protocols"][protocol] = {
+            "mean_rmse_cm": summarize(per_file, methods),
+            "per_file": per_file,
+        }
     if not args.no_speed:
         report["speed"] = speed()
     print(json.dumps(report, indent=1))

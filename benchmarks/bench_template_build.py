@@ -33,8 +33,11 @@ TRIALS = [
 
 
 def _stats(values: np.ndarray) -> dict:
-    return {"median": float(np.median(values)), "mean": float(np.mean(values)),
-            "max": float(np.max(values))}
+    return {
+        "median": float(np.median(values)),
+        "mean": float(np.mean(values)),
+        "max": float(np.max(values)),
+    }
 
 
 def bench(path: Path) -> dict:
@@ -56,28 +59,47 @@ def bench(path: Path) -> dict:
     cortex_width = d.max(axis=0) * 1.15 - d.min(axis=0) * 0.85
     return {
         "trial": path.name,
-        "frames": trial.n_frames, "fully_visible": acc["frames"], "markers": t.n_markers,
-        "links": len(t.links), "tolerance_mm": t.tolerance * mm,
-        "acceptance": acc["rate"], "accepted": acc["accepted"],
+        "frames": trial.n_frames,
+        "fully_visible": acc["frames"],
+        "markers": t.n_markers,
+        "links": len(t.links),
+        "tolerance_mm": t.tolerance * mm,
+        "acceptance": acc["rate"],
+        "accepted": acc["accepted"],
         "meets_target": bool(acc["rate"] >= 0.999),
-        "width_mm": _stats(width), "observed_extent_mm": _stats(observed),
+        "width_mm": _stats(width),
+        "observed_extent_mm": _stats(observed),
         "excess_mm": _stats(width - observed),
         "width_vs_seed_minmax_3mm": float(np.median(width / seed_width)),
         "width_vs_cortex_stretch_015": float(np.median(width / cortex_width)),
-        "rigid_groups": len(t.rigid_groups), "chains": len(t.chains),
+        "rigid_groups": len(t.rigid_groups),
+        "chains": len(t.chains),
         "near_symmetries": len(find_symmetries(t)),
-        "build_s": t_build, "build_vs_read": t_build / t_read,
+        "build_s": t_build,
+        "build_vs_read": t_build / t_read,
     }
 
 
 def main() -> None:
-    root = Path(sys.argv[1]) if len(sys.argv) > 1 else \
-        Path(__file__).resolve().parents[2] / "shared" / "data"
+    root = (
+        Path(sys.argv[1])
+        if len(sys.argv) > 1
+        else Path(__file__).resolve().parents[2] / "shared" / "data"
+    )
     results = [bench(root / rel) for rel in TRIALS if (root / rel).exists()]
     missing = [rel for rel in TRIALS if not (root / rel).exists()]
-    print(json.dumps({"benchmark": "template_build", "target_acceptance": 0.999,
-                      "results": results, "missing": missing,
-                      "all_meet_target": all(r["meets_target"] for r in results)}, indent=2))
+    print(
+        json.dumps(
+            {
+                "benchmark": "template_build",
+                "target_acceptance": 0.999,
+                "results": results,
+                "missing": missing,
+                "all_meet_target": all(r["meets_target"] for r in results),
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

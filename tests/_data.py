@@ -74,15 +74,16 @@ def _expected(rel: str) -> str:
     if rel not in REGISTRY:
         path = DATA / rel
         line = f"{sha256(path)}  {rel}" if path.is_file() else f"<sha256>  {rel}"
-        pytest.fail(f"{rel} is not in {REGISTRY_FILE.name}: add the line `{line}`",
-                    pytrace=False)
+        pytest.fail(f"{rel} is not in {REGISTRY_FILE.name}: add the line `{line}`", pytrace=False)
     return REGISTRY[rel]
 
 
 def missing_reason(rel: str) -> str:
     """Why a test that reads ``rel`` skips."""
-    return (f"real data not available: {DATA / rel} ({DATA} is absent or incomplete; "
-            f"${ENV} names another copy)")
+    return (
+        f"real data not available: {DATA / rel} ({DATA} is absent or incomplete; "
+        f"${ENV} names another copy)"
+    )
 
 
 def available(rel: str) -> bool:
@@ -100,9 +101,11 @@ def data_path(rel: str) -> Path | None:
         return None
     got = sha256(path)
     if got != expected:
-        pytest.fail(f"sha256 of {rel} changed: expected {expected}, got {got} "
-                    f"({path}; if the change is meant, update {REGISTRY_FILE.name})",
-                    pytrace=False)
+        pytest.fail(
+            f"sha256 of {rel} changed: expected {expected}, got {got} "
+            f"({path}; if the change is meant, update {REGISTRY_FILE.name})",
+            pytrace=False,
+        )
     return path
 
 

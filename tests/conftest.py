@@ -27,8 +27,13 @@ def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
-def make_body_trial(n_frames: int = 300, rate: float = 100.0, seed: int = 0,
-                    n_segments: int = 5, markers_per_segment: int = 4) -> Trial:
+def make_body_trial(
+    n_frames: int = 300,
+    rate: float = 100.0,
+    seed: int = 0,
+    n_segments: int = 5,
+    markers_per_segment: int = 4,
+) -> Trial:
     """A synthetic articulated body: a chain of rigid segments, each rotating about its
     parent's end, the whole translating and turning smoothly. Units mm, no missing data."""
     rng = np.random.default_rng(seed)

@@ -20,9 +20,25 @@ SCRIPT = ROOT / "benchmarks" / "bench_label_transfer.py"
 STATIC = "btkdata/Input/C3DSamples/PiG/PiG_Calibration3_FF.c3d"  # of the shared data folder
 MOTION = "btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF.c3d"
 
-CASE_KEYS = {"case", "protocol", "template_source", "target", "mode", "frames", "markers",
-             "right", "wrong", "labeled_points", "seconds", "fps", "peak_rss_mb", "error",
-             "template_only_markers", "target_only_markers", "stage"}
+CASE_KEYS = {
+    "case",
+    "protocol",
+    "template_source",
+    "target",
+    "mode",
+    "frames",
+    "markers",
+    "right",
+    "wrong",
+    "labeled_points",
+    "seconds",
+    "fps",
+    "peak_rss_mb",
+    "error",
+    "template_only_markers",
+    "target_only_markers",
+    "stage",
+}
 SUMMARY_KEYS = {"target", "runs", "scored", "failed", "failed_cases", "meets_target"}
 
 
@@ -32,9 +48,25 @@ def test_one_tiny_case_prints_strict_json(data):
     if DATA != ROOT.parent / "shared" / "data":
         pytest.skip(f"the script reads ../shared/data only, not {DATA}")
     proc = subprocess.run(
-        [sys.executable, str(SCRIPT), "--protocol", "a", "--cases", "PiG_Calibration3_FF",
-         "--max-frames", "60", "--extras", "", "--timeout", "300"],
-        capture_output=True, text=True, timeout=600, cwd=ROOT)
+        [
+            sys.executable,
+            str(SCRIPT),
+            "--protocol",
+            "a",
+            "--cases",
+            "PiG_Calibration3_FF",
+            "--max-frames",
+            "60",
+            "--extras",
+            "",
+            "--timeout",
+            "300",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout, parse_constant=lambda c: pytest.fail(f"non-strict {c}"))
     assert out["benchmark"] == "label_transfer"

@@ -43,8 +43,9 @@ def test_convert(trial_file, tmp_path):
 def test_bad_input_one_line_exit_2(tmp_path):
     bad = tmp_path / "bad.c3d"
     bad.write_bytes(b"\0" * 2048)
-    proc = subprocess.run([sys.executable, "-m", "mocapkit.cli", "info", str(bad)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mocapkit.cli", "info", str(bad)], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(bad) in lines[0] and "Traceback" not in proc.stderr
@@ -52,8 +53,9 @@ def test_bad_input_one_line_exit_2(tmp_path):
 
 def test_real_unreadable_c3d(data):
     path = data("btkdata/Input/C3DSamples/c3d.org/sample06/MACsample.c3d")
-    proc = subprocess.run([sys.executable, "-m", "mocapkit.cli", "info", str(path)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mocapkit.cli", "info", str(path)], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
 
 

@@ -49,8 +49,13 @@ def _subprocess(args: list[str], timeout: float) -> Result:
     env = dict(os.environ, PYTHONWARNINGS="default")
     env.pop("MOCAPKIT_DEBUG", None)
     try:
-        p = subprocess.run([sys.executable, "-m", "mocapkit.cli", *args], capture_output=True,
-                           text=True, timeout=timeout, env=env)
+        p = subprocess.run(
+            [sys.executable, "-m", "mocapkit.cli", *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+        )
     except subprocess.TimeoutExpired:
         return Result(124, "", f"TIMEOUT after {timeout} s")
     return Result(p.returncode, p.stdout, p.stderr)
@@ -62,8 +67,11 @@ def cli(*args, subprocess_: bool = False, timeout: float = 60.0) -> Result:
     if subprocess_ or SUBPROCESS:
         return _subprocess(args, timeout)
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
-            warnings.catch_warnings(record=True) as caught:
+    with (
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+        warnings.catch_warnings(record=True) as caught,
+    ):
         warnings.simplefilter("default")
         os.environ.pop("MOCAPKIT_DEBUG", None)
         try:
@@ -74,7 +82,8 @@ def cli(*args, subprocess_: bool = False, timeout: float = 60.0) -> Result:
             traceback.print_exc(file=err)
             code = 1
     text = err.getvalue() + "".join(
-        warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught)
+        warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught
+    )
     return Result(code, out.getvalue(), text)
 
 
@@ -88,8 +97,10 @@ def assert_bad_input(r: Result, name: str | Path) -> None:
 
 def strict_json(text: str):
     """Parse JSON refusing NaN/Infinity, which are not JSON."""
+
     def refuse(const):
         raise ValueError(f"non-standard JSON constant {const}")
+
     return json.loads(text, parse_constant=refuse)
 
 
@@ -102,13 +113,23 @@ def leftovers(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if ".tmp" in p.name)
 
 
-def _trial(n_frames: int = 40, n_markers: int = 4, gap: bool = True, seed: int = 0,
-           labels: list[str] | None = None) -> Trial:
+def _trial(
+    n_frames: int = 40,
+    n_markers: int = 4,
+    gap: bool = True,
+    seed: int = 0,
+    labels: list[str] | None = None,
+) -> Trial:
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames)[:, None] / 100.0
-    pos = np.stack([np.concatenate([200 * np.sin(t + k), 100 * np.cos(2 * t + k),
-                                    900 + 50 * t], axis=1) + rng.normal(0, 0.2, (n_frames, 3))
-                    for k in range(n_markers)], axis=1)
+    pos = np.stack(
+        [
+            np.concatenate([200 * np.sin(t + k), 100 * np.cos(2 * t + k), 900 + 50 * t], axis=1)
+            + rng.normal(0, 0.2, (n_frames, 3))
+            for k in range(n_markers)
+        ],
+        axis=1,
+    )
     if gap:
         pos[10:14, 1] = np.nan
     return Trial(pos, labels or [f"M{k}" for k in range(n_markers)], rate=100.0)
@@ -220,7 +241,7 @@ def _c3d_with_rate(tmp_path: Path, rate: float) -> Path:
     write(_trial(gap=False), path)
     raw = bytearray(path.read_bytes())
     hundred = struct.pack("<f", 100.0)
-    for k in [i for i in range(len(raw) - 3) if raw[i:i + 4] == hundred]:
+    for k in [i for i in range(len(raw) - 3) if raw[i : i + 4] == hundred]:
         struct.pack_into("<f", raw, k, rate)
     path.write_bytes(bytes(raw))
     return path
@@ -449,38 +470,43 @@ def _tpl(tmp_path: Path, name: str, text: str | bytes) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name,text", [
-    ("empty.toml", ""),
-    ("garbage.toml", "this is = = not toml [[["),
-    ("binary.toml", bytes(range(256)) * 4),
-    ("unknown.toml", TOML.replace('b = "box2", min = 100.0', 'b = "boxX", min = 100.0')),
-    ("minmax.toml", TOML.replace("min = 100.0", "min = 500.0")),
-    ("nan.toml", TOML.replace("min = 100.0", "min = nan")),
-    ("inf.toml", TOML.replace("max = 101.0", "max = inf")),
-    ("negative.toml", TOML.replace("min = 100.0", "min = -5.0")),
-    ("dup.toml", TOML.replace('"box1", "box2", "box3"', '"box1", "box1", "box3"')),
-    ("mode.toml", TOML.replace('"absolute"', '"weird"')),
-    ("name.toml", TOML.replace('name = "box"', "name = 5")),
-    ("ragged.toml", TOML + 'reference = [[1, 2, 3], [1, 2]]\n'),
-    ("seed_nan.txt", "b 1 2 nan nan\nb 2 3 10 20\n"),
-    ("seed_zero.txt", "b 0 2 10 20\n"),
-    ("seed_words.txt", "ARIEL\nBOB\n"),
-    ("seed_empty.txt", "# only comments\n"),
-    ("cut.xml", "<?xml version='1.0'?><OpenSimDocument><MarkerSet><objects><Marker name="),
-    ("other.vsk", "<?xml version='1.0'?><foo><bar/></foo>"),
-    ("notxml.vsk", "hello"),
-    ("nomarkers.mars", "[General Information]\nVersion=5\n"),
-    ("unknown.tpl", "x"),
-])
+@pytest.mark.parametrize(
+    "name,text",
+    [
+        ("empty.toml", ""),
+        ("garbage.toml", "this is = = not toml [[["),
+        ("binary.toml", bytes(range(256)) * 4),
+        ("unknown.toml", TOML.replace('b = "box2", min = 100.0', 'b = "boxX", min = 100.0')),
+        ("minmax.toml", TOML.replace("min = 100.0", "min = 500.0")),
+        ("nan.toml", TOML.replace("min = 100.0", "min = nan")),
+        ("inf.toml", TOML.replace("max = 101.0", "max = inf")),
+        ("negative.toml", TOML.replace("min = 100.0", "min = -5.0")),
+        ("dup.toml", TOML.replace('"box1", "box2", "box3"', '"box1", "box1", "box3"')),
+        ("mode.toml", TOML.replace('"absolute"', '"weird"')),
+        ("name.toml", TOML.replace('name = "box"', "name = 5")),
+        ("ragged.toml", TOML + "reference = [[1, 2, 3], [1, 2]]\n"),
+        ("seed_nan.txt", "b 1 2 nan nan\nb 2 3 10 20\n"),
+        ("seed_zero.txt", "b 0 2 10 20\n"),
+        ("seed_words.txt", "ARIEL\nBOB\n"),
+        ("seed_empty.txt", "# only comments\n"),
+        ("cut.xml", "<?xml version='1.0'?><OpenSimDocument><MarkerSet><objects><Marker name="),
+        ("other.vsk", "<?xml version='1.0'?><foo><bar/></foo>"),
+        ("notxml.vsk", "hello"),
+        ("nomarkers.mars", "[General Information]\nVersion=5\n"),
+        ("unknown.tpl", "x"),
+    ],
+)
 def test_template_show_broken(tmp_path, name, text):
     path = _tpl(tmp_path, name, text)
     assert_bad_input(cli("template", "show", path), path)
 
 
 def test_template_show_mars_bad_numbers(tmp_path):
-    mars = ("[Markers]\nNumberOf=3\n1, a, 0, 0, 0.0, 0\n2, b, 0, 0, 0.0, 0\n"
-            "3, c, 0, 0, 0.0, 0\n[Linkages]\nNumberOf=2\nLink, 4, 0, 2 1, abc, 20.0, 0.15\n"
-            "Link, 4, 0, 3 1, 10.0, 20.0, 0.15\n")
+    mars = (
+        "[Markers]\nNumberOf=3\n1, a, 0, 0, 0.0, 0\n2, b, 0, 0, 0.0, 0\n"
+        "3, c, 0, 0, 0.0, 0\n[Linkages]\nNumberOf=2\nLink, 4, 0, 2 1, abc, 20.0, 0.15\n"
+        "Link, 4, 0, 3 1, 10.0, 20.0, 0.15\n"
+    )
     path = _tpl(tmp_path, "bad.mars", mars)
     assert_bad_input(cli("template", "show", path), path)
     path = _tpl(tmp_path, "idx.mars", mars.replace("2 1, abc", "2 99, 10.0"))
@@ -493,8 +519,9 @@ def test_template_show_toml_version_text(tmp_path):
 
 
 def test_template_show_toml_link_tolerance_text(tmp_path):
-    path = _tpl(tmp_path, "tol.toml",
-                TOML.replace("max = 101.0 }", 'max = 101.0, tolerance = "x" }'))
+    path = _tpl(
+        tmp_path, "tol.toml", TOML.replace("max = 101.0 }", 'max = 101.0, tolerance = "x" }')
+    )
     assert_bad_input(cli("template", "show", path), path)
 
 
@@ -564,8 +591,9 @@ def test_template_build_output_folder_missing(trc, tmp_path):
     assert_bad_input(cli("template", "build", trc, "-o", out), out)
 
 
-@pytest.mark.parametrize("option", [["--percentile", "150"], ["--target", "nan"],
-                                    ["--stretch", "-5"]])
+@pytest.mark.parametrize(
+    "option", [["--percentile", "150"], ["--target", "nan"], ["--stretch", "-5"]]
+)
 def test_template_build_bad_option(trc, tmp_path, option):
     r = cli("template", "build", trc, "-o", tmp_path / "out.toml", *option)
     assert "Traceback" not in r.err and r.code == 2 and len(r.lines) == 1, r
@@ -590,8 +618,7 @@ def test_template_build_report_is_strict_json(tmp_path):
     path = tmp_path / "holes.trc"
     write(trial, path)
     report = tmp_path / "r.json"
-    assert cli("template", "build", path, "-o", tmp_path / "o.toml", "--report", report
-               ).code == 0
+    assert cli("template", "build", path, "-o", tmp_path / "o.toml", "--report", report).code == 0
     strict_json(report.read_text())
 
 
@@ -751,8 +778,15 @@ def truth(tmp_path) -> Path:
     n = 400
     t = np.arange(n) / 100.0
     names = ["LWRA", "RWRA", "LANK", "RANK", "X1", "X2"]
-    pos = np.stack([np.stack([100 * k + 50 * np.sin(t * (k + 1)), 30 * np.cos(t * (k + 2)),
-                              1000 + 10 * t], -1) for k in range(len(names))], 1)
+    pos = np.stack(
+        [
+            np.stack(
+                [100 * k + 50 * np.sin(t * (k + 1)), 30 * np.cos(t * (k + 2)), 1000 + 10 * t], -1
+            )
+            for k in range(len(names))
+        ],
+        1,
+    )
     path = tmp_path / "truth.trc"
     write(Trial(pos, names, rate=100.0), path)
     return path
@@ -808,8 +842,20 @@ def test_eval_fill_zero_repeats(truth):
 
 def test_eval_fill_json_is_strict(truth, tmp_path):
     out = tmp_path / "e.json"
-    r = cli("eval", "fill", truth, "--methods", "rigid", "linear", "--repeats", "1",
-            "--gap-frames", "5", "--json", out)
+    r = cli(
+        "eval",
+        "fill",
+        truth,
+        "--methods",
+        "rigid",
+        "linear",
+        "--repeats",
+        "1",
+        "--gap-frames",
+        "5",
+        "--json",
+        out,
+    )
     assert r.code == 0, r
     strict_json(out.read_text())
 
@@ -832,11 +878,14 @@ def test_eval_fill_plot_unknown_suffix(truth, tmp_path):
 
 
 # -- real captures -------------------------------------------------------------------------
-@pytest.mark.parametrize("rel", [
-    "btkdata/Input/C3DSamples/c3d.org/sample06/MACsample.c3d",
-    "btkdata/Input/C3DSamples/others/mocap36.c3d",
-    "btkdata/Input/C3DSamples/c3d.org/sample13/Dance.c3d",
-])
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "btkdata/Input/C3DSamples/c3d.org/sample06/MACsample.c3d",
+        "btkdata/Input/C3DSamples/others/mocap36.c3d",
+        "btkdata/Input/C3DSamples/c3d.org/sample13/Dance.c3d",
+    ],
+)
 def test_real_unreadable_c3d(data, rel):
     path = data(rel)
     assert_bad_input(cli("info", path), path)

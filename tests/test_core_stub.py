@@ -31,9 +31,12 @@ def _built_stub(tmp_path: Path) -> str:
     if importlib.util.find_spec("nanobind") is None:
         pytest.skip("no stub beside the built module and no nanobind to generate one")
     out = tmp_path / "_core.pyi"
-    proc = subprocess.run([sys.executable, "-m", "nanobind.stubgen", "-q", "-m",
-                           "mocapkit._core", "-o", str(out)], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "nanobind.stubgen", "-q", "-m", "mocapkit._core", "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return out.read_text(encoding="utf-8")
 
@@ -43,7 +46,8 @@ def test_committed_stub_is_the_built_module_s(tmp_path):
     built = _built_stub(tmp_path)
     assert COMMITTED.is_file(), f"{COMMITTED} is missing: {REGENERATE}"
     assert COMMITTED.read_text(encoding="utf-8") == built, (
-        f"{COMMITTED.name} differs from the built module's stub: rebuild, then {REGENERATE}")
+        f"{COMMITTED.name} differs from the built module's stub: rebuild, then {REGENERATE}"
+    )
 
 
 def test_committed_stub_names_every_routine_the_package_calls():
@@ -51,8 +55,12 @@ def test_committed_stub_names_every_routine_the_package_calls():
     the package's sources is in it."""
     tree = ast.parse(COMMITTED.read_text(encoding="utf-8"))
     names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
-    calls = {m for path in COMMITTED.parent.rglob("*.py")
-             for m in re.findall(r"\b_?(?:core|ext)\.([A-Za-z_]\w*)\(",
-                                 path.read_text(encoding="utf-8"))}
+    calls = {
+        m
+        for path in COMMITTED.parent.rglob("*.py")
+        for m in re.findall(
+            r"\b_?(?:core|ext)\.([A-Za-z_]\w*)\(", path.read_text(encoding="utf-8")
+        )
+    }
     assert {"Matcher", "rigid_fits", "advance", "sorted_pairs"} <= calls
     assert calls <= names, f"called but not in the stub: {sorted(calls - names)}"

@@ -27,8 +27,9 @@ def folder(tmp_path, monkeypatch):
     (tmp_path / "some").mkdir()
     (tmp_path / REL).write_bytes(content)
     monkeypatch.setattr(_data, "DATA", tmp_path)
-    monkeypatch.setattr(_data, "REGISTRY", {REL: hashlib.sha256(content).hexdigest(),
-                                            "some/absent.trc": "0" * 64})
+    monkeypatch.setattr(
+        _data, "REGISTRY", {REL: hashlib.sha256(content).hexdigest(), "some/absent.trc": "0" * 64}
+    )
     return tmp_path
 
 
@@ -57,8 +58,9 @@ def test_a_changed_file_fails_loudly(folder):
     (folder / REL).write_bytes(b"C3D" * 999 + b"XYZ")
     got = hashlib.sha256((folder / REL).read_bytes()).hexdigest()
     expected = _data.REGISTRY[REL]
-    with pytest.raises(pytest.fail.Exception,
-                       match=f"sha256 of {REL} changed: expected {expected}, got {got}"):
+    with pytest.raises(
+        pytest.fail.Exception, match=f"sha256 of {REL} changed: expected {expected}, got {got}"
+    ):
         _data.data_file(REL)
     with pytest.raises(pytest.fail.Exception, match="changed"):
         _data.data_path(REL)  # also where an absent file is no skip (the corpus)
@@ -116,9 +118,17 @@ def test_every_registered_file_present_matches_its_sha256():
 def test_the_env_var_points_the_helper_at_another_folder(tmp_path):
     """``MOCAPKIT_TEST_DATA=EMPTY``: every real-data test skips (here: one of them)."""
     env = dict(os.environ, MOCAPKIT_TEST_DATA=str(tmp_path))
-    code = ("import _data, sys; assert _data.DATA == __import__('pathlib').Path(sys.argv[1])"
-            ".resolve(); print(_data.data_path(sorted(_data.REGISTRY)[0]))")
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=TESTS, env=env,
-                         capture_output=True, text=True, timeout=60)
+    code = (
+        "import _data, sys; assert _data.DATA == __import__('pathlib').Path(sys.argv[1])"
+        ".resolve(); print(_data.data_path(sorted(_data.REGISTRY)[0]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path)],
+        cwd=TESTS,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "None"

@@ -60,8 +60,16 @@ def test_demo(tmp_path, capsys):
     out = tmp_path / "new" / "demo"  # created, parents too
     assert main(["demo", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
-    for name in ("template.toml", "raw.c3d", "labeled.c3d", "filled.c3d", "label.json",
-                 "fill.json", "view.html", "report.html"):
+    for name in (
+        "template.toml",
+        "raw.c3d",
+        "labeled.c3d",
+        "filled.c3d",
+        "label.json",
+        "fill.json",
+        "view.html",
+        "report.html",
+    ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     template = read_template(out / "template.toml")[0]
     s = mocapkit.data.sample()
@@ -74,8 +82,7 @@ def test_demo(tmp_path, capsys):
     filled = read(out / "filled.c3d")
     cols = [filled.labels.index(n) for n in template.marker_names]
     labeled = read(out / "labeled.c3d")
-    assert np.isnan(filled.positions[:, cols]).sum() <= \
-        np.isnan(labeled.positions[:, cols]).sum()
+    assert np.isnan(filled.positions[:, cols]).sum() <= np.isnan(labeled.positions[:, cols]).sum()
     label_report = json.loads((out / "label.json").read_text())
     assert label_report["frames"] == motion.n_frames
     json.loads((out / "fill.json").read_text())
@@ -83,8 +90,11 @@ def test_demo(tmp_path, capsys):
         assert (out / page).read_text(encoding="utf-8").lstrip().lower().startswith("<!doctype")
 
     right, wrong, missing, points = _recount(out, motion, template)
-    m = re.search(r"of ([\d,]+) marker points.*\n\s*right ([\d,]+) \([\d.]+ %\)\s+wrong "
-                  r"([\d,]+) \([\d.]+ %\)\s+missing ([\d,]+)", printed)
+    m = re.search(
+        r"of ([\d,]+) marker points.*\n\s*right ([\d,]+) \([\d.]+ %\)\s+wrong "
+        r"([\d,]+) \([\d.]+ %\)\s+missing ([\d,]+)",
+        printed,
+    )
     assert m, printed
     shown = [int(g.replace(",", "")) for g in m.groups()]
     assert shown == [points, right, wrong, missing]

@@ -18,13 +18,15 @@ from mocapkit._geometry import (
     rigid_fits_numpy,
 )
 
-needs_core = pytest.mark.skipif(_backend.core() is None,
-                                reason="the C++ extension is missing or disabled")
+needs_core = pytest.mark.skipif(
+    _backend.core() is None, reason="the C++ extension is missing or disabled"
+)
 
 KINDS = ("general", "colinear", "planar", "coincident", "mirrored")
 
 
 # -- the copies as they were before issue 17 --------------------------------------------
+
 
 def old_identify_rigid_align(src, dst):
     cs, cd = src.mean(axis=0), dst.mean(axis=0)
@@ -67,6 +69,7 @@ def old_cpd_rotation(a):
 
 # -- data ---------------------------------------------------------------------------------
 
+
 def _pair(rng, k, kind):
     s = rng.normal(size=(k, 3)) * 100.0
     if kind == "colinear":
@@ -90,8 +93,9 @@ def _rms(R, t, src, dst, w=None):
 
 def _assert_proper(R):
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
-    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2),
-                               np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
 
 
 def _assert_same_fit(new, old, src, dst, kind):
@@ -99,14 +103,16 @@ def _assert_same_fit(new, old, src, dst, kind):
     determined) the same residual instead, both proper rotations."""
     if kind == "colinear":
         _assert_proper(new[0])
-        np.testing.assert_allclose(_rms(*new, src, dst), _rms(*old, src, dst),
-                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            _rms(*new, src, dst), _rms(*old, src, dst), rtol=1e-9, atol=1e-9
+        )
         return
     np.testing.assert_allclose(new[0], old[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(new[1], old[1], rtol=0, atol=1e-9)
 
 
 # -- old against new ----------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("k", [3, 4, 7, 20])
@@ -127,14 +133,12 @@ def test_rigid_align_is_fill_s_old_batched_copy(kind):
     src, dst = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
     new, old = rigid_align(src, dst), old_fill_kabsch(src, dst)
     for i in range(len(src)):
-        _assert_same_fit((new[0][i], new[1][i]), (old[0][i], old[1][i]), src[i], dst[i],
-                         kind)
+        _assert_same_fit((new[0][i], new[1][i]), (old[0][i], old[1][i]), src[i], dst[i], kind)
     # one shape broadcast against many frames (as the rigid fill calls it)
     new, old = rigid_align(src[0], dst), old_fill_kabsch(src[0], dst)
     assert new[0].shape == (40, 3, 3) and new[1].shape == (40, 3)
     for i in range(len(dst)):
-        _assert_same_fit((new[0][i], new[1][i]), (old[0][i], old[1][i]), src[0], dst[i],
-                         kind)
+        _assert_same_fit((new[0][i], new[1][i]), (old[0][i], old[1][i]), src[0], dst[i], kind)
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -172,6 +176,7 @@ def test_kabsch_svd_is_cpd_s_old_rigid_step():
 
 # -- the fit itself -----------------------------------------------------------------------
 
+
 def test_rigid_align_recovers_a_transform_and_never_reflects():
     rng = np.random.default_rng(2)
     R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
@@ -199,8 +204,7 @@ def test_kabsch_svd_is_the_best_rotation_and_the_best_reflection():
         best = np.einsum("nij,nji->n", R, H)  # trace(R H)
         assert (best >= np.einsum("nij,nji->n", others, H) - 1e-12).all()
     both = kabsch_svd(np.stack([H[0], H[0]]), np.array([1.0, -1.0]))
-    np.testing.assert_allclose(both, [kabsch_svd(H[0]), kabsch_svd(H[0], -1.0)],
-                               atol=1e-15)
+    np.testing.assert_allclose(both, [kabsch_svd(H[0]), kabsch_svd(H[0], -1.0)], atol=1e-15)
 
 
 def test_uniform_weights_are_the_unweighted_fit():
@@ -218,13 +222,13 @@ def _weighted_case(n=300, S=7, seed=5):
     rng = np.random.default_rng(seed)
     R_true = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
     P = rng.normal(size=(n, S, 3)) * [100.0, 80.0, 30.0]
-    P[:20, :, 2] = 0.0                                       # planar
+    P[:20, :, 2] = 0.0  # planar
     P[60:70] = np.outer(rng.normal(size=S), [3.0, 1.0, 2.0])  # colinear
     Y = P @ np.swapaxes(R_true, 1, 2) + rng.normal(size=(n, S, 3)) + [500.0, 0.0, 900.0]
-    Y[20:40] = -Y[20:40]                                     # reflected
-    P[40], Y[40] = 0.0, 1.0                                  # degenerate
+    Y[20:40] = -Y[20:40]  # reflected
+    P[40], Y[40] = 0.0, 1.0  # degenerate
     w = rng.uniform(0.0, 1.0, size=(n, S))
-    w[50:60, :3] = 0.0                                       # neighbours not seen
+    w[50:60, :3] = 0.0  # neighbours not seen
     return P, Y, w / w.sum(axis=1, keepdims=True)
 
 
@@ -237,7 +241,7 @@ def test_weighted_rigid_align_is_the_numpy_reference_of_the_batched_fits():
     np.testing.assert_allclose(t, out, atol=1e-8)
     np.testing.assert_allclose(_rms(R, t, P, Y, w), res, atol=1e-8)
     H = np.swapaxes(w[..., None] * (P - (w[:, None] @ P)), 1, 2) @ Y
-    fixed = np.r_[0:60, 70:len(P)]  # colinear rows: the turn about the line is free
+    fixed = np.r_[0:60, 70 : len(P)]  # colinear rows: the turn about the line is free
     np.testing.assert_allclose(R[fixed], kabsch_rotations(H)[fixed], atol=1e-9)
 
 

@@ -30,13 +30,34 @@ import mocapkit
 
 PACKAGE = Path(mocapkit.__file__).resolve().parent
 
-ROOT = {"mocapkit", "mocapkit.trial", "mocapkit.errors", "mocapkit.units", "mocapkit.gaps",
-        "mocapkit.summary", "mocapkit.pairs", "mocapkit.plot", "mocapkit._backend",
-        "mocapkit._limits", "mocapkit._core", "mocapkit._json",
-        "mocapkit._geometry"}
-LAYERS = {"data": 0,  # the shipped sample captures: files only, readable from any layer
-          "io": 1, "template": 2, "identify": 3, "track": 4, "fill": 5,
-          "batch": 6, "live": 6, "view": 6, "evaluate": 7, "cli": 8}
+ROOT = {
+    "mocapkit",
+    "mocapkit.trial",
+    "mocapkit.errors",
+    "mocapkit.units",
+    "mocapkit.gaps",
+    "mocapkit.summary",
+    "mocapkit.pairs",
+    "mocapkit.plot",
+    "mocapkit._backend",
+    "mocapkit._limits",
+    "mocapkit._core",
+    "mocapkit._json",
+    "mocapkit._geometry",
+}
+LAYERS = {
+    "data": 0,  # the shipped sample captures: files only, readable from any layer
+    "io": 1,
+    "template": 2,
+    "identify": 3,
+    "track": 4,
+    "fill": 5,
+    "batch": 6,
+    "live": 6,
+    "view": 6,
+    "evaluate": 7,
+    "cli": 8,
+}
 PEERS = {"batch", "live", "view"}  # one layer; none imports another
 
 # Imports of another subpackage's private modules left today, (importer, imported): each
@@ -89,7 +110,7 @@ def _imports_in(source: str, name: str, is_package: bool) -> list[tuple[int, str
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
-                base = base[:len(base) - (node.level - 1)]
+                base = base[: len(base) - (node.level - 1)]
                 assert base, f"{name}:{node.lineno}: relative import beyond the package"
                 module = ".".join(base + ([node.module] if node.module else []))
             else:
@@ -100,8 +121,7 @@ def _imports_in(source: str, name: str, is_package: bool) -> list[tuple[int, str
     return [(line, m) for line, m in out if m == "mocapkit" or m.startswith("mocapkit.")]
 
 
-IMPORTS = [(_module_name(p)[0], p, line, target) for p in SOURCES for line, target in
-           _imports(p)]
+IMPORTS = [(_module_name(p)[0], p, line, target) for p in SOURCES for line, target in _imports(p)]
 
 
 def _subpackage(module: str) -> str | None:
@@ -130,21 +150,30 @@ def test_every_module_is_in_a_layer():
 
 
 def test_the_walk_resolves_relative_and_function_level_imports():
-    source = ("import numpy\n"
-              "def f():\n"
-              "    from . import _kalman\n"
-              "    from ..identify import _hierarchy, identify\n"
-              "    import mocapkit.fill.lstm\n"
-              "    from mocapkit import _core, __version__\n"
-              "class C:\n"
-              "    def g(self):\n"
-              "        from .. import errors\n")
+    source = (
+        "import numpy\n"
+        "def f():\n"
+        "    from . import _kalman\n"
+        "    from ..identify import _hierarchy, identify\n"
+        "    import mocapkit.fill.lstm\n"
+        "    from mocapkit import _core, __version__\n"
+        "class C:\n"
+        "    def g(self):\n"
+        "        from .. import errors\n"
+    )
     got = [m for _, m in _imports_in(source, "mocapkit.track._probe", False)]
-    assert got == ["mocapkit.track._kalman", "mocapkit.identify._hierarchy",
-                   "mocapkit.identify", "mocapkit.fill.lstm", "mocapkit._core", "mocapkit",
-                   "mocapkit.errors"]
-    assert [m for _, m in _imports_in("from . import _search\n", "mocapkit.identify",
-                                      True)] == ["mocapkit.identify._search"]
+    assert got == [
+        "mocapkit.track._kalman",
+        "mocapkit.identify._hierarchy",
+        "mocapkit.identify",
+        "mocapkit.fill.lstm",
+        "mocapkit._core",
+        "mocapkit",
+        "mocapkit.errors",
+    ]
+    assert [m for _, m in _imports_in("from . import _search\n", "mocapkit.identify", True)] == [
+        "mocapkit.identify._search"
+    ]
 
 
 def test_each_layer_imports_only_the_layers_below():
@@ -154,19 +183,22 @@ def test_each_layer_imports_only_the_layers_below():
         if a == b:
             continue
         if _layer(target) > _layer(importer):
-            bad.append(f"{_where(path, line)}: {importer} ({a or 'root'}) imports {target} "
-                       f"({b}), a layer above it")
+            bad.append(
+                f"{_where(path, line)}: {importer} ({a or 'root'}) imports {target} "
+                f"({b}), a layer above it"
+            )
         elif a in PEERS and b in PEERS:
             bad.append(f"{_where(path, line)}: {importer} imports its peer {target}")
     assert not bad, "\n".join(bad)
 
 
 def test_nothing_imports_cli_and_only_cli_imports_evaluate():
-    bad = [f"{_where(path, line)}: {importer} imports {target}"
-           for importer, path, line, target in IMPORTS
-           if (_subpackage(target) == "cli" and _subpackage(importer) != "cli")
-           or (_subpackage(target) == "evaluate"
-               and _subpackage(importer) not in ("cli", "evaluate"))]
+    bad = [
+        f"{_where(path, line)}: {importer} imports {target}"
+        for importer, path, line, target in IMPORTS
+        if (_subpackage(target) == "cli" and _subpackage(importer) != "cli")
+        or (_subpackage(target) == "evaluate" and _subpackage(importer) not in ("cli", "evaluate"))
+    ]
     assert not bad, "\n".join(bad)
 
 
@@ -174,18 +206,28 @@ def _private_across(importer: str, target: str) -> bool:
     """Whether ``target`` is a private module of a subpackage other than the importer's
     (the root's ``_backend``, ``_limits`` and ``_core`` are shared by all)."""
     sub = _subpackage(target)
-    return (sub is not None and sub != _subpackage(importer)
-            and any(p.startswith("_") for p in target.split(".")[2:]))
+    return (
+        sub is not None
+        and sub != _subpackage(importer)
+        and any(p.startswith("_") for p in target.split(".")[2:])
+    )
 
 
 def test_no_imports_of_another_subpackages_private_modules():
-    found = {(importer, target): _where(path, line) for importer, path, line, target
-             in reversed(IMPORTS) if _private_across(importer, target)}
-    new = sorted(f"{where}: {importer} imports {target}"
-                 for (importer, target), where in found.items()
-                 if (importer, target) not in PRIVATE_ALLOWED)
-    assert not new, ("imports of private modules of another subpackage (export a public "
-                     "name instead):\n" + "\n".join(new))
+    found = {
+        (importer, target): _where(path, line)
+        for importer, path, line, target in reversed(IMPORTS)
+        if _private_across(importer, target)
+    }
+    new = sorted(
+        f"{where}: {importer} imports {target}"
+        for (importer, target), where in found.items()
+        if (importer, target) not in PRIVATE_ALLOWED
+    )
+    assert not new, (
+        "imports of private modules of another subpackage (export a public "
+        "name instead):\n" + "\n".join(new)
+    )
     gone = sorted(PRIVATE_ALLOWED - set(found))
     assert not gone, f"no longer imported: remove from PRIVATE_ALLOWED: {gone}"
 

@@ -85,8 +85,9 @@ def test_parity_on_8board_frames(data):
     seq = read_pointcloud(data("graph-matching-cortex/input/Cotex/8Board1.txt"))
     from mocapkit.template import read_seed_links
 
-    templates = read_seed_links(data("graph-matching-cortex/input/Cotex/"
-                                     "8Board_marker_templates.txt"))
+    templates = read_seed_links(
+        data("graph-matching-cortex/input/Cotex/8Board_marker_templates.txt")
+    )
     lo = np.concatenate([t.link_bounds()[0] for t in templates])
     hi = np.concatenate([t.link_bounds()[1] for t in templates])
     for f in range(0, seq.n_frames, 25):

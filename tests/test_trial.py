@@ -30,10 +30,19 @@ def test_trial_layout_and_labels(body_trial):
     assert sub.log[-1]["step"] == "select"
 
 
-@pytest.mark.parametrize("name, expected", [
-    ("*12", True), ("", True), ("0001", True), ("*", True), ("LASI", False),
-    ("Subj:RASI", False), ("C7", False), ("Unlabeled 3", True),
-])
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("*12", True),
+        ("", True),
+        ("0001", True),
+        ("*", True),
+        ("LASI", False),
+        ("Subj:RASI", False),
+        ("C7", False),
+        ("Unlabeled 3", True),
+    ],
+)
 def test_is_unlabeled(name, expected):
     assert is_unlabeled(split_subject(name)[1]) is expected
 

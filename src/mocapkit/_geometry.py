@@ -36,16 +36,15 @@ def rigid_fits(P: np.ndarray, Y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray,
     return out, res
 
 
-def rigid_fits_numpy(P: np.ndarray, Y: np.ndarray,
-                     w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def rigid_fits_numpy(P: np.ndarray, Y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The NumPy reference of :func:`rigid_fits`."""
     # (batched matmuls, not einsum: 3-6x faster on these small last axes)
-    cp = (w[:, None] @ P)[:, 0]                              # cp = sum_s w_s p_s
+    cp = (w[:, None] @ P)[:, 0]  # cp = sum_s w_s p_s
     cy = (w[:, None] @ Y)[:, 0]
     Pc, Yc = P - cp[:, None], Y - cy[:, None]
     # H = sum_s w_s (p_s - cp)(y_s - cy)^T;  R = V diag(1, 1, det(V U^T)) U^T
     R = kabsch_rotations(np.swapaxes(w[..., None] * Pc, 1, 2) @ Yc)
-    out = np.einsum("rij,rj->ri", R, -cp) + cy               # k itself sits at p = 0
+    out = np.einsum("rij,rj->ri", R, -cp) + cy  # k itself sits at p = 0
     e = Pc @ np.swapaxes(R, 1, 2) - Yc  # e^2 = sum_s w_s |R (p_s - cp) - (y_s - cy)|^2
     return out, np.sqrt(np.einsum("rs,rsi,rsi->r", w, e, e))
 
@@ -78,8 +77,9 @@ def kabsch_svd(H: np.ndarray, sign: float | np.ndarray = 1.0) -> np.ndarray:
     return V @ D @ Ut
 
 
-def rigid_align(src: np.ndarray, dst: np.ndarray,
-                weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def rigid_align(
+    src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares rotation and translation (no reflection, no scaling) with
     ``dst ~ R @ src + t``, batched over leading axes (Kabsch).
 
@@ -134,8 +134,9 @@ def _cofactors(X: np.ndarray) -> np.ndarray:
 POLAR_ITERATIONS, POLAR_TOL = 20, 1e-7  # of the Newton iteration for the polar factor
 
 
-def kabsch_rotations(H: np.ndarray, iterations: int = POLAR_ITERATIONS,
-                     tol: float = POLAR_TOL) -> np.ndarray:
+def kabsch_rotations(
+    H: np.ndarray, iterations: int = POLAR_ITERATIONS, tol: float = POLAR_TOL
+) -> np.ndarray:
     """(R, 3, 3) rotations ``R`` maximising ``trace(R H)`` for (R, 3, 3) covariances ``H``
     (Kabsch: ``p -> R p`` maps the centred ``p`` of ``H = sum p y^T`` onto the ``y``).
 
@@ -151,16 +152,19 @@ def kabsch_rotations(H: np.ndarray, iterations: int = POLAR_ITERATIONS,
     size = np.sqrt(np.einsum("nij,nij->n", X, X))
     cof = _cofactors(X)
     det = np.einsum("nj,nj->n", X[:, 0], cof[:, 0])
-    newton = det > 1e-6 * size ** 3
+    newton = det > 1e-6 * size**3
     R = np.empty_like(X)
     Xg = X[newton] / size[newton, None, None]
     cof, det = cof[newton] / size[newton, None, None] ** 2, det[newton] / size[newton] ** 3
     change = np.zeros(len(Xg))
     for i in range(iterations):
-        inv_t = cof / det[:, None, None]                                # X^-T
+        inv_t = cof / det[:, None, None]  # X^-T
         # X <- (z X + X^-T / z) / 2, z = (|X^-1| / |X|)^(1/2) for the first steps (Higham)
-        z = (np.sqrt(np.einsum("nij,nij->n", inv_t, inv_t) / np.einsum("nij,nij->n", Xg, Xg))
-             ** 0.5 if i < 3 else np.ones(len(Xg)))[:, None, None]
+        z = (
+            np.sqrt(np.einsum("nij,nij->n", inv_t, inv_t) / np.einsum("nij,nij->n", Xg, Xg)) ** 0.5
+            if i < 3
+            else np.ones(len(Xg))
+        )[:, None, None]
         new = 0.5 * (z * Xg + inv_t / z)
         change = np.abs(new - Xg).max(axis=(1, 2), initial=0.0)
         Xg = new
@@ -175,5 +179,3 @@ def kabsch_rotations(H: np.ndarray, iterations: int = POLAR_ITERATIONS,
     if slow.any():
         R[slow] = kabsch_svd(H[slow])
     return R
-
-

@@ -30,8 +30,9 @@ def _frame_points(data) -> int:
 def check_instances(instances: int, path: str | os.PathLike) -> None:
     """Refuse a number of subjects (instances of a template) outside 1..MAX_SUBJECTS."""
     if not 1 <= instances <= MAX_SUBJECTS:
-        raise MocapkitError(f"{instances} subjects (instances) per template: give 1 to "
-                            f"{MAX_SUBJECTS}", path)
+        raise MocapkitError(
+            f"{instances} subjects (instances) per template: give 1 to {MAX_SUBJECTS}", path
+        )
 
 
 def check_label_sizes(data, templates, instances: int, path: str | os.PathLike) -> None:
@@ -54,9 +55,15 @@ def check_label_sizes(data, templates, instances: int, path: str | os.PathLike) 
     check_instances(instances, path)
     expected = instances * sum(t.n_markers for t in templates)
     if expected > MAX_EXPECTED_MARKERS:
-        raise MocapkitError(f"{instances} instances of {len(templates)} templates expect "
-                            f"{expected} markers (limit {MAX_EXPECTED_MARKERS})", path)
+        raise MocapkitError(
+            f"{instances} instances of {len(templates)} templates expect "
+            f"{expected} markers (limit {MAX_EXPECTED_MARKERS})",
+            path,
+        )
     most = _frame_points(data)
     if most > MAX_LABEL_POINTS:
-        raise MocapkitError(f"a frame holds {most} points (limit {MAX_LABEL_POINTS} for "
-                            "labeling): not a frame of markers", path)
+        raise MocapkitError(
+            f"a frame holds {most} points (limit {MAX_LABEL_POINTS} for "
+            "labeling): not a frame of markers",
+            path,
+        )

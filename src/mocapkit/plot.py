@@ -61,11 +61,16 @@ def plot_fill_errors(result: dict, metric: str = "rmse_cm", ax=None, log: bool =
     styles = ["-", "--", ":", "-."]
     for (method, n_markers), points in sorted(lines.items()):
         xs = sorted(points)
-        ys = [np.average([v for v, _ in points[x]], weights=[n for _, n in points[x]])
-              for x in xs]
+        ys = [np.average([v for v, _ in points[x]], weights=[n for _, n in points[x]]) for x in xs]
         label = method if len(sets) == 1 else f"{method} ({n_markers} markers)"
-        ax.plot(xs, ys, marker="o", color=colours[method],
-                linestyle=styles[sets.index(n_markers) % len(styles)], label=label)
+        ax.plot(
+            xs,
+            ys,
+            marker="o",
+            color=colours[method],
+            linestyle=styles[sets.index(n_markers) % len(styles)],
+            label=label,
+        )
     ax.set_xlabel("gap length (frames)")
     ax.set_ylabel(metric.replace("_", " "))
     if log and lines:

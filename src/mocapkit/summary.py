@@ -23,15 +23,18 @@ def summarize(trial: Trial) -> dict:
     per_marker = []
     for m, label in enumerate(trial.labels):
         own = [g.length for g in gaps if g.marker == m]
-        per_marker.append({
-            "label": label,
-            "unlabeled": bool(unlabeled[m]),
-            "missing_pct": round(100.0 * float(missing[:, m].mean()), 3) if trial.n_frames
-            else 0.0,
-            "gaps": len(own),
-            "longest_gap": max(own, default=0),
-            "filled": int(trial.filled[:, m].sum()),
-        })
+        per_marker.append(
+            {
+                "label": label,
+                "unlabeled": bool(unlabeled[m]),
+                "missing_pct": round(100.0 * float(missing[:, m].mean()), 3)
+                if trial.n_frames
+                else 0.0,
+                "gaps": len(own),
+                "longest_gap": max(own, default=0),
+                "filled": int(trial.filled[:, m].sum()),
+            }
+        )
     return {
         "file": trial.source.get("path"),
         "format": trial.source.get("format"),
@@ -78,8 +81,10 @@ def format_summary(s: dict) -> str:
     for m in s["marker_table"]:
         name = m["label"] or "(blank)"
         flag = "  unlabeled" if m["unlabeled"] else ""
-        lines.append(f"{name:<{width}}  {m['missing_pct']:>9.2f}  {m['gaps']:>5}  "
-                     f"{m['longest_gap']:>7}{flag}")
+        lines.append(
+            f"{name:<{width}}  {m['missing_pct']:>9.2f}  {m['gaps']:>5}  "
+            f"{m['longest_gap']:>7}{flag}"
+        )
     return "\n".join(lines)
 
 

@@ -61,8 +61,7 @@ def _float_array(values, what: str) -> np.ndarray:
         try:
             arr = arr.astype(np.float64)
         except (TypeError, ValueError):
-            raise MocapkitError(f"{what} must be numbers, got an array of "
-                                f"{arr.dtype}") from None
+            raise MocapkitError(f"{what} must be numbers, got an array of {arr.dtype}") from None
     return np.ascontiguousarray(arr, dtype=np.float64)
 
 
@@ -73,8 +72,9 @@ def _check_rate(rate: float) -> float:
         raise MocapkitError(f"frame rate must be a number, got {rate!r}") from None
     # C3D stores the rate as float32; beyond these bounds it is no capture rate.
     if not np.isfinite(rate) or not MIN_RATE <= rate <= MAX_RATE:
-        raise MocapkitError(f"frame rate must be between {MIN_RATE:g} and {MAX_RATE:g} Hz, "
-                            f"got {rate:g}")
+        raise MocapkitError(
+            f"frame rate must be between {MIN_RATE:g} and {MAX_RATE:g} Hz, got {rate:g}"
+        )
     return rate
 
 
@@ -122,13 +122,16 @@ class Trial:
     def __post_init__(self):
         pos = _float_array(self.positions, "positions")
         if pos.ndim != 3 or pos.shape[2] != 3:
-            raise MocapkitError(f"positions must have shape (n_frames, n_markers, 3), "
-                                f"got {pos.shape}")
+            raise MocapkitError(
+                f"positions must have shape (n_frames, n_markers, 3), got {pos.shape}"
+            )
         absurd = np.abs(pos) > MAX_COORDINATE  # NaN compares False: missing is fine
         if absurd.any():
             f, m, _ = np.argwhere(absurd)[0]
-            raise MocapkitError(f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
-                                f"coordinate at frame {f}, marker {m}")
+            raise MocapkitError(
+                f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
+                f"coordinate at frame {f}, marker {m}"
+            )
         self.positions = pos
         self.labels = [str(s) for s in self.labels]
         if len(self.labels) != pos.shape[1]:
@@ -138,8 +141,9 @@ class Trial:
         try:
             first = float(self.first_frame)
         except (TypeError, ValueError):
-            raise MocapkitError(f"first frame must be a number, got "
-                                f"{self.first_frame!r}") from None
+            raise MocapkitError(
+                f"first frame must be a number, got {self.first_frame!r}"
+            ) from None
         if not np.isfinite(first) or abs(first) > MAX_FRAME_NUMBER:
             raise MocapkitError(f"first frame number {first:g} is absurd")
         self.first_frame = int(self.first_frame)
@@ -147,8 +151,9 @@ class Trial:
         if self.residuals is not None:
             self.residuals = _float_array(self.residuals, "residuals")
             if self.residuals.shape != shape2:
-                raise MocapkitError(f"residuals must have shape {shape2}, "
-                                    f"got {self.residuals.shape}")
+                raise MocapkitError(
+                    f"residuals must have shape {shape2}, got {self.residuals.shape}"
+                )
         if self.filled is None:
             self.filled = np.zeros(shape2, dtype=bool)
         else:
@@ -158,8 +163,9 @@ class Trial:
         if self.fill_sigma is not None:
             self.fill_sigma = _float_array(self.fill_sigma, "fill_sigma")
             if self.fill_sigma.shape != shape2:
-                raise MocapkitError(f"fill_sigma must have shape {shape2}, "
-                                    f"got {self.fill_sigma.shape}")
+                raise MocapkitError(
+                    f"fill_sigma must have shape {shape2}, got {self.fill_sigma.shape}"
+                )
 
     # -- shape and time -------------------------------------------------------------
     @property
@@ -196,8 +202,7 @@ class Trial:
         cache = self.__dict__.get("_unlabeled_cache")
         if cache is not None and cache[0] is self.labels and cache[1] == self.labels:
             return cache[2]
-        flags = np.array([is_unlabeled(split_subject(s)[1]) for s in self.labels],
-                         dtype=bool)
+        flags = np.array([is_unlabeled(split_subject(s)[1]) for s in self.labels], dtype=bool)
         flags.setflags(write=False)
         self.__dict__["_unlabeled_cache"] = (self.labels, list(self.labels), flags)
         return flags
@@ -219,8 +224,11 @@ class Trial:
         stripped = self.stripped_labels
         if stripped.count(label) == 1:
             return stripped.index(label)
-        raise MocapkitError(f"no marker named {label!r}" if label not in stripped
-                            else f"marker name {label!r} is ambiguous: use Subject:{label}")
+        raise MocapkitError(
+            f"no marker named {label!r}"
+            if label not in stripped
+            else f"marker name {label!r} is ambiguous: use Subject:{label}"
+        )
 
     def marker(self, label: str) -> np.ndarray:
         """(F, 3) trajectory of one marker (a view)."""
@@ -249,8 +257,10 @@ class Trial:
         self.log.append(log_entry(step, **params))
 
     def __repr__(self) -> str:
-        return (f"Trial({self.n_frames} frames x {self.n_markers} markers, {self.rate:g} Hz, "
-                f"{self.units!r})")
+        return (
+            f"Trial({self.n_frames} frames x {self.n_markers} markers, {self.rate:g} Hz, "
+            f"{self.units!r})"
+        )
 
 
 @dataclass(eq=False)
@@ -312,9 +322,15 @@ class PointCloudSequence:
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         points = trial.positions[observed]
         channel = np.nonzero(observed)[1]
-        return cls(points, offsets, rate=trial.rate, units=trial.units,
-                   first_frame=trial.first_frame, log=list(trial.log),
-                   source={"channel": channel, "labels": list(trial.labels)})
+        return cls(
+            points,
+            offsets,
+            rate=trial.rate,
+            units=trial.units,
+            first_frame=trial.first_frame,
+            log=list(trial.log),
+            source={"channel": channel, "labels": list(trial.labels)},
+        )
 
     @property
     def n_frames(self) -> int:
@@ -343,9 +359,15 @@ class PointCloudSequence:
         frame_of = np.repeat(np.arange(self.n_frames), self.counts)
         slot = np.arange(len(self.points)) - self.offsets[frame_of]
         pos[frame_of, slot] = self.points
-        return Trial(pos, [f"*{k}" for k in range(width)], rate=self.rate, units=self.units,
-                     first_frame=self.first_frame, log=list(self.log),
-                     source={k: v for k, v in self.source.items() if k != "channel"})
+        return Trial(
+            pos,
+            [f"*{k}" for k in range(width)],
+            rate=self.rate,
+            units=self.units,
+            first_frame=self.first_frame,
+            log=list(self.log),
+            source={k: v for k, v in self.source.items() if k != "channel"},
+        )
 
     def __repr__(self) -> str:
         return f"PointCloudSequence({self.n_frames} frames, {len(self.points)} points)"

@@ -10,7 +10,8 @@ import numpy as np
 import mocapkit.io as mio
 
 _spec = importlib.util.spec_from_file_location(
-    "_mocapkit_tests_conftest", Path(__file__).resolve().parents[1] / "conftest.py")
+    "_mocapkit_tests_conftest", Path(__file__).resolve().parents[1] / "conftest.py"
+)
 _top = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_top)
 data_file = _top.data_file
@@ -22,7 +23,7 @@ def gappy_trial(n_frames: int, seed: int, gaps: bool = True):
     rng = np.random.default_rng(seed)
     for marker, length in ((3, 8), (7, 30)) if gaps else ():
         start = int(rng.integers(20, n_frames - length - 20))
-        trial.positions[start:start + length, marker] = np.nan
+        trial.positions[start : start + length, marker] = np.nan
     return trial
 
 

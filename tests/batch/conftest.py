@@ -31,8 +31,7 @@ def study_master(tmp_path_factory) -> Path:
     mio.write(gappy_trial(400, 2), root / "raw" / "s1" / "b.trc")
     good = (root / "raw" / "a.c3d").read_bytes()
     (root / "raw" / "s1" / "broken.c3d").write_bytes(good[:3000])  # truncated
-    write_template(build_template(gappy_trial(300, 0, gaps=False))[0],
-                   root / "body.toml")
+    write_template(build_template(gappy_trial(300, 0, gaps=False))[0], root / "body.toml")
     return root
 
 

@@ -33,19 +33,23 @@ def test_local_cluster_exit_codes_and_stderr(study, capsys):
     assert "2 done" in err and "1 failed" in err
     doc = json.loads((out / "batch.json").read_text())
     assert doc["summary"]["workers"] == 2
-    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.*")
-                  if not p.name.endswith(".json")) == ["a.c3d", "s1/b.trc"]
+    assert sorted(
+        p.relative_to(out).as_posix() for p in out.rglob("*.*") if not p.name.endswith(".json")
+    ) == ["a.c3d", "s1/b.trc"]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["{raw}/nothing.c3d"], "no such file"),
-    (["{raw}/*.bvh"], "no .c3d or .trc files match"),
-    (["{raw}"], "no template"),  # label needs -t
-    (["{raw}", "-t", "{tpl}", "--steps", "label,smooth"], "unknown steps"),
-    (["{raw}", "-t", "{tpl}", "--manifest", "{bad}"], "unknown option 'subject'"),
-    (["{raw}", "-t", "{tpl}", "--smoothing", "-1"], "--smoothing"),
-    (["{raw}", "-t", "{tpl}", "--workers", "0"], "--workers"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["{raw}/nothing.c3d"], "no such file"),
+        (["{raw}/*.bvh"], "no .c3d or .trc files match"),
+        (["{raw}"], "no template"),  # label needs -t
+        (["{raw}", "-t", "{tpl}", "--steps", "label,smooth"], "unknown steps"),
+        (["{raw}", "-t", "{tpl}", "--manifest", "{bad}"], "unknown option 'subject'"),
+        (["{raw}", "-t", "{tpl}", "--smoothing", "-1"], "--smoothing"),
+        (["{raw}", "-t", "{tpl}", "--workers", "0"], "--workers"),
+    ],
+)
 def test_bad_arguments_exit_2_before_any_work(study, capsys, argv, message):
     bad = study / "bad.toml"
     bad.write_text("subject = 2\n")
@@ -63,20 +67,52 @@ def external_cluster(tmp_path):
     sched_file = tmp_path / "scheduler.json"
     env = {**os.environ, "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED": "error"}
     cmd = [sys.executable, "-m", "dask"]
-    procs = [subprocess.Popen([*cmd, "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sched_file)],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)]
+    procs = [
+        subprocess.Popen(
+            [
+                *cmd,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+    ]
     try:
         deadline = time.monotonic() + 60
         while not sched_file.exists() or not sched_file.read_text().strip():
             assert time.monotonic() < deadline, "dask scheduler did not start in 60 s"
             time.sleep(0.2)
         address = json.loads(sched_file.read_text())["address"]
-        procs.append(subprocess.Popen(
-            [*cmd, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
-             "--nworkers", "1", "--no-dashboard"], env=env, cwd=tmp_path,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        procs.append(
+            subprocess.Popen(
+                [
+                    *cmd,
+                    "worker",
+                    address,
+                    "--host",
+                    "127.0.0.1",
+                    "--nthreads",
+                    "1",
+                    "--nworkers",
+                    "1",
+                    "--no-dashboard",
+                ],
+                env=env,
+                cwd=tmp_path,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+        )
         yield address, sched_file
     finally:
         for p in reversed(procs):
@@ -89,8 +125,7 @@ def external_cluster(tmp_path):
                 p.wait(timeout=10)
 
 
-def test_external_scheduler_rerun_skips_force_redoes(study, external_cluster, capsys,
-                                                     tmp_path):
+def test_external_scheduler_rerun_skips_force_redoes(study, external_cluster, capsys, tmp_path):
     raw, out, tpl = study / "raw", study / "out", study / "body.toml"
     good = [raw / "a.c3d", raw / "s1" / "b.trc"]
     address, sched_file = external_cluster
@@ -120,8 +155,18 @@ def test_unreachable_scheduler_exits_2(study, capsys):
 
     # a port nothing listens on; Dask retries the connection for this long
     with dask.config.set({"distributed.comm.timeouts.connect": "2s"}):
-        assert _batch(study / "raw" / "a.c3d", "-o", study / "out", "-t", study / "body.toml",
-                      "--scheduler", "tcp://127.0.0.1:9") == 2
+        assert (
+            _batch(
+                study / "raw" / "a.c3d",
+                "-o",
+                study / "out",
+                "-t",
+                study / "body.toml",
+                "--scheduler",
+                "tcp://127.0.0.1:9",
+            )
+            == 2
+        )
     assert "cannot reach the Dask scheduler" in capsys.readouterr().err
 
 
@@ -137,9 +182,11 @@ def test_manifest_folder_and_trial_overrides(study, client, capsys):
     from mocapkit.batch import read_manifest
 
     m = study / "study.toml"
-    m.write_text('inputs = ["raw"]\ntemplate = "body.toml"\nmethod = "spline"\n'
-                 'max-gap = 5\n[folder."s1"]\nmax_gap = 50\nsubjects = 1\n'
-                 '[trial."s1/b.trc"]\nfill = { method = "linear" }\nrate = 200.0\n')
+    m.write_text(
+        'inputs = ["raw"]\ntemplate = "body.toml"\nmethod = "spline"\n'
+        'max-gap = 5\n[folder."s1"]\nmax_gap = 50\nsubjects = 1\n'
+        '[trial."s1/b.trc"]\nfill = { method = "linear" }\nrate = 200.0\n'
+    )
     man = read_manifest(m)
     a = man.options_for(Path("a.c3d"))
     b = man.options_for(Path("s1/b.trc"))
@@ -148,8 +195,19 @@ def test_manifest_folder_and_trial_overrides(study, client, capsys):
     assert b.fill == {"method": "linear", "max_gap": 50, "rate": 200.0}
     assert b.label["rate"] == 200.0 and b.label["subjects"] == 1
     # the command line's options override the manifest's defaults, not its sections
-    assert _batch("--manifest", m, "-o", study / "out", "--scheduler",
-                  client.scheduler.address, "--max-gap", "7") == 1
+    assert (
+        _batch(
+            "--manifest",
+            m,
+            "-o",
+            study / "out",
+            "--scheduler",
+            client.scheduler.address,
+            "--max-gap",
+            "7",
+        )
+        == 1
+    )
     capsys.readouterr()
     from mocapkit.batch import read_batch_json
 

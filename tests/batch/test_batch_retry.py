@@ -35,11 +35,20 @@ def test_worker_killed_mid_task_is_retried(study, tmp_path):
     mio.write(gappy_trial(3000, 5), slow)
     killed: list = []
     with local_cluster(2) as cluster, distributed.Client(cluster) as client:
-        killer = threading.Thread(target=_kill_first_worker_running,
-                                  args=(client, "mocapkit-batch-", killed), daemon=True)
+        killer = threading.Thread(
+            target=_kill_first_worker_running,
+            args=(client, "mocapkit-batch-", killed),
+            daemon=True,
+        )
         killer.start()
-        res = run([slow], tmp_path / "out", label={"template": [str(study / "body.toml")]},
-                  fill={"method": "spline"}, client=client, progress=False)
+        res = run(
+            [slow],
+            tmp_path / "out",
+            label={"template": [str(study / "body.toml")]},
+            fill={"method": "spline"},
+            client=client,
+            progress=False,
+        )
         killer.join(timeout=60)
     assert killed, "the task was never seen running"
     (rec,) = res.trials

@@ -23,8 +23,7 @@ def _single(inp, out, tmp, label_args, fill_args):
 
 def test_outputs_equal_single_commands_and_broken_is_recorded(client, study, tmp_path):
     raw, tpl = study / "raw", study / "body.toml"
-    res = run([raw], study / "out", label={"template": [str(tpl)]}, client=client,
-              progress=False)
+    res = run([raw], study / "out", label={"template": [str(tpl)]}, client=client, progress=False)
     by_name = {r.input.rsplit("/", 1)[1]: r for r in res.trials}
     assert [r.status for r in res.trials] == ["done", "done", "failed"]  # input order
     broken = by_name["broken.c3d"]
@@ -42,14 +41,14 @@ def test_outputs_equal_single_commands_and_broken_is_recorded(client, study, tmp
     doc = json.loads((study / "out" / BATCH_JSON).read_text())  # strict JSON
     assert doc["summary"]["done"] == 2 and len(doc["trials"]) == 3
     assert {t["status"] for t in doc["trials"]} == {"done", "failed"}
-    assert all(set(t) >= {"input", "output", "status", "error", "seconds"}
-               for t in doc["trials"])
+    assert all(set(t) >= {"input", "output", "status", "error", "seconds"} for t in doc["trials"])
 
 
 def test_rerun_skips_force_redoes_changes_redo(client, study):
     raw, tpl, out = study / "raw", study / "body.toml", study / "out"
-    opts = dict(label={"template": [str(tpl)]}, fill={"method": "spline"}, client=client,
-                progress=False)
+    opts = dict(
+        label={"template": [str(tpl)]}, fill={"method": "spline"}, client=client, progress=False
+    )
     inputs = [raw / "a.c3d", raw / "s1" / "b.trc"]
     first = run(inputs, out, **opts)
     assert [r.status for r in first.trials] == ["done", "done"] and first.exit_code == 0
@@ -68,8 +67,7 @@ def test_rerun_skips_force_redoes_changes_redo(client, study):
     changed = run(inputs, out, **{**opts, "fill": {"method": "linear"}})
     assert [r.status for r in changed.trials] == ["skipped", "done"]
     (out / "a.c3d").unlink()  # a missing output is redone
-    assert run(inputs, out, **{**opts, "fill": {"method": "linear"}}).trials[0].status \
-        == "done"
+    assert run(inputs, out, **{**opts, "fill": {"method": "linear"}}).trials[0].status == "done"
 
 
 def test_real_captures_with_manifest_equal_single_commands(client, tmp_path):
@@ -77,9 +75,11 @@ def test_real_captures_with_manifest_equal_single_commands(client, tmp_path):
     trc = data_file("btkdata/Input/TRCSamples/Res16bits.trc")
     # each trial's template is learned from itself (a labeled file given to -t)
     manifest = tmp_path / "study.toml"
-    manifest.write_text(f'inputs = ["{c3d}", "{trc}"]\n'
-                        f'[trial."C3DSamples/PiG/{c3d.name}"]\ntemplate = ["{c3d}"]\n'
-                        f'[trial."TRCSamples/{trc.name}"]\ntemplate = ["{trc}"]\n')
+    manifest.write_text(
+        f'inputs = ["{c3d}", "{trc}"]\n'
+        f'[trial."C3DSamples/PiG/{c3d.name}"]\ntemplate = ["{c3d}"]\n'
+        f'[trial."TRCSamples/{trc.name}"]\ntemplate = ["{trc}"]\n'
+    )
     res = run(None, tmp_path / "out", manifest=manifest, client=client, progress=False)
     assert [r.status for r in res.trials] == ["done", "done"], res.trials
     for src, rel in ((c3d, f"C3DSamples/PiG/{c3d.name}"), (trc, f"TRCSamples/{trc.name}")):

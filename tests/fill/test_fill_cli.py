@@ -15,8 +15,23 @@ def test_fill_cli_writes_the_filled_file_and_report(tmp_path, body_trial, capsys
     trial, mask = with_gaps(body_trial, [(1, 50, 8), (6, 100, 60)])
     src, dst, rep = tmp_path / "in.trc", tmp_path / "out.trc", tmp_path / "r.json"
     write(trial, src)
-    assert main(["fill", str(src), "-o", str(dst), "--method", "auto", "--max-gap", "30",
-                 "--report", str(rep)]) == 0
+    assert (
+        main(
+            [
+                "fill",
+                str(src),
+                "-o",
+                str(dst),
+                "--method",
+                "auto",
+                "--max-gap",
+                "30",
+                "--report",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     out = read(dst)
     assert not out.missing[:, 1].any() and out.missing[100:160, 6].all()
     assert out.filled[50:58, 1].all() and out.filled.sum() == 8
@@ -37,8 +52,27 @@ def test_eval_fill_cli_json_and_plot(tmp_path, fill_cmu_like):
     src = tmp_path / "truth.trc"
     write(fill_cmu_like, src)
     js, png = tmp_path / "e.json", tmp_path / "e.png"
-    assert main(["eval", "fill", str(src), "--protocol", "random", "--gap-seconds", "0.1",
-                 "--methods", "linear", "spline", "--json", str(js), "--plot", str(png)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "fill",
+                str(src),
+                "--protocol",
+                "random",
+                "--gap-seconds",
+                "0.1",
+                "--methods",
+                "linear",
+                "spline",
+                "--json",
+                str(js),
+                "--plot",
+                str(png),
+            ]
+        )
+        == 0
+    )
     res = json.loads(js.read_text())
     sc = res["scenarios"][0]
     assert sc["gap_frames"] == 12 and set(sc["results"]) == {"linear", "spline"}
@@ -70,8 +104,9 @@ def test_cmu_long_gap_auto_beats_pca(data):
     err = {}
     for method in ("pca", "auto"):
         out, _ = fill(trial, method=method, lstm=False)
-        err[method] = np.sqrt(np.mean(np.sum((out.positions[mask]
-                                              - truth.positions[mask]) ** 2, axis=1)))
+        err[method] = np.sqrt(
+            np.mean(np.sum((out.positions[mask] - truth.positions[mask]) ** 2, axis=1))
+        )
     assert err["auto"] < err["pca"] < 100.0  # mm
 
 

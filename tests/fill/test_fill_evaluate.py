@@ -46,8 +46,9 @@ def test_masks_are_reproducible_and_valid():
 
 
 def test_seed_protocol_scores_every_method_on_the_same_masks(fill_cmu_like):
-    res = protocols.run_protocol(fill_cmu_like, "seed", methods=["linear", "spline", "auto"],
-                                 repeats=2)
+    res = protocols.run_protocol(
+        fill_cmu_like, "seed", methods=["linear", "spline", "auto"], repeats=2
+    )
     names = [s["name"] for s in res["scenarios"]]
     assert names[:2] == ["2 markers, 12 frames", "4 markers, 12 frames"]
     assert "2 markers, 150 frames" in names and "2 markers, 300 frames" not in names
@@ -61,23 +62,27 @@ def test_seed_protocol_scores_every_method_on_the_same_masks(fill_cmu_like):
     assert longest["auto"]["rmse_cm"] < 0.5 * longest["linear"]["rmse_cm"]
     again = protocols.run_protocol(fill_cmu_like, "seed", methods=["linear"], repeats=2)
     assert again["scenarios"][0]["results"]["linear"] == short["linear"] | {
-        "seconds": again["scenarios"][0]["results"]["linear"]["seconds"]}
+        "seconds": again["scenarios"][0]["results"]["linear"]["seconds"]
+    }
     fig, ax = plot_fill_errors(res)
     assert len(ax.lines) == 6  # 3 methods x (2 and 4 markers)
 
 
 def test_kucherenko_protocol_centres_on_the_pelvis(fill_cmu_like):
-    sc = protocols.build_scenarios(protocols.prepare_truth(fill_cmu_like, "kucherenko"),
-                                   "kucherenko", seed=1, gap_frames=100)
-    assert [s.name for s in sc][:3] == ["3 markers, 100 frames", "5 markers, 100 frames",
-                                        "15 markers, 100 frames"]
+    sc = protocols.build_scenarios(
+        protocols.prepare_truth(fill_cmu_like, "kucherenko"), "kucherenko", seed=1, gap_frames=100
+    )
+    assert [s.name for s in sc][:3] == [
+        "3 markers, 100 frames",
+        "5 markers, 100 frames",
+        "15 markers, 100 frames",
+    ]
     fixed = sc[0].mask
     assert fixed[120:220].any(axis=0).sum() == 3 and not fixed[:120].any()
     assert not fixed[:, :4].any()  # the pelvis stays
     drop = [s for s in sc if s.group == "dropout"]
     assert [round(s.fraction, 1) for s in drop] == [0.1, 0.2, 0.3]
-    res = protocols.run_protocol(fill_cmu_like, "kucherenko", methods=["spline"],
-                                 gap_frames=100)
+    res = protocols.run_protocol(fill_cmu_like, "kucherenko", methods=["spline"], gap_frames=100)
     centred = protocols.prepare_truth(fill_cmu_like, "kucherenko")
     assert np.allclose(centred.positions[:, :4].mean(axis=1), 0.0)
     assert all(s["results"]["spline"]["n_unfilled"] == 0 for s in res["scenarios"])
@@ -90,8 +95,9 @@ def test_registry_is_extensible(fill_cmu_like):
 
     protocols.register_method("shifted-linear", shift)
     try:
-        res = protocols.run_protocol(fill_cmu_like, "random", methods=["shifted-linear"],
-                                     gap_frames=10)
+        res = protocols.run_protocol(
+            fill_cmu_like, "random", methods=["shifted-linear"], gap_frames=10
+        )
         assert res["scenarios"][0]["results"]["shifted-linear"]["n_unfilled"] == 0
     finally:
         protocols.METHODS.pop("shifted-linear")
@@ -106,8 +112,7 @@ def test_seed_long_gaps_fit_shorter_trials_with_less_context(fill_cmu_like):
     lengths), not a 200-frame one; with 2/3 of a gap length of context they do."""
     full = protocols.seed_scenarios(fill_cmu_like, long_gaps=(150, 200), repeats=2)
     assert [s.gap_frames for s in full[2:]] == [150]
-    less = protocols.seed_scenarios(fill_cmu_like, long_gaps=(200,), repeats=2,
-                                    context=2 / 3)
+    less = protocols.seed_scenarios(fill_cmu_like, long_gaps=(200,), repeats=2, context=2 / 3)
     mask = less[2].mask
     rows = np.flatnonzero(mask.any(axis=1))
     assert less[2].gap_frames == 200 and rows.size == 200 * (len(rows) // 200)

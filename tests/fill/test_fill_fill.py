@@ -59,8 +59,9 @@ def test_long_gap_methods_beat_interpolation(body_trial):
     err = {}
     for method in ("linear", "rigid", "pca", "average"):
         out, _ = fill(trial, method=method)
-        err[method] = np.sqrt(np.mean(np.sum((out.positions[mask]
-                                              - body_trial.positions[mask]) ** 2, axis=1)))
+        err[method] = np.sqrt(
+            np.mean(np.sum((out.positions[mask] - body_trial.positions[mask]) ** 2, axis=1))
+        )
     assert err["rigid"] < 1e-3  # the synthetic segments are exactly rigid
     assert err["pca"] < err["linear"]
     assert err["average"] < 0.1 * err["linear"]
@@ -103,8 +104,9 @@ def test_auto_weighs_a_matching_lstm_by_its_validation(body_trial, monkeypatch):
     monkeypatch.setattr(lstm, "model_matches", lambda trial, model=None: True)
     monkeypatch.setattr(lstm, "fill_lstm", oracle)
     trial, mask = with_gaps(body_trial, [(6, 100, 80), (9, 150, 60)])
-    out, report = fill(trial, method="auto", candidates=["spline", "pca"], bones=False,
-                       sigma=False)
+    out, report = fill(
+        trial, method="auto", candidates=["spline", "pca"], bones=False, sigma=False
+    )
     assert len(calls) == 2  # the gaps, then the validation stretches (no sigma refill)
     assert all("lstm" in g["method"] for g in report["filled"])
     assert np.abs(out.positions[mask] - body_trial.positions[mask]).max() < 1e-6
@@ -118,9 +120,12 @@ def test_template_groups_and_links_guide_the_fill(body_trial):
     from mocapkit.template import Link, Marker, Template
 
     names = body_trial.labels
-    tpl = Template("body", [Marker(n) for n in names],
-                   links=[Link("S1M0", "S1M1", 0.0, 1.0)],  # a deliberately wrong length
-                   rigid_groups=[names[4 * s:4 * s + 4] for s in range(5)])
+    tpl = Template(
+        "body",
+        [Marker(n) for n in names],
+        links=[Link("S1M0", "S1M1", 0.0, 1.0)],  # a deliberately wrong length
+        rigid_groups=[names[4 * s : 4 * s + 4] for s in range(5)],
+    )
     trial, mask = with_gaps(body_trial, [(5, 120, 60)])
     out, report = fill(trial, method="rigid", template=tpl)
     assert report["filled"][0]["visible_neighbours"] == ["S1M0", "S1M2", "S1M3"]
@@ -168,9 +173,9 @@ def test_averaging_trusts_the_learned_model_where_the_tests_are_too_short(body_t
     def case(start, length):
         trial = body_trial.copy()
         m = trial.index("S2M1")
-        trial.positions[start:start + length, m] = np.nan
+        trial.positions[start : start + length, m] = np.nan
         p = Problem(trial)
-        truth = body_trial.positions[start:start + length, m]
+        truth = body_trial.positions[start : start + length, m]
         p.external["lstm"] = {(m, start, start + length): truth + 1.0}  # 1 mm off
         w = p.window(m, start, start + length, 2 * length + 30)
         return average_fill(p, w, ("lstm", "pattern", "rigid", "pca"))

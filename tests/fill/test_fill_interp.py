@@ -12,7 +12,7 @@ def _series(fn, n=80, gap=(30, 45)):
     t = np.arange(n, dtype=float)
     x = np.stack([fn(t), 2 * fn(t) + 1, -fn(t)], axis=1)
     y = x.copy()
-    y[gap[0]:gap[1]] = np.nan
+    y[gap[0] : gap[1]] = np.nan
     return x, y, np.arange(*gap)
 
 
@@ -22,14 +22,14 @@ def test_linear_exact_on_lines():
 
 
 def test_spline_exact_on_cubics_linear_is_not():
-    x, y, rows = _series(lambda t: 1e-3 * (t - 40) ** 3 + 0.1 * t ** 2)
+    x, y, rows = _series(lambda t: 1e-3 * (t - 40) ** 3 + 0.1 * t**2)
     np.testing.assert_allclose(spline_fill(y, rows), x[rows], atol=1e-6)
     assert np.abs(linear_fill(y, rows) - x[rows]).max() > 1.0
 
 
 def test_woltring_reproduces_a_quintic_in_the_gap():
     # the discrete quintic spline with little smoothing bridges a gap in a quintic
-    x, y, rows = _series(lambda t: 1e-6 * (t - 40) ** 5 + 1e-3 * t ** 3)
+    x, y, rows = _series(lambda t: 1e-6 * (t - 40) ** 5 + 1e-3 * t**3)
     assert np.abs(woltring_fill(y, rows, smoothing=1e-4) - x[rows]).max() < 1e-2
     assert np.abs(spline_fill(y, rows) - x[rows]).max() > 0.1
 

@@ -14,8 +14,16 @@ def test_evaluate_reads_the_fill_registry():
     assert protocols.METHODS is mocapkit.fill.METHODS
     assert protocols.register_method is mocapkit.fill.register_method
     assert protocols.learned_methods is mocapkit.fill.learned_methods
-    assert protocols.DEFAULT_METHODS == ("linear", "spline", "woltring", "pattern", "rigid",
-                                         "pca", "average", "auto")
+    assert protocols.DEFAULT_METHODS == (
+        "linear",
+        "spline",
+        "woltring",
+        "pattern",
+        "rigid",
+        "pca",
+        "average",
+        "auto",
+    )
     assert set(protocols.DEFAULT_METHODS) <= set(mocapkit.fill.METHOD_NAMES)
     assert set(protocols.DEFAULT_METHODS) <= set(mocapkit.fill.registered_methods())
 
@@ -23,14 +31,15 @@ def test_evaluate_reads_the_fill_registry():
 def test_the_learned_models_are_registered_without_importing_fill_lstm_first():
     """A fresh process that imports only the registry finds the shipped LSTM models (before,
     they were known only once something had imported mocapkit.fill.lstm)."""
-    code = ("import sys\n"
-            "from mocapkit.fill import registered_methods\n"
-            "assert 'mocapkit.fill.lstm' not in sys.modules\n"
-            "names = list(registered_methods())\n"
-            "from mocapkit.fill.lstm._evaluate import MODEL_DIRS\n"
-            "shipped = [n for n, p in MODEL_DIRS.items() if (p / 'model.pt').is_file()]\n"
-            "assert shipped and all(n in names for n in shipped), (shipped, names)\n"
-            "assert 'torch' not in sys.modules\n")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        "import sys\n"
+        "from mocapkit.fill import registered_methods\n"
+        "assert 'mocapkit.fill.lstm' not in sys.modules\n"
+        "names = list(registered_methods())\n"
+        "from mocapkit.fill.lstm._evaluate import MODEL_DIRS\n"
+        "shipped = [n for n, p in MODEL_DIRS.items() if (p / 'model.pt').is_file()]\n"
+        "assert shipped and all(n in names for n in shipped), (shipped, names)\n"
+        "assert 'torch' not in sys.modules\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr

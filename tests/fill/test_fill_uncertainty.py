@@ -28,7 +28,7 @@ def _gaps(truth, spec):
     """``truth`` with (marker, start, length) hidden, and the mask."""
     mask = np.zeros(truth.missing.shape, dtype=bool)
     for m, s, n in spec:
-        mask[s:s + n, m] = True
+        mask[s : s + n, m] = True
     t = truth.copy()
     t.positions[mask] = np.nan
     return t, mask
@@ -39,8 +39,13 @@ def _random_spec(truth, n, lengths, seed):
     out = []
     for _ in range(n):
         length = int(rng.choice(lengths))
-        out.append((int(rng.integers(truth.n_markers)),
-                    int(rng.integers(20, truth.n_frames - length - 20)), length))
+        out.append(
+            (
+                int(rng.integers(truth.n_markers)),
+                int(rng.integers(20, truth.n_frames - length - 20)),
+                length,
+            )
+        )
     return out
 
 
@@ -90,7 +95,7 @@ def test_stretches_copy_the_gap_and_stay_apart(noisy):
     stretches = choose_stretches(~trial.missing, groups)
     assert stretches
     for st in stretches:
-        assert (~trial.missing[st.a:st.b, st.markers]).all()  # truth is known there
+        assert (~trial.missing[st.a : st.b, st.markers]).all()  # truth is known there
         assert st.b - st.a in (20, 10, 5, 30, 15, 7)
 
 
@@ -114,15 +119,43 @@ def test_cli_report_and_max_sigma_leave_uncertain_samples_empty(noisy, tmp_path,
     trial, mask = _gaps(noisy, [(1, 100, 6), (4, 300, 150)])
     src = tmp_path / "in.c3d"
     write(trial, src)
-    assert main(["fill", str(src), "-o", str(tmp_path / "a.c3d"), "--method", "spline",
-                 "--report", str(tmp_path / "a.json")]) == 0
+    assert (
+        main(
+            [
+                "fill",
+                str(src),
+                "-o",
+                str(tmp_path / "a.c3d"),
+                "--method",
+                "spline",
+                "--report",
+                str(tmp_path / "a.json"),
+            ]
+        )
+        == 0
+    )
     rep = json.loads((tmp_path / "a.json").read_text())
     sig = {g["length"]: g["sigma_mm"] for g in rep["filled"]}
     assert len(sig[6]) == 6 and len(sig[150]) == 150
     cut = float(np.median(sig[150]))  # above the short gap, inside the long one
     assert max(sig[6]) < cut
-    assert main(["fill", str(src), "-o", str(tmp_path / "b.c3d"), "--method", "spline",
-                 "--max-sigma", str(cut), "--report", str(tmp_path / "b.json")]) == 0
+    assert (
+        main(
+            [
+                "fill",
+                str(src),
+                "-o",
+                str(tmp_path / "b.c3d"),
+                "--method",
+                "spline",
+                "--max-sigma",
+                str(cut),
+                "--report",
+                str(tmp_path / "b.json"),
+            ]
+        )
+        == 0
+    )
     rep = json.loads((tmp_path / "b.json").read_text())
     b = read(tmp_path / "b.c3d")
     assert b.filled[100:106, 1].all()  # the sure gap is filled whole

@@ -44,10 +44,14 @@ def run(path: str, argv: list[str], seconds: int, memory: int, out: Path) -> dic
     leftovers = sorted(p.name for p in out.iterdir() if ".tmp" in p.name)
     for p in out.iterdir():
         p.unlink()
-    return {"file": path, "argv": argv[:1],
-            "status": os.WEXITSTATUS(status) if os.WIFEXITED(status) else None,
-            "signal": os.WTERMSIG(status) if os.WIFSIGNALED(status) else None,
-            "stderr": stderr[-1500:], "leftovers": leftovers}
+    return {
+        "file": path,
+        "argv": argv[:1],
+        "status": os.WEXITSTATUS(status) if os.WIFEXITED(status) else None,
+        "signal": os.WTERMSIG(status) if os.WIFSIGNALED(status) else None,
+        "stderr": stderr[-1500:],
+        "leftovers": leftovers,
+    }
 
 
 def main() -> None:

@@ -123,8 +123,11 @@ def _write(folder: Path, name: str, data: bytes | str) -> Path:
 
 
 def _c3d_commands(path: Path) -> list[list[str]]:
-    return [["info", str(path)], ["convert", str(path), "{out}/o.trc"],
-            ["convert", str(path), "{out}/o.c3d"]]
+    return [
+        ["info", str(path)],
+        ["convert", str(path), "{out}/o.trc"],
+        ["convert", str(path), "{out}/o.c3d"],
+    ]
 
 
 def _class1(folder: Path) -> list[Case]:
@@ -142,13 +145,21 @@ def _class1(folder: Path) -> list[Case]:
             "param_block_200": patch_header(b, 0, "<B", 200),
         }
         for k, v in variants.items():
-            cases.append(Case(f"c1_pc_real_{k}", 1, [_write(folder, f"c1_{k}.c3d", v)],
-                              _c3d_commands(folder / f"c1_{k}.c3d")))
+            cases.append(
+                Case(
+                    f"c1_pc_real_{k}",
+                    1,
+                    [_write(folder, f"c1_{k}.c3d", v)],
+                    _c3d_commands(folder / f"c1_{k}.c3d"),
+                )
+            )
     opto = _src(OPTOTRAK)
     if opto:
         b = opto.read_bytes()
-        for k, v in {"units_ndims0": patch_ndims(b, "POINT", "UNITS", 0),
-                     "used_ndims255": patch_ndims(b, "POINT", "USED", 255)}.items():
+        for k, v in {
+            "units_ndims0": patch_ndims(b, "POINT", "UNITS", 0),
+            "used_ndims255": patch_ndims(b, "POINT", "USED", 255),
+        }.items():
             path = _write(folder, f"c1_opto_{k}.c3d", v)
             cases.append(Case(f"c1_optotrak_{k}", 1, [path], _c3d_commands(path)))
     return cases
@@ -201,34 +212,59 @@ def _class2(folder: Path) -> list[Case]:
         }
         for k, (name, value) in variants.items():
             path = _set_mk(base, folder / f"c2_mk_{k}.c3d", name, value)
-            cases.append(Case(f"c2_mocapkit_{k}", 2, [path],
-                              [["info", str(path)], ["convert", str(path), "{out}/o.trc"]],
-                              expect="ok"))
+            cases.append(
+                Case(
+                    f"c2_mocapkit_{k}",
+                    2,
+                    [path],
+                    [["info", str(path)], ["convert", str(path), "{out}/o.trc"]],
+                    expect="ok",
+                )
+            )
     trc = _src(BALLET_TRC)
     if trc:
-        sidecars = {"wrong_types": json.dumps({"log": 5, "filled": "x"}),
-                    "list": "[1, 2, 3]", "deep": "[" * 100_000 + "]" * 100_000,
-                    "filled_bad": json.dumps({"log": [], "filled": [[0, -5, 10**12], [1]]}),
-                    "log_items": json.dumps({"log": [1, "x", None], "filled": [["a"]]})}
+        sidecars = {
+            "wrong_types": json.dumps({"log": 5, "filled": "x"}),
+            "list": "[1, 2, 3]",
+            "deep": "[" * 100_000 + "]" * 100_000,
+            "filled_bad": json.dumps({"log": [], "filled": [[0, -5, 10**12], [1]]}),
+            "log_items": json.dumps({"log": [1, "x", None], "filled": [["a"]]}),
+        }
         for k, text in sidecars.items():
             path = _write(folder, f"c2_side_{k}.trc", trc.read_text())
             side = _write(folder, f"c2_side_{k}.trc.mocapkit.json", text)
-            cases.append(Case(f"c2_sidecar_{k}", 2, [path, side],
-                              [["info", str(path)], ["convert", str(path), "{out}/o.c3d"]],
-                              expect="ok"))
+            cases.append(
+                Case(
+                    f"c2_sidecar_{k}",
+                    2,
+                    [path, side],
+                    [["info", str(path)], ["convert", str(path), "{out}/o.c3d"]],
+                    expect="ok",
+                )
+            )
     deep = _write(folder, "c2_deep.toml", "a = " + "[" * 5000 + "]" * 5000 + "\n")
     cases.append(Case("c2_toml_deep", 2, [deep], [["template", "show", str(deep)]]))
     deep2 = _write(folder, "c2_deep_table.toml", "x = " + "{a = " * 3000 + "1" + "}" * 3000)
     cases.append(Case("c2_toml_deep_inline", 2, [deep2], [["template", "show", str(deep2)]]))
     pc = _src(PC_REAL)
     if pc:
-        path = _write(folder, "c2_latin1_label.c3d",
-                      patch_label_bytes(pc.read_bytes(), b"\xe9\xff\xfe"))
-        cases.append(Case("c2_non_utf8_label", 2, [path],
-                          [["convert", str(path), "{out}/o.trc"],
-                           ["fill", str(path), "-o", "{out}/f.trc", "--method", "linear"],
-                           ["convert", str(path), "{out}/o.c3d"]], expect="ok",
-                          check=_READBACK))
+        path = _write(
+            folder, "c2_latin1_label.c3d", patch_label_bytes(pc.read_bytes(), b"\xe9\xff\xfe")
+        )
+        cases.append(
+            Case(
+                "c2_non_utf8_label",
+                2,
+                [path],
+                [
+                    ["convert", str(path), "{out}/o.trc"],
+                    ["fill", str(path), "-o", "{out}/f.trc", "--method", "linear"],
+                    ["convert", str(path), "{out}/o.c3d"],
+                ],
+                expect="ok",
+                check=_READBACK,
+            )
+        )
     return cases
 
 
@@ -282,37 +318,55 @@ def _class3(folder: Path) -> list[Case]:
     seed = _src(SEED_LINKS)
     boards = _src(BOARDS)
     if seed and boards:
-        frames = _write(folder, "c3_boards20.txt",
-                        "".join(boards.read_text().splitlines(keepends=True)[:20]))
+        frames = _write(
+            folder, "c3_boards20.txt", "".join(boards.read_text().splitlines(keepends=True)[:20])
+        )
         lines = seed.read_text().splitlines()
         k = next(i for i, s in enumerate(lines) if s and not s.startswith("#"))
         cells = lines[k].split("\t")
         cells[2] = "1000"
         lines[k] = "\t".join(cells)
         typo = _write(folder, "c3_seed_typo.txt", "\n".join(lines) + "\n")
-        cases.append(Case("c3_seed_link_typo", 3, [typo, frames],
-                          [["identify", str(frames), "-t", str(typo), "-o", "{out}/o.c3d"]]))
+        cases.append(
+            Case(
+                "c3_seed_link_typo",
+                3,
+                [typo, frames],
+                [["identify", str(frames), "-t", str(typo), "-o", "{out}/o.c3d"]],
+            )
+        )
     big = _big_trial(20_000, 3)
     path = folder / "c3_unlabeled_20000.c3d"
     mocapkit.io.write(big, path)
     tmpl = _template_toml(folder)
     cmds = [["template", "build", str(path), "-o", "{out}/t.toml"]]
     if tmpl:
-        cmds += [["identify", str(path), "-t", str(tmpl), "-o", "{out}/o.c3d"],
-                 ["label", str(path), "-t", str(tmpl), "-o", "{out}/l.c3d"]]
+        cmds += [
+            ["identify", str(path), "-t", str(tmpl), "-o", "{out}/o.c3d"],
+            ["label", str(path), "-t", str(tmpl), "-o", "{out}/l.c3d"],
+        ]
     cases.append(Case("c3_frames_20000_points", 3, [path], cmds))
     if tmpl:
         pc = _src(PC_REAL)  # there: the template is learned from it
-        cases.append(Case("c3_subjects_1000", 3, [pc, tmpl],
-                          [["label", str(pc), "-t", str(tmpl), "--subjects", "1000",
-                            "-o", "{out}/l.c3d"]]))
-        cases.append(Case("c3_template_1000", 3, [pc, _huge_template(folder, tmpl, 1000)],
-                          [["identify", str(pc), "-t", str(folder / "c3_huge.toml"),
-                            "-o", "{out}/o.c3d"]]))  # past the 500-marker limit: refused
+        cases.append(
+            Case(
+                "c3_subjects_1000",
+                3,
+                [pc, tmpl],
+                [["label", str(pc), "-t", str(tmpl), "--subjects", "1000", "-o", "{out}/l.c3d"]],
+            )
+        )
+        cases.append(
+            Case(
+                "c3_template_1000",
+                3,
+                [pc, _huge_template(folder, tmpl, 1000)],
+                [["identify", str(pc), "-t", str(folder / "c3_huge.toml"), "-o", "{out}/o.c3d"]],
+            )
+        )  # past the 500-marker limit: refused
     if _src(PC_REAL):
         b = _src(PC_REAL).read_bytes()
-        p = _write(folder, "c3_labels_7dims.c3d",
-                   patch_dims(b, "POINT", "LABELS", [255] * 7))
+        p = _write(folder, "c3_labels_7dims.c3d", patch_dims(b, "POINT", "LABELS", [255] * 7))
         cases.append(Case("c3_labels_7x255", 3, [p], _c3d_commands(p)))
     return cases
 
@@ -330,8 +384,14 @@ def _huge_template(folder: Path, tmpl: Path, n: int) -> Path:
         links += [Link(names[l.a], names[l.b], l.min, l.max) for l in t.links]
         k += 1
     keep = {m.name for m in markers[:n]}
-    big = Template("huge", markers[:n], [l for l in links if l.a in keep and l.b in keep],
-                   tolerance=t.tolerance, tolerance_mode=t.tolerance_mode, units=t.units)
+    big = Template(
+        "huge",
+        markers[:n],
+        [l for l in links if l.a in keep and l.b in keep],
+        tolerance=t.tolerance,
+        tolerance_mode=t.tolerance_mode,
+        units=t.units,
+    )
     out = folder / "c3_huge.toml"
     # written past the writer's checks: the file a reader must refuse
     from mocapkit.template._toml import write_toml
@@ -345,24 +405,50 @@ def _class4(folder: Path) -> list[Case]:
     pc = _src(PC_REAL)
     trc = _src(BALLET_TRC)
     if pc:
-        nolinks = _write(folder, "c4_nolinks.toml", 'format = "mocapkit-template"\n'
-                         '[[template]]\nname = "box"\nmarkers = ["a", "b", "c"]\n')
-        cases.append(Case("c4_template_no_links", 4, [nolinks, pc],
-                          [["label", str(pc), "-t", str(nolinks), "-o", "{out}/l.c3d"]]))
+        nolinks = _write(
+            folder,
+            "c4_nolinks.toml",
+            'format = "mocapkit-template"\n'
+            '[[template]]\nname = "box"\nmarkers = ["a", "b", "c"]\n',
+        )
+        cases.append(
+            Case(
+                "c4_template_no_links",
+                4,
+                [nolinks, pc],
+                [["label", str(pc), "-t", str(nolinks), "-o", "{out}/l.c3d"]],
+            )
+        )
         base = _mocapkit_c3d(folder)
         ff = _set_mk(base, folder / "c4_firstframe_1e15.c3d", "FIRST_FRAME", [1e15])
-        cases.append(Case("c4_firstframe_1e15", 4, [ff],
-                          [["info", str(ff)], ["convert", str(ff), "{out}/o.trc"],
-                           ["fill", str(ff), "-o", "{out}/f.c3d", "--method", "linear"]],
-                          expect="ok", check=_READBACK))
+        cases.append(
+            Case(
+                "c4_firstframe_1e15",
+                4,
+                [ff],
+                [
+                    ["info", str(ff)],
+                    ["convert", str(ff), "{out}/o.trc"],
+                    ["fill", str(ff), "-o", "{out}/f.c3d", "--method", "linear"],
+                ],
+                expect="ok",
+                check=_READBACK,
+            )
+        )
     if trc:
         lines = trc.read_text().splitlines()
         blank = lines[:5] + ["\t".join(s.split("\t")[:2]) for s in lines[5:] if s.strip()]
         empty = _write(folder, "c4_no_points.trc", "\n".join(blank) + "\n")
         tmpl = _template_toml(folder)
         if tmpl:
-            cases.append(Case("c4_label_no_points", 4, [empty, tmpl],
-                              [["label", str(empty), "-t", str(tmpl), "-o", "{out}/l.c3d"]]))
+            cases.append(
+                Case(
+                    "c4_label_no_points",
+                    4,
+                    [empty, tmpl],
+                    [["label", str(empty), "-t", str(tmpl), "-o", "{out}/l.c3d"]],
+                )
+            )
     boards = _src(BOARDS)
     seed = _src(SEED_LINKS)
     if boards and seed:
@@ -371,12 +457,24 @@ def _class4(folder: Path) -> list[Case]:
         cells[0] = "1e13"
         rows[3] = "\t".join(cells)
         p = _write(folder, "c4_absurd.txt", "\n".join(rows) + "\n")
-        cases.append(Case("c4_absurd_coordinate", 4, [p, seed],
-                          [["identify", str(p), "-t", str(seed), "-o", "{out}/o.c3d"]]))
+        cases.append(
+            Case(
+                "c4_absurd_coordinate",
+                4,
+                [p, seed],
+                [["identify", str(p), "-t", str(seed), "-o", "{out}/o.c3d"]],
+            )
+        )
     if pc:
-        cases.append(Case("c4_no_space", 4, [pc],
-                          [["convert", str(pc), "{out}/big.trc"]],
-                          limits={"fsize": 20_000}))
+        cases.append(
+            Case(
+                "c4_no_space",
+                4,
+                [pc],
+                [["convert", str(pc), "{out}/big.trc"]],
+                limits={"fsize": 20_000},
+            )
+        )
     return cases
 
 
@@ -389,9 +487,16 @@ def _class5(folder: Path) -> list[Case]:
         names[2] = "M" * 10_000
         lines[3] = "\t".join(names)
         p = _write(folder, "c5_longname.trc", "\n".join(lines) + "\n")
-        cases.append(Case("c5_trc_long_name", 5, [p],
-                          [["convert", str(p), "{out}/o.c3d"]], expect="either",
-                          check=_READBACK))
+        cases.append(
+            Case(
+                "c5_trc_long_name",
+                5,
+                [p],
+                [["convert", str(p), "{out}/o.c3d"]],
+                expect="either",
+                check=_READBACK,
+            )
+        )
     return cases
 
 
@@ -405,25 +510,44 @@ def _class6(folder: Path) -> list[Case]:
     if pc:
         b = pc.read_bytes()
         data_start = parse_layout(b).data_start
-        variants = {"header_scale_nan": patch_header(b, 12, "<f", float("nan")),
-                    "header_datastart_0": patch_header(b, 16, "<H", 0),
-                    "header_datastart_past_end": patch_header(b, 16, "<H", 4000),
-                    "analog_rate_0": patch_float(b, "ANALOG", "RATE", 0.0),
-                    "point_scale_nan": patch_float(b, "POINT", "SCALE", float("nan")),
-                    "point_rate_nan": patch_float(b, "POINT", "RATE", float("nan")),
-                    "cut_1_byte": _cut(b, 1), "cut_1_block": _cut(b, 512),
-                    "cut_half": b[: 512 * data_start + (len(b) - 512 * data_start) // 2 + 7]}
+        variants = {
+            "header_scale_nan": patch_header(b, 12, "<f", float("nan")),
+            "header_datastart_0": patch_header(b, 16, "<H", 0),
+            "header_datastart_past_end": patch_header(b, 16, "<H", 4000),
+            "analog_rate_0": patch_float(b, "ANALOG", "RATE", 0.0),
+            "point_scale_nan": patch_float(b, "POINT", "SCALE", float("nan")),
+            "point_rate_nan": patch_float(b, "POINT", "RATE", float("nan")),
+            "cut_1_byte": _cut(b, 1),
+            "cut_1_block": _cut(b, 512),
+            "cut_half": b[: 512 * data_start + (len(b) - 512 * data_start) // 2 + 7],
+        }
         for k, v in variants.items():
             path = _write(folder, f"c6_{k}.c3d", v)
-            cases.append(Case(f"c6_pc_real_{k}", 6, [path], [["info", str(path)]],
-                              expect="refuse_or_same", check=f"SAME = {str(pc)!r}"))
+            cases.append(
+                Case(
+                    f"c6_pc_real_{k}",
+                    6,
+                    [path],
+                    [["info", str(path)]],
+                    expect="refuse_or_same",
+                    check=f"SAME = {str(pc)!r}",
+                )
+            )
     walk = _src(WALK_TRC)
     if walk:
         lines = walk.read_text().splitlines()
         del lines[4]
         p = _write(folder, "c6_no_xyz_line.trc", "\n".join(lines) + "\n")
-        cases.append(Case("c6_trc_no_xyz_line", 6, [p], [["info", str(p)]],
-                          expect="refuse_or_same", check=f"SAME = {str(walk)!r}"))
+        cases.append(
+            Case(
+                "c6_trc_no_xyz_line",
+                6,
+                [p],
+                [["info", str(p)]],
+                expect="refuse_or_same",
+                check=f"SAME = {str(walk)!r}",
+            )
+        )
     return cases
 
 
@@ -438,26 +562,66 @@ def _class7(folder: Path) -> list[Case]:
         except (PermissionError, OSError):
             dev = None
         if dev is not None:
-            cases.append(Case("c7_report_char_device", 7, [pc],
-                              [["fill", str(pc), "-o", "{out}/f.c3d", "--method", "linear",
-                                "--report", str(dev)]], expect="ok",
-                              check=f"import os, stat\nassert stat.S_ISCHR(os.stat({str(dev)!r})"
-                                    ".st_mode), 'device replaced'"))
+            cases.append(
+                Case(
+                    "c7_report_char_device",
+                    7,
+                    [pc],
+                    [
+                        [
+                            "fill",
+                            str(pc),
+                            "-o",
+                            "{out}/f.c3d",
+                            "--method",
+                            "linear",
+                            "--report",
+                            str(dev),
+                        ]
+                    ],
+                    expect="ok",
+                    check=f"import os, stat\nassert stat.S_ISCHR(os.stat({str(dev)!r})"
+                    ".st_mode), 'device replaced'",
+                )
+            )
         target = folder / "c7_target.c3d"
         link = folder / "c7_link_out.c3d"
         target.write_bytes(b"old")
         link.symlink_to(target)
-        cases.append(Case("c7_output_symlink", 7, [pc],
-                          [["convert", str(pc), str(link)]], expect="ok",
-                          check=f"import os\nassert os.path.islink({str(link)!r}), "
-                                f"'symlink replaced'\nimport mocapkit.io\n"
-                                f"mocapkit.io.read({str(target)!r})"))
+        cases.append(
+            Case(
+                "c7_output_symlink",
+                7,
+                [pc],
+                [["convert", str(pc), str(link)]],
+                expect="ok",
+                check=f"import os\nassert os.path.islink({str(link)!r}), "
+                f"'symlink replaced'\nimport mocapkit.io\n"
+                f"mocapkit.io.read({str(target)!r})",
+            )
+        )
     if trc:
         p = _write(folder, "c7_side.trc", trc.read_text())
         side = _write(folder, "c7_side.trc.mocapkit.json", json.dumps({"log": [], "filled": []}))
-        cases.append(Case("c7_report_onto_input_sidecar", 7, [p, side],
-                          [["fill", str(p), "-o", "{out}/f.trc", "--method", "linear",
-                            "--report", str(side)]]))
+        cases.append(
+            Case(
+                "c7_report_onto_input_sidecar",
+                7,
+                [p, side],
+                [
+                    [
+                        "fill",
+                        str(p),
+                        "-o",
+                        "{out}/f.trc",
+                        "--method",
+                        "linear",
+                        "--report",
+                        str(side),
+                    ]
+                ],
+            )
+        )
     return cases
 
 
@@ -471,13 +635,20 @@ def _class8(folder: Path) -> list[Case]:
         cells[5:8] = ["0", "0", "0"]
         lines[k] = "\t".join(cells)
     walk = _write(folder, "c8_zeros.trc", "\n".join(lines) + "\n")
-    return [Case("c8_trc_zero_sample_to_c3d", 8, [walk],
-                 [["convert", str(walk), "{out}/o.c3d"]], expect="ok",
-                 check=f"import mocapkit.io, numpy as np\n"
-                       f"a = mocapkit.io.read({str(walk)!r})\n"
-                       "b = mocapkit.io.read(out / 'o.c3d')\n"
-                       "assert (~a.missing).sum() == (~b.missing).sum(), "
-                       "f'{(~a.missing).sum() - (~b.missing).sum()} samples lost'")]
+    return [
+        Case(
+            "c8_trc_zero_sample_to_c3d",
+            8,
+            [walk],
+            [["convert", str(walk), "{out}/o.c3d"]],
+            expect="ok",
+            check=f"import mocapkit.io, numpy as np\n"
+            f"a = mocapkit.io.read({str(walk)!r})\n"
+            "b = mocapkit.io.read(out / 'o.c3d')\n"
+            "assert (~a.missing).sum() == (~b.missing).sum(), "
+            "f'{(~a.missing).sum() - (~b.missing).sum()} samples lost'",
+        )
+    ]
 
 
 def build_corpus(folder: str | os.PathLike) -> list[Case]:
@@ -493,22 +664,22 @@ def build_corpus(folder: str | os.PathLike) -> list[Case]:
 # -- class 9 (the Python API) and SIGTERM: Python snippets run in a child --------------------
 _API = {
     "strings": "from mocapkit.trial import Trial\nimport numpy as np\n"
-               "Trial(np.array([[['a', 'b', 'c']]]), ['m'])",
+    "Trial(np.array([[['a', 'b', 'c']]]), ['m'])",
     "complex": "from mocapkit.trial import Trial\nimport numpy as np\n"
-               "Trial(np.ones((2, 1, 3)) * (1 + 1j), ['m'])",
+    "Trial(np.ones((2, 1, 3)) * (1 + 1j), ['m'])",
     "label_tab_trc": "from mocapkit.trial import Trial\nimport numpy as np, mocapkit.io\n"
-                     "mocapkit.io.write(Trial(np.ones((2, 2, 3)), ['a\\tb', 'c\\nd']), "
-                     "out / 'o.trc')",
+    "mocapkit.io.write(Trial(np.ones((2, 2, 3)), ['a\\tb', 'c\\nd']), "
+    "out / 'o.trc')",
     "label_300_c3d": "from mocapkit.trial import Trial\nimport numpy as np, mocapkit.io\n"
-                     "mocapkit.io.write(Trial(np.ones((2, 1, 3)), ['x' * 300]), out / 'o.c3d')",
+    "mocapkit.io.write(Trial(np.ones((2, 1, 3)), ['x' * 300]), out / 'o.c3d')",
     "inf_after": "from mocapkit.trial import Trial\nimport numpy as np, mocapkit.io\n"
-                 "t = Trial(np.ones((2, 1, 3)), ['m']); t.positions[0, 0, 0] = np.inf\n"
-                 "mocapkit.io.write(t, out / 'o.c3d')",
+    "t = Trial(np.ones((2, 1, 3)), ['m']); t.positions[0, 0, 0] = np.inf\n"
+    "mocapkit.io.write(t, out / 'o.c3d')",
     "inf_after_trc": "from mocapkit.trial import Trial\nimport numpy as np, mocapkit.io\n"
-                     "t = Trial(np.ones((2, 1, 3)), ['m']); t.positions[0, 0, 0] = np.inf\n"
-                     "mocapkit.io.write(t, out / 'o.trc')",
+    "t = Trial(np.ones((2, 1, 3)), ['m']); t.positions[0, 0, 0] = np.inf\n"
+    "mocapkit.io.write(t, out / 'o.trc')",
     "zero_frames_c3d": "from mocapkit.trial import Trial\nimport numpy as np, mocapkit.io\n"
-                       "mocapkit.io.write(Trial(np.ones((0, 2, 3)), ['a', 'b']), out / 'o.c3d')",
+    "mocapkit.io.write(Trial(np.ones((0, 2, 3)), ['a', 'b']), out / 'o.c3d')",
 }
 
 _SIGTERM = """
@@ -528,6 +699,13 @@ def api_cases() -> list[Case]:
     cases = [Case(f"c9_api_{k}", 9, [], [["python:", code]]) for k, code in _API.items()]
     pc = _src(PC_REAL)
     if pc:
-        cases.append(Case("c7_sigterm_during_write", 7, [pc],
-                          [["python:", _SIGTERM.format(src=str(pc))]], expect="killed"))
+        cases.append(
+            Case(
+                "c7_sigterm_during_write",
+                7,
+                [pc],
+                [["python:", _SIGTERM.format(src=str(pc))]],
+                expect="killed",
+            )
+        )
     return cases

@@ -37,6 +37,7 @@ def _limits(memory: int, fsize: int | None):
         resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
         if fsize is not None:
             resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
     return apply
 
 
@@ -49,8 +50,14 @@ def _digest(paths) -> dict:
     return out
 
 
-def run_child(argv: list[str], *, timeout: float = TIME_LIMIT, memory: int = MEMORY_LIMIT,
-              fsize: int | None = None, env: dict | None = None):
+def run_child(
+    argv: list[str],
+    *,
+    timeout: float = TIME_LIMIT,
+    memory: int = MEMORY_LIMIT,
+    fsize: int | None = None,
+    env: dict | None = None,
+):
     """Run ``argv`` with limits; return (code or None on timeout, stdout, stderr, seconds)."""
     import time
 
@@ -62,8 +69,15 @@ def run_child(argv: list[str], *, timeout: float = TIME_LIMIT, memory: int = MEM
     env.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.perf_counter()
     try:
-        p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env,
-                           preexec_fn=_limits(memory, fsize), errors="replace")
+        p = subprocess.run(
+            argv,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+            preexec_fn=_limits(memory, fsize),
+            errors="replace",
+        )
     except subprocess.TimeoutExpired as exc:
         err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else ""
         return None, "", err or "", time.perf_counter() - t0
@@ -75,9 +89,9 @@ def _names_file(line: str, paths: list[str]) -> bool:
     path-looking token followed by a colon."""
     if any(p and p in line for p in paths):
         return True
-    return bool(re.search(r"(^|\s)\S*[/.]\S*: ", line.split(": ", 1)[-1] + " ")) or \
-        bool(re.search(r"(^|\s)\S+\.(c3d|trc|txt|csv|toml|json|mars|vsk|xml)\b", line,
-                       re.I))
+    return bool(re.search(r"(^|\s)\S*[/.]\S*: ", line.split(": ", 1)[-1] + " ")) or bool(
+        re.search(r"(^|\s)\S+\.(c3d|trc|txt|csv|toml|json|mars|vsk|xml)\b", line, re.I)
+    )
 
 
 def classify(code, stderr: str, paths: list[str]) -> str:
@@ -107,18 +121,21 @@ def run_command(case, argv: list[str], out: Path) -> Outcome:
         cmd = [sys.executable, "-c", _API_PRELUDE, str(out), argv[1]]
     else:
         cmd = [sys.executable, "-m", "mocapkit.cli", *argv]
-    code, _, err, secs = run_child(cmd, fsize=case.limits.get("fsize"),
-                                   timeout=case.limits.get("timeout", TIME_LIMIT))
+    code, _, err, secs = run_child(
+        cmd, fsize=case.limits.get("fsize"), timeout=case.limits.get("timeout", TIME_LIMIT)
+    )
     paths = [a for a in argv if "/" in a] + [str(p) for p in case.inputs]
     kind = classify(code, err, paths)
     if kind == "message" and argv[0] == "python:" and len(err.strip().splitlines()) == 1:
         kind = "clean2"  # the Python API raised MocapkitError: no file to name
     leftovers = [p for p in out.iterdir() if ".tmp" in p.name] if out.exists() else []
-    partial = bool(leftovers) or (kind not in ("ok",) and any(
-        p.is_file() and not p.is_symlink() for p in out.iterdir()))
+    partial = bool(leftovers) or (
+        kind not in ("ok",) and any(p.is_file() and not p.is_symlink() for p in out.iterdir())
+    )
     modified = _digest(case.inputs) != before
-    return Outcome(kind, -999 if code is None else code, err[-2000:], partial, modified,
-                   seconds=secs)
+    return Outcome(
+        kind, -999 if code is None else code, err[-2000:], partial, modified, seconds=secs
+    )
 
 
 _API_PRELUDE = """
@@ -138,7 +155,7 @@ def run_check(case, out: Path) -> str:
     """Run the case's check in a child; return its complaint or ``""``."""
     if not case.check:
         return ""
-    src = ("import sys\nfrom pathlib import Path\nout = Path(sys.argv[1])\n" + case.check)
+    src = "import sys\nfrom pathlib import Path\nout = Path(sys.argv[1])\n" + case.check
     code, _, err, _ = run_child([sys.executable, "-c", src, str(out)], timeout=120)
     if code == 0:
         return ""

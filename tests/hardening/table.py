@@ -20,8 +20,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corpus import build_corpus  # noqa: E402
 from harness import run_case  # noqa: E402
 
-COLUMNS = ("tried", "clean2", "ok", "traceback", "signal", "hang", "message", "wrong",
-           "partial", "modified")
+COLUMNS = (
+    "tried",
+    "clean2",
+    "ok",
+    "traceback",
+    "signal",
+    "hang",
+    "message",
+    "wrong",
+    "partial",
+    "modified",
+)
 
 
 def count(cases) -> tuple[dict, list]:
@@ -41,14 +51,26 @@ def count(cases) -> tuple[dict, list]:
             row["partial"] += o.partial
             row["modified"] += o.modified
             last = o.stderr.strip().splitlines()[-1][:160] if o.stderr.strip() else ""
-            rows.append({"case": case.name, "class": case.cls, "argv": argv[:2],
-                         "kind": o.kind, "code": o.code, "wrong": o.wrong,
-                         "partial": o.partial, "modified": o.modified,
-                         "seconds": round(o.seconds, 2), "stderr": last})
-            print(f"{case.name:38s} {argv[0][:10]:10s} {o.kind:10s} {o.code:5d} "
-                  f"{o.seconds:6.1f}s {'PARTIAL ' if o.partial else ''}"
-                  f"{'MODIFIED ' if o.modified else ''}{o.wrong[:70]} | {last[:90]}",
-                  flush=True)
+            rows.append(
+                {
+                    "case": case.name,
+                    "class": case.cls,
+                    "argv": argv[:2],
+                    "kind": o.kind,
+                    "code": o.code,
+                    "wrong": o.wrong,
+                    "partial": o.partial,
+                    "modified": o.modified,
+                    "seconds": round(o.seconds, 2),
+                    "stderr": last,
+                }
+            )
+            print(
+                f"{case.name:38s} {argv[0][:10]:10s} {o.kind:10s} {o.code:5d} "
+                f"{o.seconds:6.1f}s {'PARTIAL ' if o.partial else ''}"
+                f"{'MODIFIED ' if o.modified else ''}{o.wrong[:70]} | {last[:90]}",
+                flush=True,
+            )
     return table, rows
 
 

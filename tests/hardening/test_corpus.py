@@ -42,9 +42,10 @@ def test_failure_class_stays_fixed(cases, cls):
         if not FULL:
             case.commands = case.commands[:1]
         for argv, o in zip(case.commands, run_case(case), strict=True):
-            if o.kind not in ("clean2", "ok", "terminated") or o.wrong or o.partial or \
-                    o.modified:
-                bad.append(f"{case.name} {argv[:2]}: {o.kind} {o.wrong} "
-                           f"{'partial ' if o.partial else ''}"
-                           f"{'modified ' if o.modified else ''}{o.stderr[-300:]!r}")
+            if o.kind not in ("clean2", "ok", "terminated") or o.wrong or o.partial or o.modified:
+                bad.append(
+                    f"{case.name} {argv[:2]}: {o.kind} {o.wrong} "
+                    f"{'partial ' if o.partial else ''}"
+                    f"{'modified ' if o.modified else ''}{o.stderr[-300:]!r}"
+                )
     assert not bad, "\n".join(bad)

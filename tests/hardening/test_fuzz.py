@@ -18,9 +18,11 @@ import pytest
 from _data import data_file
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ["btkdata/Input/C3DSamples/c3d.org/sample02/pc_real.c3d",
-           "ezc3d-testFiles/Optotrak.c3d",
-           "btkdata/Input/TRCSamples/MOTEK/ballet_reduced.trc"]
+SOURCES = [
+    "btkdata/Input/C3DSamples/c3d.org/sample02/pc_real.c3d",
+    "ezc3d-testFiles/Optotrak.c3d",
+    "btkdata/Input/TRCSamples/MOTEK/ballet_reduced.trc",
+]
 CASES = int(os.environ.get("MOCAPKIT_FUZZ_CASES", "8"))
 SECONDS = 20  # per run: the slowest clean run of these files takes well under 2 s
 MEMORY = 3 << 30
@@ -91,9 +93,20 @@ def test_fuzz_no_signal_no_traceback_no_hang(tmp_path):
     before = {p: p.read_bytes() for p in paths}
     env = dict(os.environ, OMP_NUM_THREADS="1")
     env.pop("MOCAPKIT_DEBUG", None)
-    p = subprocess.run([sys.executable, str(HERE / "_fuzz_runner.py"), str(SECONDS),
-                        str(MEMORY), str(out), *map(str, paths)], capture_output=True,
-                       text=True, timeout=max(300, 4 * SECONDS * len(paths)), env=env)
+    p = subprocess.run(
+        [
+            sys.executable,
+            str(HERE / "_fuzz_runner.py"),
+            str(SECONDS),
+            str(MEMORY),
+            str(out),
+            *map(str, paths),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=max(300, 4 * SECONDS * len(paths)),
+        env=env,
+    )
     rows = [json.loads(s) for s in p.stdout.splitlines() if s.startswith("{")]
     assert len(rows) == 2 * len(paths), p.stderr[-2000:]
     bad = []

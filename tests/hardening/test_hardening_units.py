@@ -38,16 +38,27 @@ def c3d(tmp_path) -> Path:
 
 
 # -- class 1: what crashed ezc3d is refused before it reads the file --------------------------
-@pytest.mark.parametrize("patch", [
-    lambda b: patch_type(patch_header(b, 20, "<f", 0.0), "POINT", "RATE", 0xFF),
-    lambda b: patch_ndims(b, "POINT", "LABELS", 0),
-    lambda b: patch_type(b, "POINT", "SCALE", 0xFF)[:-100],
-    lambda b: patch_ndims(b, "POINT", "UNITS", 0),
-    lambda b: patch_ndims(b, "POINT", "USED", 255),
-    lambda b: patch_type(b, "POINT", "USED", 0xFF),
-    lambda b: patch_header(b, 0, "<B", 200),
-], ids=["rate-text", "labels-ndims0", "scale-text-cut", "units-ndims0", "used-ndims255",
-        "used-text", "param-block-past-end"])
+@pytest.mark.parametrize(
+    "patch",
+    [
+        lambda b: patch_type(patch_header(b, 20, "<f", 0.0), "POINT", "RATE", 0xFF),
+        lambda b: patch_ndims(b, "POINT", "LABELS", 0),
+        lambda b: patch_type(b, "POINT", "SCALE", 0xFF)[:-100],
+        lambda b: patch_ndims(b, "POINT", "UNITS", 0),
+        lambda b: patch_ndims(b, "POINT", "USED", 255),
+        lambda b: patch_type(b, "POINT", "USED", 0xFF),
+        lambda b: patch_header(b, 0, "<B", 200),
+    ],
+    ids=[
+        "rate-text",
+        "labels-ndims0",
+        "scale-text-cut",
+        "units-ndims0",
+        "used-ndims255",
+        "used-text",
+        "param-block-past-end",
+    ],
+)
 def test_c3d_structure_refused_in_python(c3d, patch):
     c3d.write_bytes(patch(c3d.read_bytes()))
     with pytest.raises(InputFileError, match="cannot read C3D .malformed") as exc:
@@ -65,12 +76,15 @@ def test_c3d_check_is_cheap_and_passes_good_files(c3d):
 
 
 # -- class 6: corrupt files are refused, not read as wrong data -------------------------------
-@pytest.mark.parametrize("patch,reason", [
-    (lambda b: patch_header(b, 12, "<f", float("nan")), "scale"),
-    (lambda b: patch_header(b, 16, "<H", 0), "data at block 0"),
-    (lambda b: patch_float(b, "POINT", "SCALE", float("nan")), "POINT:SCALE"),
-    (lambda b: b[: _data_end(b) - 1], "truncated"),
-])
+@pytest.mark.parametrize(
+    "patch,reason",
+    [
+        (lambda b: patch_header(b, 12, "<f", float("nan")), "scale"),
+        (lambda b: patch_header(b, 16, "<H", 0), "data at block 0"),
+        (lambda b: patch_float(b, "POINT", "SCALE", float("nan")), "POINT:SCALE"),
+        (lambda b: b[: _data_end(b) - 1], "truncated"),
+    ],
+)
 def test_corrupt_c3d_refused(c3d, patch, reason):
     c3d.write_bytes(patch(c3d.read_bytes()))
     with pytest.raises(InputFileError, match=reason):
@@ -104,9 +118,17 @@ def test_trc_without_coordinate_line_keeps_frame_1(tmp_path):
 
 
 # -- class 2: damaged provenance loses provenance, not data -----------------------------------
-@pytest.mark.parametrize("text", ['{"log": 5, "filled": "x"}', "[1, 2]", "[" * 100_000,
-                                  '{"log": [1], "filled": [[0, -5, 1000000000000], [1]]}',
-                                  '{"filled": [[0, 0, 1e300]]}', "\xff\xfe"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"log": 5, "filled": "x"}',
+        "[1, 2]",
+        "[" * 100_000,
+        '{"log": [1], "filled": [[0, -5, 1000000000000], [1]]}',
+        '{"filled": [[0, 0, 1e300]]}',
+        "\xff\xfe",
+    ],
+)
 def test_damaged_sidecar_warns_and_keeps_data(tmp_path, text):
     path = _trc_text(tmp_path)
     Path(str(path) + ".mocapkit.json").write_text(text, encoding="latin-1")
@@ -120,10 +142,17 @@ def _deep_chunks(depth: int) -> list[str]:
     return [text[k : k + 255] for k in range(0, len(text), 255)]
 
 
-@pytest.mark.parametrize("name,value", [("FIRST_FRAME", [float("nan")]),
-                                        ("FIRST_FRAME", [1e15]), ("LOG", ['{"a": 1}']),
-                                        ("FILLED", ["5"]), ("FILLED", ['[["a", 1, 2]]']),
-                                        ("LOG", _deep_chunks(5000))])
+@pytest.mark.parametrize(
+    "name,value",
+    [
+        ("FIRST_FRAME", [float("nan")]),
+        ("FIRST_FRAME", [1e15]),
+        ("LOG", ['{"a": 1}']),
+        ("FILLED", ["5"]),
+        ("FILLED", ['[["a", 1, 2]]']),
+        ("LOG", _deep_chunks(5000)),
+    ],
+)
 def test_damaged_mocapkit_group_warns_and_keeps_data(c3d, name, value):
     import ezc3d
 
@@ -212,17 +241,26 @@ def test_long_log_reads_back(tmp_path):
     ezc3d.c3d(str(tmp_path / "l.c3d"))
 
 
-@pytest.mark.parametrize("values", [np.array([[["a", "b", "c"]]]), np.ones((1, 1, 3)) * 1j,
-                                    [[[object(), 1, 2]]]])
+@pytest.mark.parametrize(
+    "values", [np.array([[["a", "b", "c"]]]), np.ones((1, 1, 3)) * 1j, [[[object(), 1, 2]]]]
+)
 def test_trial_refuses_non_real_arrays(values):
     with pytest.raises(MocapkitError, match="positions"):
         Trial(values, ["m"])
 
 
-@pytest.mark.parametrize("suffix,labels,change", [
-    (".trc", ["a\tb"], None), (".trc", ["a\nb"], None), (".c3d", ["x" * 300], None),
-    (".c3d", ["m"], np.inf), (".trc", ["m"], np.inf), (".trc", ["m"], 1e300),
-    (".c3d", ["\udce9"], None)])
+@pytest.mark.parametrize(
+    "suffix,labels,change",
+    [
+        (".trc", ["a\tb"], None),
+        (".trc", ["a\nb"], None),
+        (".c3d", ["x" * 300], None),
+        (".c3d", ["m"], np.inf),
+        (".trc", ["m"], np.inf),
+        (".trc", ["m"], 1e300),
+        (".c3d", ["\udce9"], None),
+    ],
+)
 def test_write_refuses_what_cannot_be_read_back(tmp_path, suffix, labels, change):
     t = Trial(np.ones((2, 1, 3)), labels)
     if change is not None:
@@ -253,8 +291,9 @@ def test_report_onto_character_device_writes_in_place(tmp_path, c3d):
     dev = tmp_path / "null"
     os.mknod(dev, stat.S_IFCHR | 0o666, os.makedev(1, 3))
     out = tmp_path / "o.c3d"
-    assert main(["fill", str(c3d), "-o", str(out), "--method", "linear",
-                 "--report", str(dev)]) == 0
+    assert (
+        main(["fill", str(c3d), "-o", str(out), "--method", "linear", "--report", str(dev)]) == 0
+    )
     assert stat.S_ISCHR(os.stat(dev).st_mode)
 
 
@@ -263,29 +302,54 @@ def test_report_onto_input_sidecar_refused(tmp_path, capsys):
     side = Path(str(path) + ".mocapkit.json")
     side.write_text(json.dumps({"log": [], "filled": []}))
     before = side.read_bytes()
-    assert main(["fill", str(path), "-o", str(tmp_path / "f.trc"), "--method", "linear",
-                 "--report", str(side)]) == 2
+    assert (
+        main(
+            [
+                "fill",
+                str(path),
+                "-o",
+                str(tmp_path / "f.trc"),
+                "--method",
+                "linear",
+                "--report",
+                str(side),
+            ]
+        )
+        == 2
+    )
     assert side.read_bytes() == before
     assert str(side) in capsys.readouterr().err
 
 
 def test_write_error_names_output_not_temporary(tmp_path, c3d):
-    code = ("import resource, sys\nresource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))\n"
-            "from mocapkit.cli import main\nsys.exit(main(sys.argv[1:]))")
+    code = (
+        "import resource, sys\nresource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))\n"
+        "from mocapkit.cli import main\nsys.exit(main(sys.argv[1:]))"
+    )
     out = tmp_path / "big.trc"
-    p = subprocess.run([sys.executable, "-c", code, "convert", str(c3d), str(out)],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-c", code, "convert", str(c3d), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2
     assert p.stderr.count("\n") == 1 and str(out) in p.stderr and ".tmp" not in p.stderr
     assert not [f for f in tmp_path.iterdir() if ".tmp" in f.name]
 
 
 def test_sigterm_during_write_leaves_no_temporary(tmp_path, c3d):
-    code = ("import os, signal, sys\nfrom mocapkit.cli import main\nreal = os.replace\n"
-            "def rep(*a):\n    os.kill(os.getpid(), signal.SIGTERM)\n    return real(*a)\n"
-            "os.replace = rep\nsys.exit(main(sys.argv[1:]))")
-    p = subprocess.run([sys.executable, "-c", code, "convert", str(c3d),
-                        str(tmp_path / "o.trc")], capture_output=True, text=True, timeout=120)
+    code = (
+        "import os, signal, sys\nfrom mocapkit.cli import main\nreal = os.replace\n"
+        "def rep(*a):\n    os.kill(os.getpid(), signal.SIGTERM)\n    return real(*a)\n"
+        "os.replace = rep\nsys.exit(main(sys.argv[1:]))"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, "convert", str(c3d), str(tmp_path / "o.trc")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 143
     assert sorted(f.name for f in tmp_path.iterdir()) == ["t.c3d"]
 

@@ -19,8 +19,9 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     return q
 
 
-def rigid_pose(n: int, rng: np.random.Generator, size: float = 200.0,
-               min_gap: float = 25.0) -> np.ndarray:
+def rigid_pose(
+    n: int, rng: np.random.Generator, size: float = 200.0, min_gap: float = 25.0
+) -> np.ndarray:
     """(n, 3) marker positions with pairwise distances at least ``min_gap`` apart from each
     other (so the marker set has no near-symmetry) and from zero."""
     for _ in range(1000):
@@ -32,8 +33,9 @@ def rigid_pose(n: int, rng: np.random.Generator, size: float = 200.0,
     raise RuntimeError("no generic pose found")
 
 
-def rigid_template(n: int = 6, seed: int = 0, tolerance: float = 2.0, name: str = "Body",
-                   all_links: bool = True) -> Template:
+def rigid_template(
+    n: int = 6, seed: int = 0, tolerance: float = 2.0, name: str = "Body", all_links: bool = True
+) -> Template:
     """A rigid template with a reference pose; links are all pairs, or a ring plus chords."""
     rng = np.random.default_rng(seed)
     ref = rigid_pose(n, rng, size=200.0 if n <= 6 else 320.0)
@@ -42,10 +44,23 @@ def rigid_template(n: int = 6, seed: int = 0, tolerance: float = 2.0, name: str 
         pairs = list(combinations(range(n), 2))
     else:
         pairs = sorted({tuple(sorted((k, (k + s) % n))) for k in range(n) for s in (1, 2)})
-    links = [Link(names[a], names[b], float(np.linalg.norm(ref[a] - ref[b])),
-                  float(np.linalg.norm(ref[a] - ref[b]))) for a, b in pairs]
-    return Template(name, [Marker(s) for s in names], links, tolerance=tolerance,
-                    rigid_groups=[names], reference=ref)
+    links = [
+        Link(
+            names[a],
+            names[b],
+            float(np.linalg.norm(ref[a] - ref[b])),
+            float(np.linalg.norm(ref[a] - ref[b])),
+        )
+        for a, b in pairs
+    ]
+    return Template(
+        name,
+        [Marker(s) for s in names],
+        links,
+        tolerance=tolerance,
+        rigid_groups=[names],
+        reference=ref,
+    )
 
 
 ALL_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
@@ -68,7 +83,7 @@ def two_hands() -> tuple[Template, np.ndarray]:
 
     links = [exact(a, b) for a, b in ALL_PAIRS]
     for hand, wrist in (([4, 5, 6], 10), ([7, 8, 9], 11)):
-        links += [exact(a, b) for k, a in enumerate(hand) for b in hand[k + 1:]]
+        links += [exact(a, b) for k, a in enumerate(hand) for b in hand[k + 1 :]]
         for a in hand:
             for c in range(4):
                 d = float(np.linalg.norm(pos[a] - pos[c]))
@@ -78,8 +93,13 @@ def two_hands() -> tuple[Template, np.ndarray]:
     return Template("Two", [Marker(s) for s in names], links, tolerance=2.0), pos
 
 
-def place(template: Template, rng: np.random.Generator, offset=(0.0, 0.0, 0.0),
-          noise: float = 0.2, mirror: bool = False) -> np.ndarray:
+def place(
+    template: Template,
+    rng: np.random.Generator,
+    offset=(0.0, 0.0, 0.0),
+    noise: float = 0.2,
+    mirror: bool = False,
+) -> np.ndarray:
     """The reference pose moved by a random rigid transform (optionally mirrored)."""
     ref = template.reference.copy()
     if mirror:

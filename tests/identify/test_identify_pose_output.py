@@ -54,8 +54,9 @@ def test_estimate_reference_learns_the_pose_and_enables_the_mirror_check():
         assert l.rigid_groups == [l.marker_names] and l.extra["reference_frames"] == 30
         # same handedness as the truth: a proper rotation maps one onto the other
         R, _ = rigid_align(l.reference, t.reference)
-        assert np.linalg.det(R) > 0 and np.allclose(l.reference @ R.T, t.reference
-                                                    - t.reference.mean(0), atol=0.5)
+        assert np.linalg.det(R) > 0 and np.allclose(
+            l.reference @ R.T, t.reference - t.reference.mean(0), atol=0.5
+        )
     rng = np.random.default_rng(3)
     mirrored = place(truth[1], rng, mirror=True)
     assert Matcher([learned[1]]).identify(mirrored).instances == []
@@ -86,12 +87,42 @@ def test_cli_identify(tmp_path):
     write_pointcloud(seq, frames)
     write_seed_links(truth, links)
     out, report = tmp_path / "out.trc", tmp_path / "report.json"
-    assert main(["identify", str(frames), "-t", str(links), "-o", str(out),
-                 "--report", str(report), "--tolerance", "2", "--rate", "100"]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                str(frames),
+                "-t",
+                str(links),
+                "-o",
+                str(out),
+                "--report",
+                str(report),
+                "--tolerance",
+                "2",
+                "--rate",
+                "100",
+            ]
+        )
+        == 0
+    )
     trial = read(out)
     assert trial.n_frames == 8 and not trial.missing[:, :4].any()
     rep = json.loads(report.read_text())
     assert rep["instances"]["Board"]["identified"] == 1.0
     assert set(rep["timing"]) >= {"median_ms", "p95_ms", "engine"}
-    assert main(["identify", str(tmp_path / "absent.txt"), "-t", str(links),
-                 "-o", str(out), "--rate", "100"]) == 2
+    assert (
+        main(
+            [
+                "identify",
+                str(tmp_path / "absent.txt"),
+                "-t",
+                str(links),
+                "-o",
+                str(out),
+                "--rate",
+                "100",
+            ]
+        )
+        == 2
+    )

@@ -37,20 +37,30 @@ def _scene(seed: int, n_drop: int, n_ghosts: int, second: bool):
     start = 0
     for _, keep in parts:
         idx = np.full(tpl.n_markers, -1)
-        idx[keep] = inverse[start:start + keep.sum()]
+        idx[keep] = inverse[start : start + keep.sum()]
         truth.append(idx)
         start += keep.sum()
     return tpl, pts[perm], truth
 
 
 def _key(res):
-    return [(m.template, m.instance, m.indices.tolist(), m.n_found, sorted(m.flags))
-            for m in res.instances], res.nodes, sorted(res.flags)
+    return (
+        [
+            (m.template, m.instance, m.indices.tolist(), m.n_found, sorted(m.flags))
+            for m in res.instances
+        ],
+        res.nodes,
+        sorted(res.flags),
+    )
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n_drop=st.integers(0, 1), n_ghosts=st.integers(0, 10),
-       second=st.booleans())
+@given(
+    seed=st.integers(0, 10_000),
+    n_drop=st.integers(0, 1),
+    n_ghosts=st.integers(0, 10),
+    second=st.booleans(),
+)
 def test_rigid_instances_recovered_exactly(seed, n_drop, n_ghosts, second):
     tpl, pts, truth = _scene(seed, n_drop, n_ghosts, second)
     matcher = Matcher([tpl], instances=2 if second else 1)
@@ -69,8 +79,9 @@ def test_rigid_instances_recovered_exactly(seed, n_drop, n_ghosts, second):
 def test_mirror_images_rejected(seed, n_ghosts):
     rng = np.random.default_rng(seed)
     tpl = TEMPLATES[seed % 3]
-    pts = np.concatenate([place(tpl, rng, mirror=True),
-                          rng.uniform(-400, 400, size=(n_ghosts, 3)) + 900.0])
+    pts = np.concatenate(
+        [place(tpl, rng, mirror=True), rng.uniform(-400, 400, size=(n_ghosts, 3)) + 900.0]
+    )
     for engine in ENGINES:
         res = Matcher([tpl]).identify(pts, use_core=engine)
         assert res.instances == []
@@ -106,8 +117,13 @@ def _loose_template(seed: int) -> Template:
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n_drop=st.integers(0, 3), n_ghosts=st.integers(0, 25),
-       instances=st.integers(1, 3), relax=st.sampled_from([None, 2.0]))
+@given(
+    seed=st.integers(0, 10_000),
+    n_drop=st.integers(0, 3),
+    n_ghosts=st.integers(0, 25),
+    instances=st.integers(1, 3),
+    relax=st.sampled_from([None, 2.0]),
+)
 def test_core_and_reference_agree_on_hard_scenes(seed, n_drop, n_ghosts, instances, relax):
     if len(ENGINES) < 2:
         pytest.skip("C++ core not built")
@@ -118,8 +134,9 @@ def test_core_and_reference_agree_on_hard_scenes(seed, n_drop, n_ghosts, instanc
     # ghosts packed around the instance, so that many of them fit some link
     ghosts = x[rng.integers(0, len(x), n_ghosts)] + rng.normal(scale=40.0, size=(n_ghosts, 3))
     pts = np.concatenate([x, ghosts])[rng.permutation(len(x) + n_ghosts)]
-    matcher = Matcher([tpl, TEMPLATES[seed % 3]], instances=[instances, 1],
-                      max_missing=[2, None], relax=relax)
+    matcher = Matcher(
+        [tpl, TEMPLATES[seed % 3]], instances=[instances, 1], max_missing=[2, None], relax=relax
+    )
     anchors = None
     if seed % 5 == 0 and len(pts) > 2:
         anchor = np.full(tpl.n_markers, -1)
@@ -133,8 +150,12 @@ def test_core_and_reference_agree_on_hard_scenes(seed, n_drop, n_ghosts, instanc
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n_drop=st.integers(0, 4), n_ghosts=st.integers(0, 8),
-       spread=st.floats(0.0, 15.0))
+@given(
+    seed=st.integers(0, 10_000),
+    n_drop=st.integers(0, 4),
+    n_ghosts=st.integers(0, 8),
+    spread=st.floats(0.0, 15.0),
+)
 def test_core_and_reference_agree_on_group_swaps(seed, n_drop, n_ghosts, spread):
     # two hands that trade places when the wrists are hidden (the group-swap check), with
     # loosened links, more markers dropped, ghosts near the hands and sometimes anchors

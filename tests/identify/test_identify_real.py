@@ -16,8 +16,14 @@ BOARDS = "graph-matching-cortex/input/Cotex/"
 
 
 def _key(res):
-    return ([(m.template, m.instance, m.indices.tolist(), m.residual, sorted(m.flags))
-             for m in res.instances], res.nodes, sorted(res.flags))
+    return (
+        [
+            (m.template, m.instance, m.indices.tolist(), m.residual, sorted(m.flags))
+            for m in res.instances
+        ],
+        res.nodes,
+        sorted(res.flags),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +35,13 @@ def boards():
 
 def test_eight_boards_all_found_without_label_swaps(boards):
     seq, _, learned = boards
-    frames = PointCloudSequence(seq.points[seq.offsets[200]:seq.offsets[600]],
-                                seq.offsets[200:601] - seq.offsets[200])
+    frames = PointCloudSequence(
+        seq.points[seq.offsets[200] : seq.offsets[600]], seq.offsets[200:601] - seq.offsets[200]
+    )
     res = Matcher(learned).identify_sequence(frames)
-    found = np.array([[any(m.template == t for m in r.instances) for t in range(8)]
-                      for r in res.frames])
+    found = np.array(
+        [[any(m.template == t for m in r.instances) for t in range(8)] for r in res.frames]
+    )
     assert found.all(axis=1).mean() >= 0.99
     # label swaps: a board's markers must follow one rigid motion from frame to frame
     for t, tpl in enumerate(learned):
@@ -56,8 +64,7 @@ def test_eight_boards_core_matches_reference(boards):
     for templates in (seed, learned):
         m = Matcher(templates)
         for f in range(0, 2400, 300):
-            assert _key(m.identify(seq.frame(f))) == _key(m.identify(seq.frame(f),
-                                                                      use_core=False))
+            assert _key(m.identify(seq.frame(f))) == _key(m.identify(seq.frame(f), use_core=False))
 
 
 def test_body_trial_relabeled_after_stripping(data):

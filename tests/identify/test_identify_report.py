@@ -47,8 +47,13 @@ def synthetic_boards(n_frames: int = 60, seed: int = 0):
     R0, R1 = _rotation(rng), _rotation(rng)
     frames = []
     for f in range(n_frames):
-        spin = np.array([[np.cos(0.01 * f), -np.sin(0.01 * f), 0],
-                         [np.sin(0.01 * f), np.cos(0.01 * f), 0], [0, 0, 1]])
+        spin = np.array(
+            [
+                [np.cos(0.01 * f), -np.sin(0.01 * f), 0],
+                [np.sin(0.01 * f), np.cos(0.01 * f), 0],
+                [0, 0, 1],
+            ]
+        )
         a = rect @ (spin @ R0).T + [3.0 * f, 0, 1000]
         b = gen @ (spin @ R1).T + [3.0 * f, 500, 1000]
         if 10 <= f < 20:
@@ -56,8 +61,7 @@ def synthetic_boards(n_frames: int = 60, seed: int = 0):
         if 30 <= f < 35:
             b = b[:0]
         pts = np.concatenate([a, b, rng.uniform(-1000, 1000, (1, 3)) + [0, 0, 3000]])
-        frames.append(pts[rng.permutation(len(pts))] + rng.normal(scale=0.1,
-                                                                  size=pts.shape))
+        frames.append(pts[rng.permutation(len(pts))] + rng.normal(scale=0.1, size=pts.shape))
     return templates, PointCloudSequence.from_frames(frames, rate=100.0)
 
 
@@ -73,16 +77,35 @@ def output_figures(path, templates) -> dict:
         whole.append(w)
         part.append(p)
         per[t.name] = (float(w.mean()), float(p.mean()))
-    return {"all_whole": float(np.all(whole, axis=0).mean()),
-            "all_partial": float(np.all(part, axis=0).mean()), "instances": per,
-            "trial": trial}
+    return {
+        "all_whole": float(np.all(whole, axis=0).mean()),
+        "all_partial": float(np.all(part, axis=0).mean()),
+        "instances": per,
+        "trial": trial,
+    }
 
 
 def run_identify(tmp_path, frames_path, links, rate, *extra) -> tuple[dict, str]:
     out = tmp_path / f"out{len(list(tmp_path.iterdir()))}.c3d"
     rep = tmp_path / f"rep{len(list(tmp_path.iterdir()))}.json"
-    assert main(["identify", str(frames_path), "-t", str(links), "-o", str(out),
-                 "--rate", str(rate), "--report", str(rep), *extra]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                str(frames_path),
+                "-t",
+                str(links),
+                "-o",
+                str(out),
+                "--rate",
+                str(rate),
+                "--report",
+                str(rep),
+                *extra,
+            ]
+        )
+        == 0
+    )
     return json.loads(rep.read_text()), out
 
 
@@ -143,8 +166,7 @@ def test_synthetic_report_equals_output_and_ambiguous_default(tmp_path):
     seq_back = read_frames(frames, rate=100.0)
     matcher = Matcher(read_back)
     before = to_trial(seq_back, matcher.identify_sequence(seq_back), matcher)
-    np.testing.assert_allclose(fig2["trial"].positions[:, :9], before.positions[:, :9],
-                               atol=1e-3)
+    np.testing.assert_allclose(fig2["trial"].positions[:, :9], before.positions[:, :9], atol=1e-3)
     assert set(left["instances"]["Sym"]["ambiguous_frames"]) <= set(sym["ambiguous_frames"])
 
 
@@ -171,8 +193,7 @@ def test_8board_report_equals_output(tmp_path, data, rate):
     labeled, out = run_identify(tmp_path, frames, converted, rate)
     fig = output_figures(out, templates)
     assert_report_is_output(labeled, fig)
-    assert fig["trial"].labels[:4] == ["Board4_1_1", "Board4_1_2", "Board4_1_3",
-                                       "Board4_1_4"]
+    assert fig["trial"].labels[:4] == ["Board4_1_1", "Board4_1_2", "Board4_1_3", "Board4_1_4"]
     # Board4_2_1 and Board5_4_2 have one link each in the table: never placed without a
     # reference pose, so those boards are never whole and the report says so
     assert labeled["instances"]["Board4_2"]["whole"] == 0.0

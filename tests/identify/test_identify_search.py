@@ -19,15 +19,28 @@ ENGINES = [False, True] if core() is not None else [False]
 
 def _links_template(name, pos, pairs, tolerance=2.0) -> Template:
     names = [f"{name}{k}" for k in range(len(pos))]
-    links = [Link(names[a], names[b], float(np.linalg.norm(pos[a] - pos[b])),
-                  float(np.linalg.norm(pos[a] - pos[b]))) for a, b in pairs]
+    links = [
+        Link(
+            names[a],
+            names[b],
+            float(np.linalg.norm(pos[a] - pos[b])),
+            float(np.linalg.norm(pos[a] - pos[b])),
+        )
+        for a, b in pairs
+    ]
     return Template(name, [Marker(s) for s in names], links, tolerance=tolerance)
 
 
 def _key(res):
-    return ([(m.template, m.instance, m.indices.tolist(), m.n_found, m.residual,
-              sorted(m.flags)) for m in res.instances], res.unassigned.tolist(),
-            sorted(res.flags), res.nodes)
+    return (
+        [
+            (m.template, m.instance, m.indices.tolist(), m.n_found, m.residual, sorted(m.flags))
+            for m in res.instances
+        ],
+        res.unassigned.tolist(),
+        sorted(res.flags),
+        res.nodes,
+    )
 
 
 def _both(matcher: Matcher, pts, **kw):
@@ -81,7 +94,9 @@ def test_joint_assignment_does_not_let_a_listed_first_template_steal():
     both = np.concatenate([pts, pos_b + 500.0])
     res = _both(Matcher([b, a]), both)
     assert [(m.template, m.indices.tolist()) for m in res.instances] == [
-        (0, [4, 5, 6, 7, 8]), (1, [0, 1, 2, 3])]
+        (0, [4, 5, 6, 7, 8]),
+        (1, [0, 1, 2, 3]),
+    ]
 
 
 def test_best_residual_wins_and_ties_are_deterministic():
@@ -119,8 +134,10 @@ def test_two_instances_and_ghosts():
 def test_adversarial_lattice_stops_at_the_budget(core):
     g = np.arange(7) * 50.0
     lattice = np.stack(np.meshgrid(g, g, g[:5], indexing="ij"), axis=-1).reshape(-1, 3)
-    pos = np.array([[0, 0, 0], [50, 0, 0], [50, 50, 0], [0, 50, 50], [100, 50, 50],
-                    [100, 100, 0]], dtype=float)
+    pos = np.array(
+        [[0, 0, 0], [50, 0, 0], [50, 50, 0], [0, 50, 50], [100, 50, 50], [100, 100, 0]],
+        dtype=float,
+    )
     tpl = _links_template("L", pos, [(a, b) for a in range(6) for b in range(a + 1, 6)], 0.5)
     budget = 3000 if not core else 50_000
     t0 = time.perf_counter()
@@ -215,8 +232,9 @@ def test_sequence_matches_frame_by_frame():
 
     tpl = rigid_template(5, seed=8)
     rng = np.random.default_rng(6)
-    frames = [np.concatenate([place(tpl, rng), rng.uniform(-500, 500, (k % 4, 3))])
-              for k in range(12)]
+    frames = [
+        np.concatenate([place(tpl, rng), rng.uniform(-500, 500, (k % 4, 3))]) for k in range(12)
+    ]
     seq = PointCloudSequence.from_frames(frames)
     matcher = Matcher([tpl])
     for engine in ENGINES:
@@ -244,10 +262,10 @@ def test_ambiguous_markers_are_left_unlabeled_not_guessed():
     assert "ambiguous" not in res.instances[0].flags
     # two markers whose links cannot tell them apart (mirror images across the plane of
     # the others): both unlabeled, the rest kept; without the check one is guessed
-    pos = np.array([[0, 0, 0], [100, 0, 0], [30, 80, 0], [40, 30, 60], [40, 30, -60]],
-                   dtype=float)
-    sym = _links_template("Y", pos, [(0, 1), (0, 2), (1, 2), (0, 3), (1, 3), (2, 3),
-                                     (0, 4), (1, 4), (2, 4)])
+    pos = np.array([[0, 0, 0], [100, 0, 0], [30, 80, 0], [40, 30, 60], [40, 30, -60]], dtype=float)
+    sym = _links_template(
+        "Y", pos, [(0, 1), (0, 2), (1, 2), (0, 3), (1, 3), (2, 3), (0, 4), (1, 4), (2, 4)]
+    )
     res = _both(Matcher([sym]), pos)
     assert res.instances[0].indices.tolist() == [0, 1, 2, -1, -1]
     assert "ambiguous" in res.instances[0].flags
@@ -257,8 +275,18 @@ def test_ambiguous_markers_are_left_unlabeled_not_guessed():
 
 def test_two_pairs_swapped_together_are_ambiguous():
     # a head: four markers symmetric left/right of the plane x = 0 holding three more
-    pos = np.array([[-50, 80, 0], [50, 80, 0], [-45, -60, 0], [45, -60, 0],
-                    [0, -150, -100], [0, 0, 80], [0, 100, -60]], dtype=float)
+    pos = np.array(
+        [
+            [-50, 80, 0],
+            [50, 80, 0],
+            [-45, -60, 0],
+            [45, -60, 0],
+            [0, -150, -100],
+            [0, 0, 80],
+            [0, 100, -60],
+        ],
+        dtype=float,
+    )
     pairs = [*ALL_PAIRS, *[(k, m) for k in range(4) for m in (4, 5)], (4, 5), (4, 6), (5, 6)]
     tpl = _links_template("H", pos, pairs)
     rng = np.random.default_rng(2)
@@ -282,8 +310,15 @@ def test_markers_shifted_along_a_chain_with_one_hidden_are_ambiguous():
     tri = np.array([[0, 0, 0], [100, 0, 0], [30, 80, 0]], dtype=float)
     w1, w2, f = np.array([[50, 40, 150], [50, 40, 200], [50, 40, 250]], dtype=float)
     names = ["E1", "E2", "E3", "W1", "W2", "F"]
-    links = [Link(names[a], names[b], float(np.linalg.norm(tri[a] - tri[b])),
-                  float(np.linalg.norm(tri[a] - tri[b]))) for a, b in [(0, 1), (0, 2), (1, 2)]]
+    links = [
+        Link(
+            names[a],
+            names[b],
+            float(np.linalg.norm(tri[a] - tri[b])),
+            float(np.linalg.norm(tri[a] - tri[b])),
+        )
+        for a, b in [(0, 1), (0, 2), (1, 2)]
+    ]
     for name, spots in (("W1", [w1]), ("W2", [w1, w2]), ("F", [w2, f])):
         for k in range(3):
             d = [float(np.linalg.norm(tri[k] - x)) for x in spots]
@@ -321,5 +356,6 @@ def test_hands_traded_with_the_wrists_hidden_are_ambiguous():
         res = _both(Matcher([tpl]), pos[keep] @ rot.T)
         m = res.instances[0]
         assert "ambiguous" not in m.flags
-        assert [int(keep[p]) if p >= 0 else -1 for p in m.indices] == \
-            list(range(10)) + [k if k in seen else -1 for k in (10, 11)]
+        assert [int(keep[p]) if p >= 0 else -1 for p in m.indices] == list(range(10)) + [
+            k if k in seen else -1 for k in (10, 11)
+        ]

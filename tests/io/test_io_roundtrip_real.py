@@ -31,21 +31,29 @@ def _files(*patterns):
 
 C3D_FILES = _files(*PATTERNS["c3d"])
 TRC_FILES = _files(*PATTERNS["trc"])
-CROSS = ["btkdata/Input/C3DSamples/PiG/PiG_Motion-FlatFoot-Full.c3d",
-         "kineticstoolkit/data/kinematics_tennis_serve_nan.c3d",
-         "opensim-automated-pipeline/tutorial/experimental_data/task.c3d",
-         "opensim-core/OpenSim/Common/Test/dataWithBlanksForMissingMarkers.trc",
-         "libmocap/box.trc"]
+CROSS = [
+    "btkdata/Input/C3DSamples/PiG/PiG_Motion-FlatFoot-Full.c3d",
+    "kineticstoolkit/data/kinematics_tennis_serve_nan.c3d",
+    "opensim-automated-pipeline/tutorial/experimental_data/task.c3d",
+    "opensim-core/OpenSim/Common/Test/dataWithBlanksForMissingMarkers.trc",
+    "libmocap/box.trc",
+]
 
 
 def test_every_capture_of_the_folder_is_registered():
     if not DATA.is_dir():
         pytest.skip(f"real data not available: {DATA} is absent")
-    found = {str(p.relative_to(DATA)) for pats in PATTERNS.values() for pat in pats
-             for p in DATA.rglob(pat)}
+    found = {
+        str(p.relative_to(DATA))
+        for pats in PATTERNS.values()
+        for pat in pats
+        for p in DATA.rglob(pat)
+    }
     new = sorted(found - set(REGISTRY))
-    assert not new, (f"captures of {DATA} missing from tests/data_registry.sha256 (print "
-                     f"their lines with `python tests/_data.py PATH...`): {new}")
+    assert not new, (
+        f"captures of {DATA} missing from tests/data_registry.sha256 (print "
+        f"their lines with `python tests/_data.py PATH...`): {new}"
+    )
 
 
 def _assert_same(a, b, exact: bool):

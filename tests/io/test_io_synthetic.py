@@ -14,8 +14,13 @@ def _trial(n_frames=50, n_markers=5, seed=0):
     pos = rng.normal(scale=500, size=(n_frames, n_markers, 3))
     pos[3:9, 1] = np.nan
     pos[0, 4] = np.nan
-    return Trial(pos, [f"Subj:M{k}" for k in range(n_markers - 1)] + ["*7"], rate=120.0,
-                 units="mm", first_frame=10)
+    return Trial(
+        pos,
+        [f"Subj:M{k}" for k in range(n_markers - 1)] + ["*7"],
+        rate=120.0,
+        units="mm",
+        first_frame=10,
+    )
 
 
 @pytest.mark.parametrize("suffix", [".c3d", ".trc"])
@@ -56,16 +61,18 @@ def test_c3d_many_labels(tmp_path):
 
 
 def test_trc_blank_nan_and_commas(tmp_path):
-    text = ("PathFileType,4,(X/Y/Z),x.trc\n"
-            "DataRate,CameraRate,NumFrames,NumMarkers,Units,OrigDataRate,"
-            "OrigDataStartFrame,OrigNumFrames\n"
-            "60,60,3,2,m,60,1,3\n"
-            "Frame#,Time,A,,,B,,\n"
-            ",,X1,Y1,Z1,X2,Y2,Z2\n"
-            "\n"
-            "1,0,1,2,3,4,5,6\n"
-            "2,0.0167,,,,NaN,NaN,NaN\n"
-            "3,0.0333,1.5,2.5,3.5,4,5,6\n")
+    text = (
+        "PathFileType,4,(X/Y/Z),x.trc\n"
+        "DataRate,CameraRate,NumFrames,NumMarkers,Units,OrigDataRate,"
+        "OrigDataStartFrame,OrigNumFrames\n"
+        "60,60,3,2,m,60,1,3\n"
+        "Frame#,Time,A,,,B,,\n"
+        ",,X1,Y1,Z1,X2,Y2,Z2\n"
+        "\n"
+        "1,0,1,2,3,4,5,6\n"
+        "2,0.0167,,,,NaN,NaN,NaN\n"
+        "3,0.0333,1.5,2.5,3.5,4,5,6\n"
+    )
     p = tmp_path / "x.trc"
     p.write_text(text)
     t = read(p)
@@ -94,10 +101,13 @@ def test_pointcloud_text(tmp_path):
     assert np.array_equal(again.offsets, seq.offsets)
 
 
-@pytest.mark.parametrize("content, reason", [
-    (b"", "shorter than one 512-byte block"),
-    (b"hello world\n" * 100, "cannot read C3D"),
-])
+@pytest.mark.parametrize(
+    "content, reason",
+    [
+        (b"", "shorter than one 512-byte block"),
+        (b"hello world\n" * 100, "cannot read C3D"),
+    ],
+)
 def test_bad_c3d(tmp_path, content, reason):
     p = tmp_path / "bad.c3d"
     p.write_bytes(content)
@@ -114,16 +124,25 @@ def test_truncated_c3d(tmp_path):
         read(tmp_path / "cut.c3d")
 
 
-@pytest.mark.parametrize("body, reason", [
-    ("nonsense\n", "not a TRC file"),
-    ("PathFileType\t4\nfoo\tbar\n1\t2\nx\ny\n1\t0\t1\t2\t3\n", "no DataRate"),
-    ("PathFileType\t4\nDataRate\tUnits\nabc\tmm\nFrame#\tTime\tA\n\n1\t0\t1\t2\t3\n",
-     "not a number"),
-    ("PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\tX1\n1\t0\t1\tx\t3\n",
-     "not a number"),
-    ("PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\tX1\n1\t0\t1\tinf\t3\n",
-     "infinite"),
-])
+@pytest.mark.parametrize(
+    "body, reason",
+    [
+        ("nonsense\n", "not a TRC file"),
+        ("PathFileType\t4\nfoo\tbar\n1\t2\nx\ny\n1\t0\t1\t2\t3\n", "no DataRate"),
+        (
+            "PathFileType\t4\nDataRate\tUnits\nabc\tmm\nFrame#\tTime\tA\n\n1\t0\t1\t2\t3\n",
+            "not a number",
+        ),
+        (
+            "PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\tX1\n1\t0\t1\tx\t3\n",
+            "not a number",
+        ),
+        (
+            "PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\tX1\n1\t0\t1\tinf\t3\n",
+            "infinite",
+        ),
+    ],
+)
 def test_bad_trc(tmp_path, body, reason):
     p = tmp_path / "bad.trc"
     p.write_text(body)

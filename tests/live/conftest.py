@@ -16,4 +16,3 @@ def synthetic(make_trial):
     templates = build_template(clean)
     case = corrupt(clean, templates, ghosts=2, drop=2, mode="fragment", seed=3)
     return case.data, templates
-

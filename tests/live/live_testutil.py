@@ -15,12 +15,12 @@ def wire_sequence(server) -> PointCloudSequence:
     """The frames a replay server sends, as a client receives them (float32, mm)."""
     seq = server.seq
     pts = seq.points.astype(np.float32).astype(np.float64)
-    return PointCloudSequence(pts, seq.offsets, rate=server.rate, units="mm",
-                              first_frame=seq.first_frame)
+    return PointCloudSequence(
+        pts, seq.offsets, rate=server.rate, units="mm", first_frame=seq.first_frame
+    )
 
 
 def forward_only(seq: PointCloudSequence, templates):
     """Batch labeling of the same frames, forward only: what the streaming labeler
     gives (no backward pass, no repairs that need later frames, no calibration)."""
-    return label(seq, templates, backward=False, repair=False, fragments=False,
-                 adapt=False)
+    return label(seq, templates, backward=False, repair=False, fragments=False, adapt=False)

@@ -48,13 +48,24 @@ def _one_line(capsys) -> str:
     return last
 
 
-def test_lost_connection_keeps_what_was_labeled(synthetic, template_file, tmp_path,
-                                                capsys):
+def test_lost_connection_keeps_what_was_labeled(synthetic, template_file, tmp_path, capsys):
     trial, templates = synthetic
     out, rep = tmp_path / "kept.c3d", tmp_path / "r.json"
     with CutServer(trial, port=0, rate=200) as server:
-        code = main(["live", f"qtm://127.0.0.1:{server.port}", "-t", str(template_file),
-                     "-o", str(out), "--report", str(rep), "--queue", "100000"])
+        code = main(
+            [
+                "live",
+                f"qtm://127.0.0.1:{server.port}",
+                "-t",
+                str(template_file),
+                "-o",
+                str(out),
+                "--report",
+                str(rep),
+                "--queue",
+                "100000",
+            ]
+        )
         sent = wire_sequence(server)
     assert code == 2
     line = _one_line(capsys)
@@ -65,8 +76,13 @@ def test_lost_connection_keeps_what_was_labeled(synthetic, template_file, tmp_pa
     first = sent.offsets[CUT]
     from mocapkit.trial import PointCloudSequence
 
-    part = PointCloudSequence(sent.points[:first], sent.offsets[:CUT + 1], rate=sent.rate,
-                              units="mm", first_frame=sent.first_frame)
+    part = PointCloudSequence(
+        sent.points[:first],
+        sent.offsets[: CUT + 1],
+        rate=sent.rate,
+        units="mm",
+        first_frame=sent.first_frame,
+    )
     batch = forward_only(part, templates)
     n = len(batch.names)
     np.testing.assert_array_equal(got.positions[:, :n], batch.positions)
@@ -91,6 +107,7 @@ def test_unknown_component_and_source(template_file, capsys):
 
 def test_server_that_is_not_qtm(template_file, capsys):
     """A server that accepts and says nothing: the connection times out cleanly."""
+
     async def silent(reader, writer):
         await reader.read(1 << 16)
 
@@ -98,8 +115,11 @@ def test_server_that_is_not_qtm(template_file, capsys):
         server = await asyncio.start_server(silent, "127.0.0.1", 0)
         port = server.sockets[0].getsockname()[1]
         loop = asyncio.get_running_loop()
-        code = await loop.run_in_executor(None, main, [
-            "live", f"qtm://127.0.0.1:{port}", "-t", str(template_file), "--timeout", "0.5"])
+        code = await loop.run_in_executor(
+            None,
+            main,
+            ["live", f"qtm://127.0.0.1:{port}", "-t", str(template_file), "--timeout", "0.5"],
+        )
         server.close()
         return code
 

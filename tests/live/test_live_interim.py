@@ -18,16 +18,22 @@ def test_interim_frames_delivered_once_and_recorded_exact(synthetic):
         assert pub.wait_for_clients(1, timeout=10)
         # a deadline of 1 µs: every frame with a known trajectory id goes out interim,
         # unless the labeler is quicker than the interim thread
-        res = run_live(QtmSource("127.0.0.1", srv.port), templates, publisher=pub,
-                       queue_size=10**5, interim=1e-6)
+        res = run_live(
+            QtmSource("127.0.0.1", srv.port),
+            templates,
+            publisher=pub,
+            queue_size=10**5,
+            interim=1e-6,
+        )
         sent = wire_sequence(srv)
     client.join(timeout=10)
     assert client.error is None
     msgs = client.messages
     n = trial.n_frames
     assert len(msgs) == n == res.published == res.frames_labeled  # each frame once
-    assert sorted(m["frame"] for m in msgs) == list(range(trial.first_frame,
-                                                          trial.first_frame + n))
+    assert sorted(m["frame"] for m in msgs) == list(
+        range(trial.first_frame, trial.first_frame + n)
+    )
     interim = [m for m in msgs if m.get("interim")]
     assert len(interim) == res.frames_interim > n // 4
     assert res.latency.summary()["frames"] == n  # every frame's labels out, once

@@ -18,9 +18,12 @@ from mocapkit.template import write_template
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "mocapkit.cli", *args],
-                            stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return subprocess.Popen(
+        [sys.executable, "-m", "mocapkit.cli", *args],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
 
 
 def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path):
@@ -36,8 +39,18 @@ def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path):
     live = None
     try:
         port = re.search(r"qtm://127\.0\.0\.1:(\d+)", replay.stderr.readline()).group(1)
-        live = _start(["live", f"qtm://127.0.0.1:{port}", "-t", str(tpath), "-o", str(out),
-                       "--report", str(rep)])
+        live = _start(
+            [
+                "live",
+                f"qtm://127.0.0.1:{port}",
+                "-t",
+                str(tpath),
+                "-o",
+                str(out),
+                "--report",
+                str(rep),
+            ]
+        )
         assert "publishing" not in (line := live.stderr.readline()) and "labeling" in line
         time.sleep(2.0)  # frames stream (the replay loops: the stream never ends)
         assert live.poll() is None
@@ -56,5 +69,5 @@ def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path):
     got = read(out)  # a whole C3D
     assert got.n_frames == report["frames_labeled"] + report["frames_dropped"]
     assert got.rate == 200.0
-    labeled = ~np.isnan(got.positions[:, :len(templates[0].marker_names), 0])
+    labeled = ~np.isnan(got.positions[:, : len(templates[0].marker_names), 0])
     assert labeled.mean() > 0.5

@@ -41,8 +41,20 @@ def test_live_command_on_a_real_capture(data, tmp_path):
     tpath, out, rep = tmp_path / "t.toml", tmp_path / "live.c3d", tmp_path / "r.json"
     write_template(templates, tpath)
     with ReplayServer(trial, port=0) as server:
-        code = main(["live", f"qtm://127.0.0.1:{server.port}", "-t", str(tpath),
-                     "-o", str(out), "--report", str(rep), "--queue", "100000"])
+        code = main(
+            [
+                "live",
+                f"qtm://127.0.0.1:{server.port}",
+                "-t",
+                str(tpath),
+                "-o",
+                str(out),
+                "--report",
+                str(rep),
+                "--queue",
+                "100000",
+            ]
+        )
         sent = wire_sequence(server)
     assert code == 0
     report = json.loads(rep.read_text())
@@ -53,12 +65,12 @@ def test_live_command_on_a_real_capture(data, tmp_path):
     batch = forward_only(sent, [t for t in read_templates(tpath)])
     got = read(out)
     names = batch.names
-    assert got.labels[:len(names)] == names
-    np.testing.assert_array_equal(got.positions[:, :len(names)], batch.positions)
+    assert got.labels[: len(names)] == names
+    np.testing.assert_array_equal(got.positions[:, : len(names)], batch.positions)
     assert got.first_frame == trial.first_frame and got.rate == trial.rate
     # every point sent is in the output, labeled or as its QTM trajectory
     assert np.count_nonzero(~got.missing) == len(sent.points)
-    assert all(s.startswith("*") for s in got.labels[len(names):])
+    assert all(s.startswith("*") for s in got.labels[len(names) :])
     assert report["labeled_points"] == int(np.count_nonzero(batch.labels >= 0))
     assert np.mean(batch.labels >= 0) > 0.5  # a real comparison: most points labeled
 
@@ -84,8 +96,23 @@ def test_frames_limit_stops_early(synthetic, tmp_path, capsys):
     tpath, out, rep = tmp_path / "t.toml", tmp_path / "first.trc", tmp_path / "r.json"
     write_template(templates, tpath)
     with ReplayServer(trial, port=0, rate=400) as server:
-        assert main(["live", f"qtm://127.0.0.1:{server.port}", "-t", str(tpath),
-                     "--frames", "50", "-o", str(out), "--report", str(rep)]) == 0
+        assert (
+            main(
+                [
+                    "live",
+                    f"qtm://127.0.0.1:{server.port}",
+                    "-t",
+                    str(tpath),
+                    "--frames",
+                    "50",
+                    "-o",
+                    str(out),
+                    "--report",
+                    str(rep),
+                ]
+            )
+            == 0
+        )
     report = json.loads(rep.read_text())
     assert report["frames_labeled"] == 50 and report["end"] == "frames"
     # frames dropped while the labeler was behind keep their points, unlabeled

@@ -13,7 +13,8 @@ from live_testutil import forward_only
 from mocapkit.live import FileSource, LiveError, LslSource, open_source, run_live
 
 pylsl = pytest.importorskip(
-    "pylsl", reason="pylsl is not installed (pip install 'mocapkit[lsl]'): no LSL tests")
+    "pylsl", reason="pylsl is not installed (pip install 'mocapkit[lsl]'): no LSL tests"
+)
 
 
 class Outlet(threading.Thread):
@@ -22,8 +23,9 @@ class Outlet(threading.Thread):
 
     def __init__(self, trial, name: str, rate: float = 200.0):
         super().__init__(daemon=True)
-        info = pylsl.StreamInfo(name, "MoCap", 3 * trial.n_markers, rate, pylsl.cf_float32,
-                                f"test-{name}")
+        info = pylsl.StreamInfo(
+            name, "MoCap", 3 * trial.n_markers, rate, pylsl.cf_float32, f"test-{name}"
+        )
         ch = info.desc().append_child("channels").append_child("channel")
         ch.append_child_value("unit", "millimeters")
         self.outlet, self.trial, self.rate = pylsl.StreamOutlet(info), trial, rate
@@ -81,15 +83,16 @@ def test_publish_lsl_delivers_every_frame(synthetic):
     reader.start()
     # at a quarter of its speed (8 s) the inlet has 100 frames (4 s) to resolve the
     # stream and connect: at full speed (1 s) a loaded CI machine once missed it
-    res = run_live(FileSource(trial, speed=0.25), templates, lsl="mocapkit-test-labels",
-                   interim=None)
+    res = run_live(
+        FileSource(trial, speed=0.25), templates, lsl="mocapkit-test-labels", interim=None
+    )
     reader.join(timeout=15)
     live = res.label_result()
     T, n = len(live.names), len(got)
     assert trial.n_frames - 100 <= n <= trial.n_frames  # the inlet connects in time
     seq = live.sequence
     for k, f in enumerate(range(trial.n_frames - n, trial.n_frames)):
-        lab = live.labels[seq.offsets[f]:seq.offsets[f + 1]]
+        lab = live.labels[seq.offsets[f] : seq.offsets[f + 1]]
         want = np.full((T, 3), np.nan, dtype=np.float32)
         want[lab[lab >= 0]] = seq.frame(f)[lab >= 0]
         np.testing.assert_array_equal(got[k].reshape(T, 3), want)

@@ -37,8 +37,13 @@ class QuietServer(NatNetReplayServer):
         off = self.seq.offsets
         for f in range(CUT):
             rows = slice(off[f], off[f + 1])
-            self._send(nn.message(nn.NAT_FRAMEOFDATA, nn.frame_payload(
-                f + 1, self._points_m[rows], self._ids[rows], f / self.rate)), to)
+            self._send(
+                nn.message(
+                    nn.NAT_FRAMEOFDATA,
+                    nn.frame_payload(f + 1, self._points_m[rows], self._ids[rows], f / self.rate),
+                ),
+                to,
+            )
             stop.wait(1.0 / self.rate)
 
 
@@ -52,8 +57,9 @@ def natnet_wire(server: NatNetReplayServer) -> PointCloudSequence:
     """The frames a NatNet replay sends, as a client receives them (float32 metres)."""
     seq = server.seq
     pts = (seq.points / 1000.0).astype(np.float32).astype(np.float64)
-    return PointCloudSequence(pts, seq.offsets, rate=server.rate, units="m",
-                              first_frame=seq.first_frame)
+    return PointCloudSequence(
+        pts, seq.offsets, rate=server.rate, units="m", first_frame=seq.first_frame
+    )
 
 
 def _receive(source: NatNetSource) -> tuple[FrameQueue, list]:
@@ -75,15 +81,17 @@ def _receive(source: NatNetSource) -> tuple[FrameQueue, list]:
 def test_client_receives_every_frame(synthetic, multicast):
     trial, _ = synthetic
     data_port = _free_udp_port()
-    with NatNetReplayServer(trial, port=0, rate=400, multicast=multicast,
-                            data_port=data_port) as server:
+    with NatNetReplayServer(
+        trial, port=0, rate=400, multicast=multicast, data_port=data_port
+    ) as server:
         source = NatNetSource("127.0.0.1", server.port, timeout=5)
         queue, frames = _receive(source)
         sent = natnet_wire(server)
     assert source.server["natnet"] == nn.VERSION and source.server["multicast"] == multicast
     assert queue.reason == "end_of_stream" and queue.error is None
-    assert [f.number for f in frames] == list(range(trial.first_frame,
-                                                    trial.first_frame + trial.n_frames))
+    assert [f.number for f in frames] == list(
+        range(trial.first_frame, trial.first_frame + trial.n_frames)
+    )
     for f, frame in enumerate(frames):
         np.testing.assert_array_equal(frame.points, sent.frame(f))
         assert frame.time == pytest.approx(f / 400.0)
@@ -98,8 +106,20 @@ def test_live_natnet_equals_forward_labeling_of_a_real_capture(data, tmp_path):
     tpath, out, rep = tmp_path / "t.toml", tmp_path / "live.c3d", tmp_path / "r.json"
     write_template(templates, tpath)
     with NatNetReplayServer(trial, port=0) as server:
-        code = main(["live", f"natnet://127.0.0.1:{server.port}", "-t", str(tpath),
-                     "-o", str(out), "--report", str(rep), "--queue", "100000"])
+        code = main(
+            [
+                "live",
+                f"natnet://127.0.0.1:{server.port}",
+                "-t",
+                str(tpath),
+                "-o",
+                str(out),
+                "--report",
+                str(rep),
+                "--queue",
+                "100000",
+            ]
+        )
         sent = natnet_wire(server)
     assert code == 0
     report = json.loads(rep.read_text())
@@ -119,12 +139,23 @@ def test_silent_server_is_a_lost_connection(synthetic, tmp_path, capsys):
     tpath, out = tmp_path / "t.toml", tmp_path / "kept.c3d"
     write_template(templates, tpath)
     with QuietServer(trial, port=0, rate=200) as server:
-        code = main(["live", f"natnet://127.0.0.1:{server.port}", "-t", str(tpath),
-                     "-o", str(out), "--timeout", "0.5", "--queue", "100000"])
+        code = main(
+            [
+                "live",
+                f"natnet://127.0.0.1:{server.port}",
+                "-t",
+                str(tpath),
+                "-o",
+                str(out),
+                "--timeout",
+                "0.5",
+                "--queue",
+                "100000",
+            ]
+        )
     assert code == 2
     line = [s for s in capsys.readouterr().err.splitlines() if "mocapkit live:" in s][-1]
-    assert f"no frame from natnet://127.0.0.1:{server.port} for 0.5 s after {CUT} " \
-        "frames" in line
+    assert f"no frame from natnet://127.0.0.1:{server.port} for 0.5 s after {CUT} frames" in line
     assert str(out) in line
     assert read(out).n_frames == CUT
 
@@ -147,9 +178,23 @@ def test_replay_command_serves_natnet(synthetic, tmp_path):
     trial, templates = synthetic
     path = tmp_path / "capture.trc"
     write(trial, path)
-    proc = subprocess.Popen([sys.executable, "-m", "mocapkit.cli", "replay", str(path),
-                             "--protocol", "natnet", "--port", "0", "--rate", "400"],
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mocapkit.cli",
+            "replay",
+            str(path),
+            "--protocol",
+            "natnet",
+            "--port",
+            "0",
+            "--rate",
+            "400",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         line = proc.stderr.readline()
         assert "natnet://127.0.0.1:" in line, line

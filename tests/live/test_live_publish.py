@@ -40,21 +40,27 @@ def test_every_frame_reaches_a_client(synthetic):
         client.start()
         assert pub.wait_for_clients(1, timeout=10)
         # (every frame waits for the labeler: its labels are the ones compared)
-        res = run_live(QtmSource("127.0.0.1", srv.port), templates, publisher=pub,
-                       queue_size=10**5, interim=None)
+        res = run_live(
+            QtmSource("127.0.0.1", srv.port),
+            templates,
+            publisher=pub,
+            queue_size=10**5,
+            interim=None,
+        )
     client.join(timeout=10)
     assert client.error is None and not client.is_alive()
     msgs = client.messages
     assert len(msgs) == res.frames_labeled == trial.n_frames == res.published
-    assert [m["frame"] for m in msgs] == list(range(trial.first_frame,
-                                                    trial.first_frame + trial.n_frames))
+    assert [m["frame"] for m in msgs] == list(
+        range(trial.first_frame, trial.first_frame + trial.n_frames)
+    )
     live = res.label_result()
     names = live.names
     for f in (0, 57, trial.n_frames - 1):
         m = msgs[f]
         assert m["time"] == pytest.approx(f / 200.0)
         pts = live.sequence.frame(f)
-        lab = live.labels[live.sequence.offsets[f]:live.sequence.offsets[f + 1]]
+        lab = live.labels[live.sequence.offsets[f] : live.sequence.offsets[f + 1]]
         got = {d["name"]: d["position"] for d in m["markers"]}
         assert set(got) == {names[s] for s in lab[lab >= 0]}
         for k in np.flatnonzero(lab >= 0):
@@ -63,8 +69,7 @@ def test_every_frame_reaches_a_client(synthetic):
     # each marker is new in the frame it is first labeled, not in the next
     first = msgs[0]["markers"]
     assert first and all(d["new"] for d in first)
-    assert not any(d["new"] for d in msgs[1]["markers"]
-                   if d["name"] in {e["name"] for e in first})
+    assert not any(d["new"] for d in msgs[1]["markers"] if d["name"] in {e["name"] for e in first})
 
 
 def test_publish_url_checked():

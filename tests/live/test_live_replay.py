@@ -29,9 +29,11 @@ async def _receive_all(port: int, component: str = "3dnolabels", timeout: float 
     frames = []
 
     def on_packet(packet):
-        getter = {"3dnolabels": packet.get_3d_markers_no_label,
-                  "3dnolabelsres": packet.get_3d_markers_no_label_residual,
-                  "3d": packet.get_3d_markers}[component]
+        getter = {
+            "3dnolabels": packet.get_3d_markers_no_label,
+            "3dnolabelsres": packet.get_3d_markers_no_label_residual,
+            "3d": packet.get_3d_markers,
+        }[component]
         _, markers = getter()
         frames.append((packet.framenumber, packet.timestamp, markers))
 
@@ -46,9 +48,12 @@ async def _receive_all(port: int, component: str = "3dnolabels", timeout: float 
 def _start_replay(path, *args) -> tuple[subprocess.Popen, int]:
     """`mocapkit replay PATH --port 0 ...` in a child process, and its port."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "mocapkit.cli", "replay", str(path),
-                             "--port", "0", *args], stderr=subprocess.PIPE, text=True,
-                            env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mocapkit.cli", "replay", str(path), "--port", "0", *args],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     line = proc.stderr.readline()
     match = re.search(r"qtm://127\.0\.0\.1:(\d+)", line)
     if match is None:
@@ -73,8 +78,9 @@ def test_qtm_rt_client_receives_every_frame_from_the_command(tmp_path, synthetic
     sent = read(path)
     assert labels == [s for s, u in zip(sent.labels, sent.unlabeled, strict=True) if not u]
     # every frame, in order, each with all the points of the file's frame and their ids
-    assert [f[0] for f in frames] == list(range(sent.first_frame,
-                                                sent.first_frame + sent.n_frames))
+    assert [f[0] for f in frames] == list(
+        range(sent.first_frame, sent.first_frame + sent.n_frames)
+    )
     assert [f[1] for f in frames] == [round(k * 1e6 / 250) for k in range(sent.n_frames)]
     for (_, _, markers), pos in zip(frames, sent.positions, strict=True):
         seen = np.flatnonzero(~np.isnan(pos[:, 0]))
@@ -101,8 +107,10 @@ async def _ask(port: int, *commands: str) -> list[tuple[int, bytes]]:
     reader, writer = await asyncio.open_connection("127.0.0.1", port)
     out = []
     size, kind = rt.HEADER.unpack(await reader.readexactly(8))
-    assert (kind, await reader.readexactly(size - 8)) == (rt.COMMAND,
-                                                         b"QTM RT Interface connected\0")
+    assert (kind, await reader.readexactly(size - 8)) == (
+        rt.COMMAND,
+        b"QTM RT Interface connected\0",
+    )
     for cmd in commands:
         writer.write(rt.text_packet(rt.COMMAND, cmd))
         size, kind = rt.HEADER.unpack(await reader.readexactly(8))
@@ -114,10 +122,20 @@ async def _ask(port: int, *commands: str) -> list[tuple[int, bytes]]:
 def test_commands_answered_as_qtm_does(synthetic):
     trial, _ = synthetic
     with ReplayServer(trial, port=0) as server:
-        got = asyncio.run(_ask(server.port, "Version 1.25", "version 2.0", "ByteOrder",
-                               "GetParameters 6d", "streamframes allframes 2d",
-                               "streamframes allframes udp:4545 3dnolabels", "bogus",
-                               "GetState", "GetCurrentFrame 3DNoLabels"))
+        got = asyncio.run(
+            _ask(
+                server.port,
+                "Version 1.25",
+                "version 2.0",
+                "ByteOrder",
+                "GetParameters 6d",
+                "streamframes allframes 2d",
+                "streamframes allframes udp:4545 3dnolabels",
+                "bogus",
+                "GetState",
+                "GetCurrentFrame 3DNoLabels",
+            )
+        )
     kinds = [k for k, _ in got]
     assert got[0] == (rt.COMMAND, b"Version set to 1.25")
     assert kinds[1] == rt.ERROR and got[2] == (rt.COMMAND, b"Byte order is little endian")

@@ -41,8 +41,10 @@ def mars_text() -> str:
 @pytest.fixture
 def write(tmp_path):
     """``write("name.mars", text)`` puts a file in a temporary folder and returns its path."""
+
     def _write(name: str, text: str):
         path = tmp_path / name
         path.write_text(text, newline="")
         return path
+
     return _write

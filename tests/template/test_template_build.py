@@ -65,7 +65,8 @@ def test_synthetic_body_template(make_trial):
     assert {m for c in t.chains for m in c} == set(t.marker_names)
     # the four markers of each rigid segment form one group
     assert sorted(map(sorted, t.rigid_groups)) == [
-        [f"S{s}M{k}" for k in range(4)] for s in range(5)]
+        [f"S{s}M{k}" for k in range(4)] for s in range(5)
+    ]
     assert t.reference.shape == (20, 3) and np.isfinite(t.reference).all()
 
 
@@ -142,19 +143,25 @@ def test_missing_samples_and_all_nan_markers(make_trial):
 
 def test_given_links_are_used(make_trial, tmp_path):
     trial = noisy_body(make_trial, n_frames=200)
-    pairs = [("S0M0", "S0M1"), ("S0M1", "S0M2"), ("S0M0", "S0M2"), ("S0M2", "S0M3"),
-             ("S0M3", "S0M0")]
+    pairs = [
+        ("S0M0", "S0M1"),
+        ("S0M1", "S0M2"),
+        ("S0M0", "S0M2"),
+        ("S0M2", "S0M3"),
+        ("S0M3", "S0M0"),
+    ]
     (t,) = build_template(trial, links=pairs)
     assert t.marker_names == ["S0M0", "S0M1", "S0M2", "S0M3"]
-    assert [tuple(sorted((l.a, l.b))) for l in t.links] == sorted(
-        tuple(sorted(p)) for p in pairs)
+    assert [tuple(sorted((l.a, l.b))) for l in t.links] == sorted(tuple(sorted(p)) for p in pairs)
 
 
 def test_links_from_a_file_with_names_only(make_trial, write):
     trial = noisy_body(make_trial, n_frames=200)
     names = "".join(f"<Trajectory><Name>S1M{k}</Name></Trajectory>" for k in range(4))
-    path = write("labels.xml", f"<QTM_Label_List_Ver_1.00><Trajectories>{names}"
-                 "</Trajectories></QTM_Label_List_Ver_1.00>")
+    path = write(
+        "labels.xml",
+        f"<QTM_Label_List_Ver_1.00><Trajectories>{names}</Trajectories></QTM_Label_List_Ver_1.00>",
+    )
     (t,) = build_template(trial, links=path)
     assert t.marker_names == [f"S1M{k}" for k in range(4)] and len(t.links) == 6
 
@@ -176,8 +183,15 @@ def test_bad_builds_say_why(make_trial):
 
 def test_virtual_points_are_recognised():
     labels = ["LASI", "PELO", "PELA", "PELL", "PELP", "LHJC", "CentreOfMass", "LKNE", "LKneeJC"]
-    assert virtual_points(labels) == {"PELO", "PELA", "PELL", "PELP", "LHJC", "CentreOfMass",
-                                      "LKneeJC"}
+    assert virtual_points(labels) == {
+        "PELO",
+        "PELA",
+        "PELL",
+        "PELP",
+        "LHJC",
+        "CentreOfMass",
+        "LKneeJC",
+    }
 
 
 @pytest.fixture(scope="module")
@@ -189,6 +203,7 @@ def built():
             trial = read(path)
             cache[path] = (trial, build_template(trial))
         return cache[path]
+
     return get
 
 
@@ -215,8 +230,7 @@ def test_build_with_vsk_sticks(data):
     (t,) = build_template(trial, links=vsk)
     (v,) = read_template(vsk)
     assert len(t.links) == len(v.links) + len(v.extra["vsk"]["unmeasured"])
-    assert t.rigid_groups == [g for g in v.rigid_groups
-                              if all(m in t.marker_names for m in g)]
+    assert t.rigid_groups == [g for g in v.rigid_groups if all(m in t.marker_names for m in g)]
     assert acceptance(t, trial)["rate"] >= 0.999
 
 

@@ -13,8 +13,22 @@ def test_build_show_convert(make_trial, tmp_path, capsys):
     trial = make_trial(n_frames=150)
     write(trial, tmp_path / "walk.trc")
     out = tmp_path / "walk.toml"
-    assert main(["template", "build", str(tmp_path / "walk.trc"), "-o", str(out),
-                 "--stretch", "4", "--report", str(tmp_path / "r.json")]) == 0
+    assert (
+        main(
+            [
+                "template",
+                "build",
+                str(tmp_path / "walk.trc"),
+                "-o",
+                str(out),
+                "--stretch",
+                "4",
+                "--report",
+                str(tmp_path / "r.json"),
+            ]
+        )
+        == 0
+    )
     (t,) = read_template(out)
     assert t.tolerance == 4.0 and t.n_markers == 20
     report = json.loads((tmp_path / "r.json").read_text())
@@ -40,8 +54,9 @@ def test_show_reports_board_symmetries(data, capsys):
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     bad = tmp_path / "bad.mars"
-    bad.write_text("[Markers]\n1, a, 0, 0, 0, 0\n2, b, 0, 0, 0, 0\n[Linkages]\n"
-                   "Link, 0, 0, 2 1, 9, 5, 0.15\n")
+    bad.write_text(
+        "[Markers]\n1, a, 0, 0, 0, 0\n2, b, 0, 0, 0, 0\n[Linkages]\nLink, 0, 0, 2 1, 9, 5, 0.15\n"
+    )
     assert main(["template", "show", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "bad.mars" in err and "line 5" in err and "min 9" in err

@@ -33,12 +33,21 @@ REAL_TEMPLATES = [
 
 def small_template() -> Template:
     return Template(
-        "tri", [Marker("a"), Marker("b", required=False), Marker("c"), Marker("d")],
-        [Link("a", "b", 10.0, 11.0), Link("b", "c", 20.0, 21.5, tolerance=0.5),
-         Link("a", "c", 25.0, 26.0), Link("c", "d", 5.0, 6.0), Link("a", "d", 24.0, 27.0)],
-        tolerance=2.0, chains=[["a", "b", "c"]], rigid_groups=[["a", "b", "c"]],
+        "tri",
+        [Marker("a"), Marker("b", required=False), Marker("c"), Marker("d")],
+        [
+            Link("a", "b", 10.0, 11.0),
+            Link("b", "c", 20.0, 21.5, tolerance=0.5),
+            Link("a", "c", 25.0, 26.0),
+            Link("c", "d", 5.0, 6.0),
+            Link("a", "d", 24.0, 27.0),
+        ],
+        tolerance=2.0,
+        chains=[["a", "b", "c"]],
+        rigid_groups=[["a", "b", "c"]],
         reference=np.array([[0, 0, 0], [10.5, 0, 0], [np.nan, np.nan, np.nan], [1, 2, 3.0]]),
-        extra={"note": "kept", "nested": {"k": [1, 2]}})
+        extra={"note": "kept", "nested": {"k": [1, 2]}},
+    )
 
 
 def test_mars_cortex5_reads_stretch_as_relative_tolerance(write, mars_text):
@@ -90,8 +99,11 @@ def test_toml_round_trips_the_whole_model(tmp_path):
 
 
 def test_toml_round_trip_of_real_templates(data, tmp_path):
-    for rel in ("libmocap/box.mars", "pycgm/SampleData/ROM/Sample_SM.vsk",
-                "graph-matching-cortex/input/Cotex/8Board_marker_templates.txt"):
+    for rel in (
+        "libmocap/box.mars",
+        "pycgm/SampleData/ROM/Sample_SM.vsk",
+        "graph-matching-cortex/input/Cotex/8Board_marker_templates.txt",
+    ):
         ts = read_template(data(rel))
         write_template(ts, tmp_path / "x.toml")
         assert read_template(tmp_path / "x.toml") == ts

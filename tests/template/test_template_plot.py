@@ -16,8 +16,12 @@ def test_plot_template_returns_figure_and_axes():
     import matplotlib.pyplot as plt
 
     ref = np.array([[0, 0, 0], [50, 30, 0], [50, -30, 0], [120, 0, 0.0]])
-    links = [Link("a", "b", 58.0, 59.0), Link("b", "c", 59.0, 61.0), Link("c", "d", 75, 80),
-             Link("a", "d", 119, 121)]
+    links = [
+        Link("a", "b", 58.0, 59.0),
+        Link("b", "c", 59.0, 61.0),
+        Link("c", "d", 75, 80),
+        Link("a", "d", 119, 121),
+    ]
     t = Template("board", [Marker(n) for n in "abcd"], links, tolerance=1.0, reference=ref)
     fig, ax = plot_template(t)
     assert len(ax.lines) == len(t.links) and ax.get_title().startswith("board")

@@ -92,10 +92,14 @@ def test_mars_pose_rows_by_name_bare_or_wrapped(write):
     bare = MARS.split("[ModelPose]")[0] + "[ModelPose]\n1, 2, 3\n4, 5, 6\n"
     (t,) = read_template(write("b.mars", bare))
     assert t.reference[:2].tolist() == [[1, 2, 3], [4, 5, 6]]
-    wrapped = MARS.replace("1, Thigh, 0, 1, 2, 3, 0.000000, 0.000000, 0.000000",
-                           "1, Thigh, 0, 1, 2\n3, 0.000000, 0.000000, 0.000000")
-    wrapped = wrapped.replace("2, Shank, 1, 3, 4, 5, 0.000000, 0.000000, 0.000000",
-                              "2, Shank, 1, 3, 4\n5, 0.000000, 0.000000, 0.000000")
+    wrapped = MARS.replace(
+        "1, Thigh, 0, 1, 2, 3, 0.000000, 0.000000, 0.000000",
+        "1, Thigh, 0, 1, 2\n3, 0.000000, 0.000000, 0.000000",
+    )
+    wrapped = wrapped.replace(
+        "2, Shank, 1, 3, 4, 5, 0.000000, 0.000000, 0.000000",
+        "2, Shank, 1, 3, 4\n5, 0.000000, 0.000000, 0.000000",
+    )
     (w,) = read_template(write("w.mars", wrapped))
     assert w.rigid_groups == [["A", "B", "C"], ["D", "E", "F"]]
 
@@ -152,8 +156,9 @@ def test_vsk_composes_the_chain(write):
     (t,) = read_template(write("two.vsk", VSK))
     assert t.rigid_groups == [["a1", "a2"], ["b1", "b2"]]
     # B = A shifted down 400 and turned 90 degrees about z: its x axis is A's y axis
-    np.testing.assert_allclose(t.reference, [[100, 0, 0], [100, 50, 0], [100, 10, -400],
-                                             [100, 0, -700]], atol=1e-9)
+    np.testing.assert_allclose(
+        t.reference, [[100, 0, 0], [100, 50, 0], [100, 10, -400], [100, 0, -700]], atol=1e-9
+    )
 
 
 def test_vsk_plug_in_gait_reference_pose(data):
@@ -161,8 +166,7 @@ def test_vsk_plug_in_gait_reference_pose(data):
     assert len(t.rigid_groups) == 9 and np.isfinite(t.reference).all()
     assert t.extra["group_names"][:3] == ["Pelvis", "Head", "Thorax"]
     trial = read(data("pycgm/SampleData/ROM/Sample_Static.c3d"))
-    x = np.nanmedian(trial.positions[:, [trial.labels.index(n) for n in t.marker_names]],
-                     axis=0)
+    x = np.nanmedian(trial.positions[:, [trial.labels.index(n) for n in t.marker_names]], axis=0)
     for group in t.rigid_groups:  # each segment fits the subject (the thorax to 20 mm)
         k = [t.index(n) for n in group]
         if len(k) >= 3:
@@ -187,15 +191,22 @@ def test_vsk3_reference_from_parameters_and_rotations(data):
     for side in ("left", "right"):  # a T-pose body: torso, pelvis, thigh, shank, foot
         chain = ["torso", "Pelvis", f"Tigh_{side}", f"Shank_{side}", f"rearfoot_{side}"]
         assert [along[s] for s in chain] == sorted(along[s] for s in chain)
-    for name in ("example_datasets_shoe_stepping_subject", "moca_pop_utils_test_data_test_"
-                 "nushu_wholefoot"):
+    for name in (
+        "example_datasets_shoe_stepping_subject",
+        "moca_pop_utils_test_data_test_nushu_wholefoot",
+    ):
         (v,) = read_template(data(f"vicon-vsk/{name}.vsk"))
         assert len(v.rigid_groups) == 2 and np.isfinite(v.reference).all()
 
 
-@pytest.mark.parametrize("rel", ["pycgm/SampleData/ROM/Sample_SM.vsk",
-                                 "pycgm/SampleData/Sample_2/RoboSM.vsk",
-                                 "pycgm/SampleData/59993_Frame/59993_Frame_SM.vsk"])
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "pycgm/SampleData/ROM/Sample_SM.vsk",
+        "pycgm/SampleData/Sample_2/RoboSM.vsk",
+        "pycgm/SampleData/59993_Frame/59993_Frame_SM.vsk",
+    ],
+)
 def test_every_pycgm_vsk_has_segments_and_pose(data, rel, tmp_path):
     (t,) = read_template(data(rel))
     assert len(t.rigid_groups) == 9 and t.reference.shape == (35, 3)
@@ -279,16 +290,18 @@ def test_opensim_marker_set_with_model_beside_it(write, model):
     (t,) = read_template(path)
     assert t.extra["opensim"]["model"] == "model.osim"
     # femur turned 90 degrees about z at the hip (0, 0.9, 0.08) m: its -y axis is ground +x
-    np.testing.assert_allclose(t.reference, [[100, 1000, 0], [0, 1000, 100], [200, 900, 80],
-                                             [400, 950, 80]], atol=1e-6)
+    np.testing.assert_allclose(
+        t.reference, [[100, 1000, 0], [0, 1000, 100], [200, 900, 80], [400, 950, 80]], atol=1e-6
+    )
 
 
 def test_real_opensim_marker_set(data):
     (t,) = read_template(data("auto-marker-label/data/MarkerSet.xml"))
     assert t.reference is None  # no .osim beside it
     assert len(t.rigid_groups) == 13  # 15 bodies, each hand holds one marker
-    assert dict(zip(t.extra["group_names"], map(len, t.rigid_groups), strict=True))[
-        "radius_r"] == 6
+    assert (
+        dict(zip(t.extra["group_names"], map(len, t.rigid_groups), strict=True))["radius_r"] == 6
+    )
 
 
 # -- the seed's link tables ------------------------------------------------------------------
@@ -303,8 +316,9 @@ def test_seed_boards_are_rigid_segments(data, tmp_path):
     assert main(["template", "convert", str(data(rel)), str(tmp_path / "b.toml")]) == 0
     assert read_template(tmp_path / "b.toml") == boards  # names and segments kept
     write_template(read_template(tmp_path / "b.toml"), tmp_path / "b.txt")
-    assert [b.marker_names for b in read_template(tmp_path / "b.txt")] == \
-        [b.marker_names for b in boards]
+    assert [b.marker_names for b in read_template(tmp_path / "b.txt")] == [
+        b.marker_names for b in boards
+    ]
 
 
 def test_seed_table_synthetic(write):
@@ -320,11 +334,20 @@ def test_seed_table_synthetic(write):
 # -- the marker-set library ------------------------------------------------------------------
 def test_library_sets_are_well_formed():
     names = {ms.name for ms in marker_sets()}
-    assert {"plug-in-gait-full", "plug-in-gait-lower", "cmu-41", "helen-hayes",
-            "opensim-gait2354", "opensim-rajagopal", "ior", "cast-clusters"} <= names
+    assert {
+        "plug-in-gait-full",
+        "plug-in-gait-lower",
+        "cmu-41",
+        "helen-hayes",
+        "opensim-gait2354",
+        "opensim-rajagopal",
+        "ior",
+        "cast-clusters",
+    } <= names
     for ms in marker_sets():
-        spellings = [n for seg in ms.segments for m in seg.markers
-                     for n in {normalize(n) for n in m}]
+        spellings = [
+            n for seg in ms.segments for m in seg.markers for n in {normalize(n) for n in m}
+        ]
         assert len(spellings) == len(set(spellings)), ms.name  # one segment per marker
         segs = {s.name for s in ms.segments}
         assert all(s.parent is None or s.parent in segs for s in ms.segments), ms.name
@@ -339,10 +362,11 @@ def test_match_strips_prefixes_and_case():
     assert ms.name == "cmu-41" and share == 1.0
     lower = ["LASI", "RASI", "LPSI", "RPSI", "LTHI", "LKNE", "LTIB", "LANK", "LHEE", "LTOE"]
     assert match_marker_set(lower)[0].name == "plug-in-gait-lower"  # the smaller full cover
-    assert match_marker_set(lower + ["LFHD", "RFHD", "C7", "CLAV"])[0].name == \
-        "plug-in-gait-full"
-    assert match_marker_set(["R.ASIS", "L_ASIS", "v.sacral", "R.Thigh", "R.Knee"])[0].name \
+    assert match_marker_set(lower + ["LFHD", "RFHD", "C7", "CLAV"])[0].name == "plug-in-gait-full"
+    assert (
+        match_marker_set(["R.ASIS", "L_ASIS", "v.sacral", "R.Thigh", "R.Knee"])[0].name
         == "helen-hayes"
+    )
     assert match_marker_set(["S0M0", "S0M1", "S1M0"]) == (None, 0.0)
     assert match_marker_set(["LASI", "RASI", "x1", "x2", "x3"])[0] is None  # 40 % only
 
@@ -398,37 +422,46 @@ def test_static_plug_in_gait_calibration(data, tmp_path):
     assert t.extra["marker_set"] == "plug-in-gait-full"
     assert max(map(len, t.rigid_groups)) == 5  # no 26-marker "rigid group"
     named = dict(zip(t.extra["group_names"], t.rigid_groups, strict=True))
-    assert named == {"pelvis": ["LASI", "RASI", "LPSI", "RPSI"],
-                     "thorax": ["C7", "T10", "CLAV", "STRN", "RBAK"],
-                     "head": ["LFHD", "RFHD", "LBHD", "RBHD"],
-                     "left_forearm": ["LWRA", "LWRB"], "right_forearm": ["RWRA", "RWRB"],
-                     "left_thigh": ["LTHI", "LKNE"], "right_thigh": ["RTHI", "RKNE"],
-                     "left_shank": ["LTIB", "LANK"], "right_shank": ["RTIB", "RANK"],
-                     "left_foot": ["LHEE", "LTOE"], "right_foot": ["RHEE", "RTOE"]}
+    assert named == {
+        "pelvis": ["LASI", "RASI", "LPSI", "RPSI"],
+        "thorax": ["C7", "T10", "CLAV", "STRN", "RBAK"],
+        "head": ["LFHD", "RFHD", "LBHD", "RBHD"],
+        "left_forearm": ["LWRA", "LWRB"],
+        "right_forearm": ["RWRA", "RWRB"],
+        "left_thigh": ["LTHI", "LKNE"],
+        "right_thigh": ["RTHI", "RKNE"],
+        "left_shank": ["LTIB", "LANK"],
+        "right_shank": ["RTIB", "RANK"],
+        "left_foot": ["LHEE", "LTOE"],
+        "right_foot": ["RHEE", "RTOE"],
+    }
     write_template(t, tmp_path / "static.toml")
     (back,) = read_template(tmp_path / "static.toml")
     assert back == t and template_summary(back)["segments"][0] == {
-        "name": "pelvis", "markers": ["LASI", "RASI", "LPSI", "RPSI"]}
+        "name": "pelvis",
+        "markers": ["LASI", "RASI", "LPSI", "RPSI"],
+    }
     (walk,) = build_template(read(data(PIG_WALK)))  # a motion trial still learns them
     assert walk.extra["built"]["params"]["segments"] == "learned"
     assert "marker_set" not in walk.extra
 
 
 def test_static_trials_of_the_transfer_protocol(data):
-    for rel, expect in [("btkdata/Input/C3DSamples/PiG/PiG_Calibration3_FF.c3d",
-                         "plug-in-gait-lower"),
-                        ("opensim-models/Pipelines/Gait2354_Simbody/subject01_static.trc",
-                         "opensim-gait2354"),
-                        ("opensim-models/Pipelines/Rajagopal/ExpData/static_walk_1.trc",
-                         "opensim-rajagopal"),
-                        ("btkdata/Input/C3DSamples/others/FunctionalStatic.c3d",
-                         "cast-clusters"),
-                        ("btkdata/Input/TRCSamples/SprintCalib.trc", None)]:
+    for rel, expect in [
+        ("btkdata/Input/C3DSamples/PiG/PiG_Calibration3_FF.c3d", "plug-in-gait-lower"),
+        ("opensim-models/Pipelines/Gait2354_Simbody/subject01_static.trc", "opensim-gait2354"),
+        ("opensim-models/Pipelines/Rajagopal/ExpData/static_walk_1.trc", "opensim-rajagopal"),
+        ("btkdata/Input/C3DSamples/others/FunctionalStatic.c3d", "cast-clusters"),
+        ("btkdata/Input/TRCSamples/SprintCalib.trc", None),
+    ]:
         (t, *_) = build_template(read(data(rel)))
         assert t.extra["built"]["params"]["static"] is True, rel
         assert t.extra.get("marker_set") == expect, rel
-    for rel in (PIG_WALK, "btkdata/Input/TRCSamples/SprintMotion.trc",
-                "btkdata/Input/C3DSamples/others/FunctionalLHip.c3d"):
+    for rel in (
+        PIG_WALK,
+        "btkdata/Input/TRCSamples/SprintMotion.trc",
+        "btkdata/Input/C3DSamples/others/FunctionalLHip.c3d",
+    ):
         assert not is_static(read(data(rel)).positions), rel
 
 
@@ -452,18 +485,26 @@ def test_show_prints_segments(write, capsys):
     assert "segments (2, rigid groups):" in text and "    Thigh: A, B, C" in text
     assert main(["template", "show", str(path), "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)["templates"][0]
-    assert shown["segments"] == [{"name": "Thigh", "markers": ["A", "B", "C"]},
-                                 {"name": "Shank", "markers": ["D", "E", "F"]}]
+    assert shown["segments"] == [
+        {"name": "Thigh", "markers": ["A", "B", "C"]},
+        {"name": "Shank", "markers": ["D", "E", "F"]},
+    ]
     assert shown["reference_pose"] is True
 
 
 def test_build_cli_reports_library_segments(data, tmp_path, capsys):
     out, report = tmp_path / "static.toml", tmp_path / "r.json"
-    assert main(["template", "build", str(data(PIG_STATIC)), "-o", str(out),
-                 "--report", str(report)]) == 0
+    assert (
+        main(["template", "build", str(data(PIG_STATIC)), "-o", str(out), "--report", str(report)])
+        == 0
+    )
     assert "11 segments from marker set plug-in-gait-full" in capsys.readouterr().err
     seg = json.loads(report.read_text())["templates"][0]["segments"]
-    assert seg == {"from": "library", "static": True, "marker_set": "plug-in-gait-full",
-                   "count": 11}
+    assert seg == {
+        "from": "library",
+        "static": True,
+        "marker_set": "plug-in-gait-full",
+        "count": 11,
+    }
     assert main(["template", "show", str(out)]) == 0
     assert "    left_thigh: LTHI, LKNE" in capsys.readouterr().out

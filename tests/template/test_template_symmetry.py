@@ -10,8 +10,12 @@ from mocapkit.template import Link, Marker, Template, build_template, find_symme
 
 def square(side=100.0, other=100.0, tol=1.0, diagonal=True) -> Template:
     """a-b-c-d around a rectangle, optionally with the diagonal a-c."""
-    links = [Link("a", "b", side, side), Link("b", "c", other, other),
-             Link("c", "d", side, side), Link("d", "a", other, other)]
+    links = [
+        Link("a", "b", side, side),
+        Link("b", "c", other, other),
+        Link("c", "d", side, side),
+        Link("d", "a", other, other),
+    ]
     if diagonal:
         d = float(np.hypot(side, other))
         links.append(Link("a", "c", d, d))
@@ -25,8 +29,12 @@ def test_eight_boards_two_have_near_symmetries(data):
     found = {b.name: find_symmetries(b) for b in boards}
     assert sorted(k for k, v in found.items() if v) == ["Board4_1", "Board5_4"]
     (b41,) = found["Board4_1"]
-    assert b41.mapping == {"Board4_1_1": "Board4_1_2", "Board4_1_2": "Board4_1_1",
-                           "Board4_1_3": "Board4_1_4", "Board4_1_4": "Board4_1_3"}
+    assert b41.mapping == {
+        "Board4_1_1": "Board4_1_2",
+        "Board4_1_2": "Board4_1_1",
+        "Board4_1_3": "Board4_1_4",
+        "Board4_1_4": "Board4_1_3",
+    }
     assert 1.0 < b41.mismatch < 3.0  # near, not exact: within the seed's 3 mm tolerance
     (b54,) = found["Board5_4"]
     assert b54.cycles() == [["Board5_4_4", "Board5_4_5"]]
@@ -38,8 +46,12 @@ def test_eight_boards_two_have_near_symmetries(data):
 def kite() -> Template:
     """b and c mirror each other about the line a-d; e hangs off a and d."""
     pairs = {"ab": 50, "ac": 50, "bd": 70, "cd": 70, "ad": 100, "ae": 30, "de": 90}
-    return Template("kite", [Marker(n) for n in "abcde"],
-                    [Link(k[0], k[1], v, v) for k, v in pairs.items()], tolerance=1.0)
+    return Template(
+        "kite",
+        [Marker(n) for n in "abcde"],
+        [Link(k[0], k[1], v, v) for k, v in pairs.items()],
+        tolerance=1.0,
+    )
 
 
 def test_rectangle_symmetries_and_their_breakers():
@@ -71,17 +83,24 @@ def test_independent_symmetries_are_listed_once_each():
     """Two copies of a symmetric triangle pair, joined rigidly: each swap is reported on its
     own, their product is not."""
     m = [Marker(n) for n in ["a1", "b1", "c1", "a2", "b2", "c2"]]
-    links = [Link("a1", "b1", 50, 50), Link("a1", "c1", 50, 50), Link("b1", "c1", 80, 80),
-             Link("a2", "b2", 50, 50), Link("a2", "c2", 50, 50), Link("b2", "c2", 90, 90),
-             Link("a1", "a2", 300, 300)]
+    links = [
+        Link("a1", "b1", 50, 50),
+        Link("a1", "c1", 50, 50),
+        Link("b1", "c1", 80, 80),
+        Link("a2", "b2", 50, 50),
+        Link("a2", "c2", 50, 50),
+        Link("b2", "c2", 90, 90),
+        Link("a1", "a2", 300, 300),
+    ]
     syms = find_symmetries(Template("two", m, links, tolerance=1.0))
     assert sorted(tuple(sorted(s.mapping)) for s in syms) == [("b1", "c1"), ("b2", "c2")]
 
 
 def test_reference_pose_picks_a_breaking_link_with_lengths(make_trial):
     trial = make_trial(n_frames=60, n_segments=1, markers_per_segment=4)
-    (t,) = build_template(trial, links=[("S0M0", "S0M1"), ("S0M1", "S0M2"),
-                                        ("S0M2", "S0M3"), ("S0M3", "S0M0")])
+    (t,) = build_template(
+        trial, links=[("S0M0", "S0M1"), ("S0M1", "S0M2"), ("S0M2", "S0M3"), ("S0M3", "S0M0")]
+    )
     ref = np.array([[0, 0, 0], [100, 0, 0], [100, 60, 0], [0, 60, 0.0]])
     t.reference = ref
     for l, (i, j) in zip(t.links, t.link_index, strict=True):
@@ -104,15 +123,23 @@ def _rigid(points: dict[str, tuple], tol=1.0) -> Template:
     """All pairwise links of a rigid body, with the body as reference pose."""
     names = list(points)
     ref = np.array([points[n] for n in names], dtype=float)
-    links = [Link(names[i], names[j], float(np.linalg.norm(ref[i] - ref[j])),
-                  float(np.linalg.norm(ref[i] - ref[j])))
-             for i in range(len(names)) for j in range(i)]
+    links = [
+        Link(
+            names[i],
+            names[j],
+            float(np.linalg.norm(ref[i] - ref[j])),
+            float(np.linalg.norm(ref[i] - ref[j])),
+        )
+        for i in range(len(names))
+        for j in range(i)
+    ]
     return Template("body", [Marker(n) for n in names], links, tolerance=tol, reference=ref)
 
 
 def test_mirror_or_rotation_from_the_reference_pose():
-    tent = _rigid({"a": (0, 0, 0), "b": (50, 30, 0), "c": (50, -30, 0), "d": (120, 0, 0),
-                   "e": (40, 0, 40)})
+    tent = _rigid(
+        {"a": (0, 0, 0), "b": (50, 30, 0), "c": (50, -30, 0), "d": (120, 0, 0), "e": (40, 0, 40)}
+    )
     (mirror,) = find_symmetries(tent)  # b <-> c: lengths cannot tell, only handedness can
     assert mirror.cycles() == [["b", "c"]] and mirror.motion == "mirror"
     assert mirror.break_link is None and "mirror check" in mirror.describe()
@@ -130,7 +157,6 @@ def test_a_ring_of_1000_markers_is_searched_without_recursion_limits():
     links = [Link(names[k], names[(k + 1) % m], 100.0, 101.0) for k in range(m)]
     links += [Link(names[k], names[(k + 2) % m], 190.0, 191.0) for k in range(m)]
     with pytest.warns(RuntimeWarning, match="stopped after"):  # 2000 of them: capped
-        syms = find_symmetries(Template("ring", [Marker(n) for n in names], links,
-                                        tolerance=1.0))
+        syms = find_symmetries(Template("ring", [Marker(n) for n in names], links, tolerance=1.0))
     # the smallest relabeling is a reflection through two opposite markers
     assert syms and len(syms[0].mapping) == m - 2

@@ -30,11 +30,10 @@ def files(tmp_path, make_trial, truth_identify):
 def test_label_command(files, capsys):
     case, tpl, raw, _, tpath, tmp = files
     out, rep = tmp / "out.trc", tmp / "rep.json"
-    assert main(["label", str(raw), "-t", str(tpath), "-o", str(out),
-                 "--report", str(rep)]) == 0
+    assert main(["label", str(raw), "-t", str(tpath), "-o", str(out), "--report", str(rep)]) == 0
     res = read(out)
-    assert res.labels[:tpl.n_markers] == tpl.marker_names
-    assert all(s.startswith("*") for s in res.labels[tpl.n_markers:])
+    assert res.labels[: tpl.n_markers] == tpl.marker_names
+    assert all(s.startswith("*") for s in res.labels[tpl.n_markers :])
     src = read(raw)
     assert np.count_nonzero(~res.missing) == np.count_nonzero(~src.missing)  # nothing lost
     report = json.loads(rep.read_text())
@@ -49,8 +48,26 @@ def test_label_command(files, capsys):
 def test_eval_label_command(files, capsys):
     _, _, _, labeled, tpath, tmp = files
     js = tmp / "eval.json"
-    assert main(["eval", "label", str(labeled), "-t", str(tpath), "--ghosts", "3",
-                 "--drop", "4", "--seed", "2", "--json", str(js)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "label",
+                str(labeled),
+                "-t",
+                str(tpath),
+                "--ghosts",
+                "3",
+                "--drop",
+                "4",
+                "--seed",
+                "2",
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
     assert result["accuracy"] >= 0.98 and result["wrong_rate"] <= 0.005
     assert json.loads(js.read_text())["rf"] == result["rf"]

@@ -30,12 +30,21 @@ SEGMENTS = {
 }
 # plate: segment, mount point in the segment (m, scales with the body), shape seed (plates
 # of one seed are the same physical shape)
-PLATES = {"PE": ("pelvis", (0.0, -0.12, 0.0), 1), "TR": ("trunk", (0.0, -0.12, 0.3), 2),
-          "LT": ("lthigh", (-0.07, 0.0, -0.2), 3), "RT": ("rthigh", (0.07, 0.0, -0.2), 3),
-          "LS": ("lshank", (-0.06, 0.0, -0.2), 4), "RS": ("rshank", (0.06, 0.0, -0.2), 5),
-          "LA": ("larm", (-0.05, 0.0, -0.15), 6), "RA": ("rarm", (0.05, 0.0, -0.15), 6)}
-SINGLES = {"HEAD": ("trunk", (0.0, 0.0, 0.7)), "LANK": ("lshank", (-0.03, 0.0, -0.42)),
-           "RANK": ("rshank", (0.03, 0.0, -0.42))}
+PLATES = {
+    "PE": ("pelvis", (0.0, -0.12, 0.0), 1),
+    "TR": ("trunk", (0.0, -0.12, 0.3), 2),
+    "LT": ("lthigh", (-0.07, 0.0, -0.2), 3),
+    "RT": ("rthigh", (0.07, 0.0, -0.2), 3),
+    "LS": ("lshank", (-0.06, 0.0, -0.2), 4),
+    "RS": ("rshank", (0.06, 0.0, -0.2), 5),
+    "LA": ("larm", (-0.05, 0.0, -0.15), 6),
+    "RA": ("rarm", (0.05, 0.0, -0.15), 6),
+}
+SINGLES = {
+    "HEAD": ("trunk", (0.0, 0.0, 0.7)),
+    "LANK": ("lshank", (-0.03, 0.0, -0.42)),
+    "RANK": ("rshank", (0.03, 0.0, -0.42)),
+}
 
 
 def _rotation(axis, angle: np.ndarray) -> np.ndarray:
@@ -109,8 +118,10 @@ def test_identify_by_parts_finds_a_bigger_subject(template):
 def test_label_adapts_automatically_to_a_scaled_subject(template):
     data, truth = _shuffled(synthetic_subject(1.12), template)
     # the plate-based adaptation, not the reference-pose calibration (test_track_transfer)
-    assert name_metrics(label(data, [template], adapt=False, calibrate=False),
-                        truth)["accuracy"] < 0.5
+    assert (
+        name_metrics(label(data, [template], adapt=False, calibrate=False), truth)["accuracy"]
+        < 0.5
+    )
     res = label(data, [template], calibrate=False)
     scores = name_metrics(res, truth)
     assert template.name in res.stats["adapted"]
@@ -163,8 +174,25 @@ def test_label_command_adapts(template, tmp_path):
     write_template([template], tpath)
     for adapt in ("no", "auto"):
         out, rep = tmp_path / f"{adapt}.trc", tmp_path / f"{adapt}.json"
-        assert main(["label", str(raw), "-t", str(tpath), "-o", str(out), "--report",
-                     str(rep), "--adapt", adapt, "--calibrate", "no"]) == 0
+        assert (
+            main(
+                [
+                    "label",
+                    str(raw),
+                    "-t",
+                    str(tpath),
+                    "-o",
+                    str(out),
+                    "--report",
+                    str(rep),
+                    "--adapt",
+                    adapt,
+                    "--calibrate",
+                    "no",
+                ]
+            )
+            == 0
+        )
         report = json.loads(rep.read_text())
         if adapt == "no":
             assert report["labeled_points"] == 0

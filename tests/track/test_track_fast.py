@@ -11,8 +11,9 @@ from mocapkit.evaluate.labeling import corrupt
 from mocapkit.track import KalmanBank, Labeler
 from mocapkit.track._fast import nearest_step, track_step
 
-needs_core = pytest.mark.skipif(_backend.core() is None,
-                                reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)")
+needs_core = pytest.mark.skipif(
+    _backend.core() is None, reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)"
+)
 
 
 def _links(rng: np.random.Generator, truth: np.ndarray):
@@ -53,8 +54,7 @@ def _case(rng: np.random.Generator, T: int = 12, extra: int = 4):
     elif kind == 5:  # NaN previous lengths everywhere: they pass
         prev[:] = np.nan
     points = points[rng.permutation(len(points))]
-    return (gate, link[:, 0].copy(), link[:, 1].copy(), mid, half, step, pred, S, points,
-            prev)
+    return (gate, link[:, 0].copy(), link[:, 1].copy(), mid, half, step, pred, S, points, prev)
 
 
 def _run(fn, args):
@@ -128,10 +128,22 @@ def _nearest_case(rng: np.random.Generator, T: int, extra: int):
     elif kind == 3:  # a link moved more than its step
         prev[rng.integers(half.size)] = 1e6
     elif kind == 4:  # fewer points than tracks
-        points = points[:max(0, act.size - 1)]
+        points = points[: max(0, act.size - 1)]
     points = np.ascontiguousarray(points[rng.permutation(len(points))])
-    return (30.0, link[:, 0].copy(), link[:, 1].copy(), mid, half, step, pred, S, act,
-            cap2, points, prev)
+    return (
+        30.0,
+        link[:, 0].copy(),
+        link[:, 1].copy(),
+        mid,
+        half,
+        step,
+        pred,
+        S,
+        act,
+        cap2,
+        points,
+        prev,
+    )
 
 
 def _run_nearest(fn, args):
@@ -200,8 +212,7 @@ def _kalman_run(monkeypatch, use_core: bool) -> np.ndarray:
 
 @needs_core
 def test_core_steady_update_matches_reference(monkeypatch):
-    np.testing.assert_array_equal(_kalman_run(monkeypatch, True),
-                                  _kalman_run(monkeypatch, False))
+    np.testing.assert_array_equal(_kalman_run(monkeypatch, True), _kalman_run(monkeypatch, False))
 
 
 def _labels(monkeypatch, case, tpl, rate, use_core: bool) -> tuple[np.ndarray, Labeler, int]:
@@ -220,8 +231,7 @@ def _labels(monkeypatch, case, tpl, rate, use_core: bool) -> tuple[np.ndarray, L
 
 @needs_core
 @pytest.mark.parametrize("drop", [0, 2])
-def test_labeler_same_labels_with_core_and_fallback(make_trial, truth_identify, monkeypatch,
-                                                    drop):
+def test_labeler_same_labels_with_core_and_fallback(make_trial, truth_identify, monkeypatch, drop):
     trial = make_trial(400, 100.0, seed=3, n_segments=5, markers_per_segment=6)
     tpl = segment_template(trial)
     truth_identify([(trial, 0, 0)])

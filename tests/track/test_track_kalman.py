@@ -35,8 +35,14 @@ def test_bank_matches_matrix_filter(model):
     zs = z0[None] + np.cumsum(rng.normal(size=(30, 4, 3)) * 5, axis=0)
     seen = rng.random((30, 4)) > 0.3
     for k in range(4):
-        traj, P = _matrix_filter(bank.F, bank.Q, bank.r, x_ref[k], P_ref,
-                                 [zs[t, k, 0] if seen[t, k] else None for t in range(30)])
+        traj, P = _matrix_filter(
+            bank.F,
+            bank.Q,
+            bank.r,
+            x_ref[k],
+            P_ref,
+            [zs[t, k, 0] if seen[t, k] else None for t in range(30)],
+        )
         x_ref[k] = (traj, P)
     for t in range(30):
         bank.predict()

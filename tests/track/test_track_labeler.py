@@ -57,7 +57,7 @@ def test_fragments_fill_frames_the_tracker_missed(body, truth_identify):
     out = res.to_trial(like=case.data)
     # every input point is in the output, labeled or as an unlabeled trajectory
     assert np.count_nonzero(~out.missing) == len(res.sequence.points)
-    assert out.labels[:tpl.n_markers] == tpl.marker_names
+    assert out.labels[: tpl.n_markers] == tpl.marker_names
 
 
 def test_stream_equals_batch_forward_only(body, truth_identify):
@@ -99,8 +99,11 @@ def test_two_subjects_with_one_template(truth_identify, make_trial):
     b.positions[:] = b.positions[::-1].copy()  # moving differently
     tpl = segment_template(a)
     truth_identify([(a, 0, 0), (b, 0, 1)])
-    scene = Trial(np.concatenate([a.positions, b.positions], axis=1),
-                  [f"A:{s}" for s in a.labels] + [f"B:{s}" for s in b.labels], rate=100.0)
+    scene = Trial(
+        np.concatenate([a.positions, b.positions], axis=1),
+        [f"A:{s}" for s in a.labels] + [f"B:{s}" for s in b.labels],
+        rate=100.0,
+    )
     seq = PointCloudSequence.from_trial(scene)
     res = label(seq, [tpl], instances=2)
     assert res.names[0] == "body:S0M0" and res.names[-1] == "body2:S3M4"

@@ -21,8 +21,10 @@ def test_open_chain_from_a_wrong_start_is_relabeled(make_trial, monkeypatch):
         if call == 1:
             idx[[0, 1, 2]] = [idx[1], idx[2], -1]
 
-    monkeypatch.setattr("mocapkit.track._recover._identify",
-                        altered_identify(TruthIdentify([(trial, 0, 0)]), shift))
+    monkeypatch.setattr(
+        "mocapkit.track._recover._identify",
+        altered_identify(TruthIdentify([(trial, 0, 0)]), shift),
+    )
     res = label(PointCloudSequence.from_trial(trial), [tpl])
     assert res.stats["exchanged"] == 1
     np.testing.assert_allclose(res.positions, trial.positions)
@@ -38,8 +40,9 @@ def test_confirmed_tracks_outvote_identification(make_trial, monkeypatch):
         if call > 2:  # right twice, then always exchanged
             idx[[0, 1]] = idx[[1, 0]].copy()
 
-    monkeypatch.setattr("mocapkit.track._recover._identify",
-                        altered_identify(TruthIdentify([(trial, 0, 0)]), flip))
+    monkeypatch.setattr(
+        "mocapkit.track._recover._identify", altered_identify(TruthIdentify([(trial, 0, 0)]), flip)
+    )
     seq = PointCloudSequence.from_trial(trial)
     res = label(seq, [tpl], backward=False)
     assert "exchanged" not in res.stats
@@ -125,8 +128,13 @@ def test_handedness_tells_mirror_markers_apart():
     shape = np.array([heel, ankle, toe, mt5])
     F = 200
     turn = np.linspace(0, 0.5, F)
-    rot = np.stack([[np.cos(turn), -np.sin(turn), 0 * turn], [np.sin(turn), np.cos(turn),
-                    0 * turn], [0 * turn, 0 * turn, 1 + 0 * turn]]).transpose(2, 0, 1)
+    rot = np.stack(
+        [
+            [np.cos(turn), -np.sin(turn), 0 * turn],
+            [np.sin(turn), np.cos(turn), 0 * turn],
+            [0 * turn, 0 * turn, 1 + 0 * turn],
+        ]
+    ).transpose(2, 0, 1)
     pos = np.einsum("fij,mj->fmi", rot, shape) + rng.normal(0, 0.3, (F, 4, 3))
     points = pos.reshape(-1, 3)
     link = np.array([(a, b) for a in range(4) for b in range(a + 1, 4)])

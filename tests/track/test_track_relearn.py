@@ -25,10 +25,8 @@ def _cut(trial: Trial, a: int, b: int) -> Trial:
 
 
 def test_merge_keeps_agreement_and_lone_labels_and_drops_conflicts():
-    first = np.array([[0, 1, -1, 3],
-                      [0, 1, 2, -1]])
-    second = np.array([[0, 5, 2, -1],
-                       [0, -1, -1, 2]])
+    first = np.array([[0, 1, -1, 3], [0, 1, 2, -1]])
+    second = np.array([[0, 5, 2, -1], [0, -1, -1, 2]])
     merged, conflicts = merge_assigned(first, second)
     # frame 0: slot 1 clashes (1 vs 5); slots 2 and 3 come from one labeling each
     # frame 1: point 2 is slot 2's in the first and slot 3's in the second: neither
@@ -37,8 +35,11 @@ def test_merge_keeps_agreement_and_lone_labels_and_drops_conflicts():
 
 
 def test_widened_covers_what_was_measured_and_counts_it():
-    tpl = Template("T", [Marker("a"), Marker("b"), Marker("c")],
-                   [Link("a", "b", 100.0, 100.0), Link("b", "c", 50.0, 60.0)])
+    tpl = Template(
+        "T",
+        [Marker("a"), Marker("b"), Marker("c")],
+        [Link("a", "b", 100.0, 100.0), Link("b", "c", 50.0, 60.0)],
+    )
     rng = np.random.default_rng(0)
     pos = np.zeros((200, 3, 3))
     pos[:, 1, 0] = rng.uniform(95.0, 108.0, size=200)  # a-b measured 95-108: widened
@@ -120,10 +121,19 @@ def test_markers_never_labeled_join_the_learned_template_by_their_nearest_links(
 
     # a, b, c learned from the labeling; d (never labeled) sits 50 mm from c, far from a
     ref = np.array([[0.0, 0, 0], [100, 0, 0], [0, 100, 0], [0, 150, 0]])
-    tpl = Template("T", [Marker(m) for m in "abcd"],
-                   [Link("a", "b", 100, 100), Link("a", "c", 100, 100),
-                    Link("b", "c", 141, 142), Link("c", "d", 50, 50), Link("a", "d", 150, 150)],
-                   reference=ref, rigid_groups=[["c", "d"]])
+    tpl = Template(
+        "T",
+        [Marker(m) for m in "abcd"],
+        [
+            Link("a", "b", 100, 100),
+            Link("a", "c", 100, 100),
+            Link("b", "c", 141, 142),
+            Link("c", "d", 50, 50),
+            Link("a", "d", 150, 150),
+        ],
+        reference=ref,
+        rigid_groups=[["c", "d"]],
+    )
     rng = np.random.default_rng(1)
     pos = np.repeat(ref[None], 100, axis=0) + rng.normal(0, 0.5, (100, 4, 3))
     pos[:, 3] = np.nan  # d never labeled

@@ -20,9 +20,15 @@ BOARDS = "graph-matching-cortex/input/Cotex/"
 
 def _board(name: str, pose: np.ndarray) -> Template:
     names = [f"{name}_{k + 1}" for k in range(len(pose))]
-    links = [Link(names[a], names[b], float(np.linalg.norm(pose[a] - pose[b])),
-                  float(np.linalg.norm(pose[a] - pose[b])))
-             for a, b in combinations(range(len(pose)), 2)]
+    links = [
+        Link(
+            names[a],
+            names[b],
+            float(np.linalg.norm(pose[a] - pose[b])),
+            float(np.linalg.norm(pose[a] - pose[b])),
+        )
+        for a, b in combinations(range(len(pose)), 2)
+    ]
     return Template(name, [Marker(n) for n in names], links, tolerance=2.0)
 
 
@@ -31,8 +37,7 @@ def synthetic_boards(n_frames: int = 120):
     in frames 80-89."""
     rng = np.random.default_rng(1)
     a = np.array([[0, 0, 0], [110, 5, 0], [95, 70, 10], [-10, 55, 5]], dtype=float)
-    b = np.array([[0, 0, 0], [40, 0, 0], [0, 90, 0], [70, 60, 20], [20, 30, 60]],
-                 dtype=float)
+    b = np.array([[0, 0, 0], [40, 0, 0], [0, 90, 0], [70, 60, 20], [20, 30, 60]], dtype=float)
     templates = [_board("A", a - a.mean(0)), _board("B", b - b.mean(0))]
     frames = []
     for f in range(n_frames):
@@ -63,14 +68,33 @@ def figures(path, templates) -> dict:
         whole.append(w)
         part.append(p)
         per[t.name] = (float(w.mean()), float(p.mean()))
-    return {"rf": float(np.all(whole, 0).mean()), "all_partial": float(np.all(part, 0).mean()),
-            "instances": per, "labels": trial.labels}
+    return {
+        "rf": float(np.all(whole, 0).mean()),
+        "all_partial": float(np.all(part, 0).mean()),
+        "instances": per,
+        "labels": trial.labels,
+    }
 
 
 def run_label(tmp_path, frames, links, rate, tag="") -> tuple[dict, dict]:
     out, rep = tmp_path / f"label{tag}.c3d", tmp_path / f"label{tag}.json"
-    assert main(["label", str(frames), "-t", str(links), "-o", str(out), "--rate", str(rate),
-                 "--report", str(rep)]) == 0
+    assert (
+        main(
+            [
+                "label",
+                str(frames),
+                "-t",
+                str(links),
+                "-o",
+                str(out),
+                "--rate",
+                str(rate),
+                "--report",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     return json.loads(rep.read_text()), figures(out, read_template(links))
 
 
@@ -96,10 +120,9 @@ def test_synthetic_label_report_equals_output(tmp_path):
     assert rep["rf"] <= 90 / 120 + 1e-9 and rep["all_partial"] < 1.0
     # the seed table's names, as identify writes them (no "A:" prefix)
     out = tmp_path / "identify.c3d"
-    assert main(["identify", str(frames), "-t", str(links), "-o", str(out),
-                 "--rate", "100"]) == 0
+    assert main(["identify", str(frames), "-t", str(links), "-o", str(out), "--rate", "100"]) == 0
     names = [n for t in read_template(links) for n in t.marker_names]
-    assert fig["labels"][:len(names)] == names == read(out).labels[:len(names)]
+    assert fig["labels"][: len(names)] == names == read(out).labels[: len(names)]
 
 
 @pytest.mark.parametrize("rate", [30, 60, 100])

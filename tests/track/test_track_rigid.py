@@ -8,8 +8,9 @@ from mocapkit.track import Labeler, is_rigid, label, learn_references, tracking_
 from mocapkit.trial import PointCloudSequence
 
 # a 5-marker board with no symmetry (all pairwise distances differ)
-BOARD = np.array([[0.0, 0.0, 0.0], [90.0, 5.0, 0.0], [30.0, 70.0, 0.0],
-                  [110.0, 85.0, 10.0], [-35.0, 40.0, 5.0]])
+BOARD = np.array(
+    [[0.0, 0.0, 0.0], [90.0, 5.0, 0.0], [30.0, 70.0, 0.0], [110.0, 85.0, 10.0], [-35.0, 40.0, 5.0]]
+)
 
 
 def board_template(name: str, shape: np.ndarray, single: bool = True) -> Template:
@@ -35,8 +36,9 @@ def moving_boards(n_frames: int, seed: int = 0) -> tuple[PointCloudSequence, lis
         pts, ids = [], []
         for b, shape in enumerate(shapes):
             a = 1.5 * t[f] + b
-            rot = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0],
-                            [0.0, 0.0, 1.0]])
+            rot = np.array(
+                [[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]
+            )
             centre = np.array([400.0 * b + 200.0 * np.sin(t[f]), 100.0 * t[f], 800.0])
             pts.append(shape @ rot.T + centre + rng.normal(0.0, 0.3, shape.shape))
             ids += [(b, m) for m in range(len(shape))]
@@ -131,8 +133,10 @@ def test_verification_undoes_a_three_marker_cycle(make_trial, monkeypatch):
         if call == 1:  # the first identification: markers 0 -> 1 -> 2 -> 0
             idx[[1, 2, 0]] = idx[[0, 1, 2]].copy()
 
-    monkeypatch.setattr("mocapkit.track._recover._identify",
-                        altered_identify(TruthIdentify([(trial, 0, 0)]), permute))
+    monkeypatch.setattr(
+        "mocapkit.track._recover._identify",
+        altered_identify(TruthIdentify([(trial, 0, 0)]), permute),
+    )
     seq = PointCloudSequence.from_trial(trial)
     res = label(seq, [tpl], backward=False)
     assert res.stats.get("exchanged", 0) == 1  # one relabeling of the three markers

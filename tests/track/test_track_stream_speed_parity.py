@@ -12,8 +12,9 @@ from mocapkit.evaluate.labeling import corrupt
 from mocapkit.template import Link, Marker, Template
 from mocapkit.track import KalmanBank, Labeler
 
-needs_core = pytest.mark.skipif(_backend.core() is None,
-                                reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)")
+needs_core = pytest.mark.skipif(
+    _backend.core() is None, reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)"
+)
 
 
 def _bank(model: str) -> KalmanBank:
@@ -49,16 +50,27 @@ def test_core_partial_update_matches_reference(model, monkeypatch):
 
 
 def _advance_states(live: Labeler) -> list[np.ndarray]:
-    return [live.active, live.miss, live.last, live.snapshot, live.prev_len,
-            live._len_frame, live._try_wait, live._next_try]
+    return [
+        live.active,
+        live.miss,
+        live.last,
+        live.snapshot,
+        live.prev_len,
+        live._len_frame,
+        live._try_wait,
+        live._next_try,
+    ]
 
 
 @needs_core
 def test_core_advance_matches_reference(monkeypatch):
     rng = np.random.default_rng(3)
     names = [f"M{k}" for k in range(8)]
-    tpl = Template("t", [Marker(n) for n in names],
-                   [Link(names[k], names[k + 1], 90.0, 110.0) for k in range(7)])
+    tpl = Template(
+        "t",
+        [Marker(n) for n in names],
+        [Link(names[k], names[k + 1], 90.0, 110.0) for k in range(7)],
+    )
     fast, ref = (Labeler([tpl], rate=100.0, identify=False) for _ in range(2))
     monkeypatch.setattr(ref, "_ext", None)
     start = rng.normal(size=(8, 3))
@@ -84,8 +96,9 @@ def test_core_advance_matches_reference(monkeypatch):
 
 @needs_core
 @pytest.mark.parametrize("drop", [2, 4])
-def test_labeler_lost_markers_same_with_core_and_fallback(make_trial, truth_identify,
-                                                          monkeypatch, drop):
+def test_labeler_lost_markers_same_with_core_and_fallback(
+    make_trial, truth_identify, monkeypatch, drop
+):
     """Occlusions send frames down the paths with lost markers: the same labels, filter
     states and bookkeeping with the C++ pieces and without."""
     trial = make_trial(300, 100.0, seed=4, n_segments=4, markers_per_segment=6)

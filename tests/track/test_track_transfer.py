@@ -21,8 +21,9 @@ from mocapkit.trial import Trial
 
 # the synthetic articulated body of the suite's top conftest (a per-folder conftest
 # shadows the name ``conftest``)
-_spec = importlib.util.spec_from_file_location("_suite_conftest",
-                                               Path(__file__).parents[1] / "conftest.py")
+_spec = importlib.util.spec_from_file_location(
+    "_suite_conftest", Path(__file__).parents[1] / "conftest.py"
+)
 _suite = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_suite)
 make_body_trial = _suite.make_body_trial
@@ -32,8 +33,12 @@ def _static_of(trial: Trial, frame: int = 0, n: int = 40, noise: float = 0.5) ->
     """A static trial: one pose of ``trial`` held for ``n`` frames, with noise (mm)."""
     rng = np.random.default_rng(3)
     pose = trial.positions[frame]
-    return Trial(pose[None] + rng.normal(scale=noise, size=(n, *pose.shape)),
-                 list(trial.labels), rate=trial.rate, units=trial.units)
+    return Trial(
+        pose[None] + rng.normal(scale=noise, size=(n, *pose.shape)),
+        list(trial.labels),
+        rate=trial.rate,
+        units=trial.units,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +73,9 @@ def test_partners_predict_a_hidden_marker(moving):
     partners = Partners.learned(pos, 4, Partners.from_reference(pos[0], 4), 1.0)
     now = pos[150].copy()
     now[5] = np.nan  # hidden now, seen at frame 100
-    pred = predict_from_partners(np.array([5]), pos[100][None], now, partners.index,
-                                 partners.weight)
+    pred = predict_from_partners(
+        np.array([5]), pos[100][None], now, partners.index, partners.weight
+    )
     assert np.linalg.norm(pred[0] - pos[150, 5]) < 1.0  # its partners are its segment
 
 
@@ -131,16 +137,34 @@ def test_label_command_calibrates_and_saves_the_template(moving, static_template
     write(case.data, raw)
     write_template([static_template], tpath)
     out, rep, saved = tmp_path / "out.trc", tmp_path / "r.json", tmp_path / "subject.toml"
-    assert main(["label", str(raw), "-t", str(tpath), "-o", str(out), "--report", str(rep),
-                 "--save-template", str(saved)]) == 0
+    assert (
+        main(
+            [
+                "label",
+                str(raw),
+                "-t",
+                str(tpath),
+                "-o",
+                str(out),
+                "--report",
+                str(rep),
+                "--save-template",
+                str(saved),
+            ]
+        )
+        == 0
+    )
     report = json.loads(rep.read_text())
     assert "calibrated" in report["stats"]
     labeled = read(out)
     assert labeled.log[-1]["params"]["calibrated"] is True
     # the figures of the report are what the output holds
     names = set(static_template.marker_names)
-    held = sum(int(np.isfinite(labeled.positions[:, k, 0]).sum())
-               for k, n in enumerate(labeled.labels) if n in names)
+    held = sum(
+        int(np.isfinite(labeled.positions[:, k, 0]).sum())
+        for k, n in enumerate(labeled.labels)
+        if n in names
+    )
     assert held == report["labeled_points"]
     # the saved template is this subject's, learned in motion: it labels the subject's
     # other captures (here another corruption of the same one)
@@ -160,15 +184,19 @@ def test_point_cloud_text_needs_a_rate(tmp_path, capsys):
     txt, tpath = tmp_path / "cloud.txt", tmp_path / "t.toml"
     write_pointcloud(corrupt(trial, build_template(trial), seed=0).data, txt)
     write_template(build_template(trial), tpath)
-    for argv in (["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d")],
-                 ["identify", str(txt), "-t", str(tpath), "-o", str(tmp_path / "i.c3d")],
-                 ["fill", str(txt), "-o", str(tmp_path / "f.c3d")]):
+    for argv in (
+        ["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d")],
+        ["identify", str(txt), "-t", str(tpath), "-o", str(tmp_path / "i.c3d")],
+        ["fill", str(txt), "-o", str(tmp_path / "f.c3d")],
+    ):
         capsys.readouterr()
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and str(txt) in err[0] and "--rate" in err[0]
-    assert main(["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d"),
-                 "--rate", "100"]) == 0
+    assert (
+        main(["label", str(txt), "-t", str(tpath), "-o", str(tmp_path / "o.c3d"), "--rate", "100"])
+        == 0
+    )
 
 
 PIG = "btkdata/Input/C3DSamples/PiG/"

@@ -16,10 +16,12 @@ from test_track_report import _board
 from mocapkit.track import label
 from mocapkit.trial import PointCloudSequence
 
-SHAPES = [np.array([[0, 0, 0], [90, 0, 0], [0, 60, 0], [70, 80, 15]], float),
-          np.array([[0, 0, 0], [100, 10, 0], [20, 75, 0], [-20, 50, 20]], float),
-          np.array([[0, 0, 0], [60, -20, 0], [80, 70, 5], [10, 95, 10]], float),
-          np.array([[0, 0, 0], [120, 0, 0], [60, 40, 0], [30, -50, 25]], float)]
+SHAPES = [
+    np.array([[0, 0, 0], [90, 0, 0], [0, 60, 0], [70, 80, 15]], float),
+    np.array([[0, 0, 0], [100, 10, 0], [20, 75, 0], [-20, 50, 20]], float),
+    np.array([[0, 0, 0], [60, -20, 0], [80, 70, 5], [10, 95, 10]], float),
+    np.array([[0, 0, 0], [120, 0, 0], [60, 40, 0], [30, -50, 25]], float),
+]
 CENTRES = np.array([[0, 0, 1000], [250, 0, 1000], [0, 250, 1000], [250, 250, 1000]], float)
 
 

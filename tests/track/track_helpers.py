@@ -13,15 +13,19 @@ from mocapkit.template import Link, Marker, Template
 from mocapkit.trial import Trial
 
 
-def segment_template(trial: Trial, name: str = "body", tolerance: float = 5.0,
-                     prefix_len: int = 2) -> Template:
+def segment_template(
+    trial: Trial, name: str = "body", tolerance: float = 5.0, prefix_len: int = 2
+) -> Template:
     """Links between markers of one segment (same ``S<k>`` label prefix) and between
     consecutive segments, with the observed min/max lengths."""
     labels = trial.labels
     links = []
     for i in range(len(labels)):
         for j in range(i + 1, len(labels)):
-            si, sj = int(labels[i][1:labels[i].index("M")]), int(labels[j][1:labels[j].index("M")])
+            si, sj = (
+                int(labels[i][1 : labels[i].index("M")]),
+                int(labels[j][1 : labels[j].index("M")]),
+            )
             if abs(si - sj) > 1:
                 continue
             d = np.linalg.norm(trial.positions[:, i] - trial.positions[:, j], axis=1)
@@ -45,8 +49,7 @@ class TruthIdentify:
         self.ids, self.tol = ids, tol
         self.calls = 0
 
-    def __call__(self, points, templates, *, instances=1, anchors=None, candidates=None,
-                 **kwargs):
+    def __call__(self, points, templates, *, instances=1, anchors=None, candidates=None, **kwargs):
         self.calls += 1
         counts = [instances] * len(templates) if isinstance(instances, int) else instances
         points = np.asarray(points).reshape(-1, 3)
@@ -66,8 +69,16 @@ class TruthIdentify:
             idx = np.full(n, -1, dtype=np.int64)
             for m, p in marks.items():
                 idx[m] = p
-            out.append(SimpleNamespace(template=t, instance=k, indices=idx, residual=0.0,
-                                       n_found=int((idx >= 0).sum()), flags=set()))
+            out.append(
+                SimpleNamespace(
+                    template=t,
+                    instance=k,
+                    indices=idx,
+                    residual=0.0,
+                    n_found=int((idx >= 0).sum()),
+                    flags=set(),
+                )
+            )
         # the caller passes only its own templates: keep what it asked for
         per = {}
         kept = []
@@ -75,10 +86,9 @@ class TruthIdentify:
             if per.get(m.template, 0) < counts[m.template]:
                 per[m.template] = per.get(m.template, 0) + 1
                 kept.append(m)
-        return SimpleNamespace(instances=kept, unassigned=np.empty(0, np.int64), flags=set(),
-                               nodes=0)
-
-
+        return SimpleNamespace(
+            instances=kept, unassigned=np.empty(0, np.int64), flags=set(), nodes=0
+        )
 
 
 def altered_identify(truth: TruthIdentify, alter):
@@ -92,4 +102,5 @@ def altered_identify(truth: TruthIdentify, alter):
         if res.instances:
             alter(res.instances[0].indices, calls["n"])
         return res
+
     return identify

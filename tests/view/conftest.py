@@ -11,6 +11,8 @@ from view_testutil import Browser, find_browser
 def browser(tmp_path_factory) -> Browser:
     exe = find_browser()
     if exe is None:
-        pytest.skip("no headless Chromium: install Debian's `chromium` package "
-                    "(apt-get install -y chromium; .ci/run does) or set MOCAPKIT_CHROMIUM")
+        pytest.skip(
+            "no headless Chromium: install Debian's `chromium` package "
+            "(apt-get install -y chromium; .ci/run does) or set MOCAPKIT_CHROMIUM"
+        )
     return Browser(exe, tmp_path_factory.mktemp("chromium-profile"))

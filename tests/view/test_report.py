@@ -17,9 +17,11 @@ from mocapkit.trial import is_unlabeled, split_subject
 from mocapkit.view import trial_links
 from mocapkit.view._quality import quality_report
 
-C3D_FILES = ["btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF_N18.c3d",
-             "mocaprecovery/data/03_rolling.c3d",
-             "btkdata/Input/C3DSamples/c3d.org/sample01/Eb015pr.c3d"]
+C3D_FILES = [
+    "btkdata/Input/C3DSamples/PiG/PiG_Motion3_FF_N18.c3d",
+    "mocaprecovery/data/03_rolling.c3d",
+    "btkdata/Input/C3DSamples/c3d.org/sample01/Eb015pr.c3d",
+]
 TRC_FILE = "btkdata/Input/TRCSamples/Gait.trc"
 TENNIS = "kineticstoolkit/data/kinematics_tennis_serve.c3d"
 
@@ -53,8 +55,10 @@ def _count_c3d(path) -> dict[str, tuple[float, list]]:
         name = labels[m].strip()
         if is_unlabeled(split_subject(name)[1]) or name in out:
             continue
-        miss = [bool(res[m, f] < 0 or np.isnan(pts[:3, m, f]).any()
-                     or (pts[:3, m, f] == 0).all()) for f in range(pts.shape[2])]
+        miss = [
+            bool(res[m, f] < 0 or np.isnan(pts[:3, m, f]).any() or (pts[:3, m, f] == 0).all())
+            for f in range(pts.shape[2])
+        ]
         out[name] = (1 - sum(miss) / len(miss), _runs(miss))
     return out
 
@@ -70,7 +74,7 @@ def _count_trc(path) -> dict[str, tuple[float, list]]:
             continue
         miss = []
         for r in rows:
-            cells = [c.strip() for c in r[2 + 3 * m:5 + 3 * m]]
+            cells = [c.strip() for c in r[2 + 3 * m : 5 + 3 * m]]
             miss.append(len(cells) < 3 or any(c in ("", "nan", "NaN") for c in cells))
         out[name] = (1 - sum(miss) / len(miss), _runs(miss))
     return out
@@ -113,7 +117,7 @@ def test_filled_gaps_carry_their_method(body_trial):
     q = quality_report(filled, trial_links(filled), fill_report=rep)
     m = q.to_dict()["markers"]
     assert m["S0M2"]["coverage"] == pytest.approx(1 - 10 / t.n_frames)
-    (start, length, method), = m["S0M2"]["gaps"]
+    ((start, length, method),) = m["S0M2"]["gaps"]
     assert (start, length) == (100, 10)
     chosen = {(g["label"], g["start"]): g["method"] for g in rep["filled"]}
     assert method == chosen[("S0M2", 100)]
@@ -167,12 +171,17 @@ def test_suspected_swap_found_real(data):
 def _strict(text: str):
     def refuse(x):
         raise ValueError(f"not strict JSON: {x}")
+
     return json.loads(text, parse_constant=refuse)
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "mocapkit.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "mocapkit.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_cli_report(data, tmp_path):
@@ -182,8 +191,9 @@ def test_cli_report(data, tmp_path):
     assert res.returncode == 0, res.stderr
     d = _strict(js.read_text())
     assert {"markers", "links", "swaps", "summary"} <= set(d)
-    assert all({"a", "b", "median_mm", "p99_dev_mm", "frames_out_of_range"} <= set(k)
-               for k in d["links"])
+    assert all(
+        {"a", "b", "median_mm", "p99_dev_mm", "frames_out_of_range"} <= set(k) for k in d["links"]
+    )
     assert all(set(v) >= {"coverage", "gaps"} for v in d["markers"].values())
     text = out.read_text()
     assert text.count("data:image/png;base64,") >= 2  # coverage and link plots
@@ -206,10 +216,13 @@ def test_cli_report_batch_folder(body_trial, tmp_path):
     outdir = tmp_path / "out"
     outdir.mkdir()
     mocapkit.io.write(body_trial, outdir / "a.trc")
-    batch = {"trials": [{"input": "in/a.trc", "output": str(outdir / "a.trc"),
-                         "status": "done"},
-                        {"input": "in/b.trc", "output": None, "status": "failed",
-                         "error": "bad"}], "summary": {}}
+    batch = {
+        "trials": [
+            {"input": "in/a.trc", "output": str(outdir / "a.trc"), "status": "done"},
+            {"input": "in/b.trc", "output": None, "status": "failed", "error": "bad"},
+        ],
+        "summary": {},
+    }
     (outdir / "batch.json").write_text(json.dumps(batch))
     js = tmp_path / "b.json"
     res = _cli("report", outdir, "-o", tmp_path / "b.html", "--json", js)

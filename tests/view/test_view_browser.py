@@ -18,8 +18,11 @@ TENNIS = "kineticstoolkit/data/kinematics_tennis_serve_nan.c3d"
 
 def _ready(dom: str) -> bool:
     body = re.search(r"<body[^>]*>", dom)
-    return body is not None and 'data-ready="1"' in body.group(0) and "data-error" not in \
-        body.group(0)
+    return (
+        body is not None
+        and 'data-ready="1"' in body.group(0)
+        and "data-error" not in body.group(0)
+    )
 
 
 def test_synthetic_page_is_ready(browser, body_trial, tmp_path):
@@ -76,7 +79,7 @@ def test_screenshot_of_real_capture_shows_markers(browser, data, tmp_path):
     colour = _coloured(img)
     hits = 0
     for _, x, y in points:
-        patch = colour[max(y - 2, 0):y + 3, max(x - 2, 0):x + 3]
+        patch = colour[max(y - 2, 0) : y + 3, max(x - 2, 0) : x + 3]
         hits += bool(patch.any())
     assert hits >= 0.9 * len(points), f"{hits} of {len(points)} markers drawn coloured"
     # and the picture is not all colour: the markers are small on a white page

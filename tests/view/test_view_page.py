@@ -108,8 +108,13 @@ def test_up_axis_guessed_for_a_tall_body(body_trial, tmp_path):
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "mocapkit.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "mocapkit.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_cli_view(data, tmp_path):
@@ -123,11 +128,14 @@ def test_cli_view(data, tmp_path):
     assert src.read_bytes() == before
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--frames", "9:3"], "--frames"),
-    (["--every", "0"], "--every"),
-    (["--up", "w"], "up axis"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--frames", "9:3"], "--frames"),
+        (["--every", "0"], "--every"),
+        (["--up", "w"], "up axis"),
+    ],
+)
 def test_cli_view_bad_options(body_trial, tmp_path, args, needle):
     src = tmp_path / "t.trc"
     mocapkit.io.write(body_trial, src)

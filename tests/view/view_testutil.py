@@ -28,13 +28,22 @@ class Browser:
         self.profile = profile
 
     def run(self, page: Path, *args: str, fragment: str = "", timeout: float = 90) -> str:
-        cmd = [self.exe, "--headless", "--no-sandbox", "--disable-gpu-sandbox",
-               "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-               '--host-resolver-rules=MAP * ~NOTFOUND', "--no-first-run",
-               "--disable-extensions", "--disable-background-networking",
-               f"--user-data-dir={self.profile}",
-               f"--window-size={WINDOW[0]},{WINDOW[1]}", *args,
-               page.resolve().as_uri() + fragment]
+        cmd = [
+            self.exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu-sandbox",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--host-resolver-rules=MAP * ~NOTFOUND",
+            "--no-first-run",
+            "--disable-extensions",
+            "--disable-background-networking",
+            f"--user-data-dir={self.profile}",
+            f"--window-size={WINDOW[0]},{WINDOW[1]}",
+            *args,
+            page.resolve().as_uri() + fragment,
+        ]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
         if res.returncode != 0:
             raise AssertionError(f"chromium failed ({res.returncode}): {res.stderr[-2000:]}")
@@ -49,7 +58,6 @@ class Browser:
         return png
 
 
-
 def page_requests(netlog: Path) -> list[str]:
     """URLs other than ``file:``/``data:`` that a page (not the browser itself) asked for,
     from a ``--log-net-log`` file: requests whose site for cookies is the local page."""
@@ -59,8 +67,9 @@ def page_requests(netlog: Path) -> list[str]:
     out = []
     for e in log["events"]:
         p = e.get("params") or {}
-        if e.get("type") != start or "file://" not in str(p.get("site_for_cookies", "")) + \
-                str(p.get("network_isolation_key", "")):
+        if e.get("type") != start or "file://" not in str(p.get("site_for_cookies", "")) + str(
+            p.get("network_isolation_key", "")
+        ):
             continue
         url = str(p.get("url", ""))
         if not url.startswith(("file:", "data:")):

@@ -26,8 +26,27 @@ from mocapkit.batch._records import (
 )
 from mocapkit.batch._task import TrialTask, process_trial
 
-__all__ = ["BATCH_JSON", "FOLDER_SUFFIXES", "STEPS", "BatchResult", "BatchSummary",
-           "FillFigures", "LabelFigures", "Manifest", "StepOptions", "TrialPath",
-           "TrialRecord", "TrialTask", "find_trials", "local_cluster", "open_client",
-           "parse_steps", "plan", "process_trial", "read_batch_json", "read_manifest", "run",
-           "write_batch_json"]
+__all__ = [
+    "BATCH_JSON",
+    "FOLDER_SUFFIXES",
+    "STEPS",
+    "BatchResult",
+    "BatchSummary",
+    "FillFigures",
+    "LabelFigures",
+    "Manifest",
+    "StepOptions",
+    "TrialPath",
+    "TrialRecord",
+    "TrialTask",
+    "find_trials",
+    "local_cluster",
+    "open_client",
+    "parse_steps",
+    "plan",
+    "process_trial",
+    "read_batch_json",
+    "read_manifest",
+    "run",
+    "write_batch_json",
+]

@@ -40,9 +40,13 @@ _WRITE_EVERY = 0.5  # s between two writes of batch.json while trials finish
 
 
 @contextlib.contextmanager
-def open_client(client=None, scheduler: str | None = None, workers: int | None = None,
-                memory_limit: str | float | None = "auto", dashboard: bool = False
-                ) -> Iterator:
+def open_client(
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    memory_limit: str | float | None = "auto",
+    dashboard: bool = False,
+) -> Iterator:
     """The Dask client to run on: ``client`` as given, one connected to ``scheduler`` (an
     address, or the file ``dask scheduler --scheduler-file`` writes), or
     a :class:`~distributed.LocalCluster` of ``workers`` processes (default: the cores),
@@ -53,13 +57,13 @@ def open_client(client=None, scheduler: str | None = None, workers: int | None =
     from distributed import Client
 
     if scheduler:
-        kw = {"scheduler_file": scheduler} if os.path.isfile(scheduler) else \
-            {"address": scheduler}
+        kw = {"scheduler_file": scheduler} if os.path.isfile(scheduler) else {"address": scheduler}
         try:
             c = Client(**kw)  # waits distributed.comm.timeouts.connect (30 s)
         except (OSError, TimeoutError) as exc:
-            raise MocapkitError(f"cannot reach the Dask scheduler at {scheduler} "
-                                f"({exc})") from None
+            raise MocapkitError(
+                f"cannot reach the Dask scheduler at {scheduler} ({exc})"
+            ) from None
         with c:
             yield c
         return
@@ -68,8 +72,9 @@ def open_client(client=None, scheduler: str | None = None, workers: int | None =
 
 
 @contextlib.contextmanager
-def local_cluster(workers: int | None = None, memory_limit: str | float | None = "auto",
-                  dashboard: bool = False) -> Iterator:
+def local_cluster(
+    workers: int | None = None, memory_limit: str | float | None = "auto", dashboard: bool = False
+) -> Iterator:
     """The :class:`~distributed.LocalCluster` of ``mocapkit batch``: ``workers`` processes
     (default: the cores) of one thread each, all on 127.0.0.1, ``memory_limit`` per worker,
     no dashboard (nor worker profiler) unless asked."""
@@ -80,13 +85,21 @@ def local_cluster(workers: int | None = None, memory_limit: str | float | None =
     # without a dashboard nobody reads the workers' statistical profiler (a stack sample
     # every 10 ms of each task); the nannies pass this setting to their workers
     profile = {"distributed.worker.profile.enabled": dashboard}
-    with (dask.config.set(profile),
-          LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                       # the scheduler's HTTP server (health, metrics) stays on 127.0.0.1
-                       # too, on a free port unless the dashboard is asked for
-                       dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
-                       scheduler_kwargs={"dashboard": dashboard},
-                       memory_limit=memory_limit, silence_logs=logging.ERROR) as cluster):
+    with (
+        dask.config.set(profile),
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            # the scheduler's HTTP server (health, metrics) stays on 127.0.0.1
+            # too, on a free port unless the dashboard is asked for
+            dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+            scheduler_kwargs={"dashboard": dashboard},
+            memory_limit=memory_limit,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
         yield cluster
 
 
@@ -110,23 +123,33 @@ def _absolute_templates(opts: StepOptions) -> StepOptions:
     return StepOptions(label, fill)
 
 
-def _check_trial(steps, opts: StepOptions, trial: TrialPath, output: Path,
-                 inputs: set[Path]) -> None:
+def _check_trial(
+    steps, opts: StepOptions, trial: TrialPath, output: Path, inputs: set[Path]
+) -> None:
     from mocapkit.fill import check_fill_options
 
     if "label" in steps and not opts.label.get("template"):
-        raise MocapkitError("no template to label with: give -t (or a template in the "
-                            "manifest)", trial.input)
+        raise MocapkitError(
+            "no template to label with: give -t (or a template in the manifest)", trial.input
+        )
     if "fill" in steps:
         check_fill_options(output, opts.fill.get("smoothing"))
     if output.resolve() in inputs:
-        raise MocapkitError("the output would overwrite this input; choose another "
-                            "output folder", trial.input)
+        raise MocapkitError(
+            "the output would overwrite this input; choose another output folder", trial.input
+        )
 
 
-def plan(inputs: Sequence | None, out_dir, steps=None, *, label: dict | None = None,
-         fill: dict | None = None, manifest: str | os.PathLike | Manifest | None = None,
-         force: bool = False) -> _Plan:
+def plan(
+    inputs: Sequence | None,
+    out_dir,
+    steps=None,
+    *,
+    label: dict | None = None,
+    fill: dict | None = None,
+    manifest: str | os.PathLike | Manifest | None = None,
+    force: bool = False,
+) -> _Plan:
     """Check everything and build the tasks; nothing is read but names and templates."""
     if manifest is not None and not isinstance(manifest, Manifest):
         manifest = read_manifest(manifest)
@@ -153,35 +176,59 @@ def plan(inputs: Sequence | None, out_dir, steps=None, *, label: dict | None = N
         _check_trial(steps, opts, trial, output, all_inputs)
         digest = options_hash(steps, opts, cache)
         prev = previous.get(str(trial.input))
-        if prev is not None and not (prev.status in (DONE, SKIPPED)
-                                     and prev.output == str(output)
-                                     and prev.options_hash == digest):
+        if prev is not None and not (
+            prev.status in (DONE, SKIPPED)
+            and prev.output == str(output)
+            and prev.options_hash == digest
+        ):
             prev = None
-        tasks.append(TrialTask(str(trial.input), str(output), steps,
-                               {s: opts.for_step(s) for s in steps}, digest, prev))
+        tasks.append(
+            TrialTask(
+                str(trial.input),
+                str(output),
+                steps,
+                {s: opts.for_step(s) for s in steps},
+                digest,
+                prev,
+            )
+        )
     return _Plan(steps, out_dir, trials, tasks)
 
 
 def _summary(records: list[TrialRecord | None], wall: float, workers: int) -> BatchSummary:
     done = [r for r in records if r is not None]
     count = {s: sum(r.status == s for r in done) for s in (DONE, FAILED, SKIPPED)}
-    return BatchSummary(total=len(records), done=count[DONE], failed=count[FAILED],
-                        skipped=count[SKIPPED], pending=len(records) - len(done),
-                        cpu_seconds=round(sum(r.cpu_seconds for r in done), 3),
-                        wall_seconds=round(wall, 3), workers=workers)
+    return BatchSummary(
+        total=len(records),
+        done=count[DONE],
+        failed=count[FAILED],
+        skipped=count[SKIPPED],
+        pending=len(records) - len(done),
+        cpu_seconds=round(sum(r.cpu_seconds for r in done), 3),
+        wall_seconds=round(wall, 3),
+        workers=workers,
+    )
 
 
 def _result(p: _Plan, records: list, t0: float, workers: int) -> BatchResult:
-    return BatchResult([r for r in records if r is not None],
-                       _summary(records, time.perf_counter() - t0, workers), list(p.steps))
+    return BatchResult(
+        [r for r in records if r is not None],
+        _summary(records, time.perf_counter() - t0, workers),
+        list(p.steps),
+    )
 
 
 def _lost(task: TrialTask, exc: BaseException) -> TrialRecord:
     """A task whose worker died (more often than Dask retries it) or that Dask refused."""
     name = type(exc).__name__
     why = "its worker died on every try" if name == "KilledWorker" else f"{name}: {exc}"
-    return TrialRecord(task.input, task.output, FAILED, error=f"{task.input}: {why}",
-                       options_hash=task.options_hash)
+    return TrialRecord(
+        task.input,
+        task.output,
+        FAILED,
+        error=f"{task.input}: {why}",
+        options_hash=task.options_hash,
+    )
 
 
 def _submit(client, tasks: list[TrialTask]) -> dict:
@@ -193,8 +240,9 @@ def _submit(client, tasks: list[TrialTask]) -> dict:
             size = os.path.getsize(task.input) >> 10
         except OSError:
             size = 0
-        fut = client.submit(process_trial, task, key=f"mocapkit-batch-{tag}-{i}",
-                            pure=False, priority=size)
+        fut = client.submit(
+            process_trial, task, key=f"mocapkit-batch-{tag}-{i}", pure=False, priority=size
+        )
         futures[fut] = i
     return futures
 
@@ -216,8 +264,13 @@ def _collect(client, p: _Plan, progress: bool, t0: float) -> BatchResult:
     futures = _submit(client, p.tasks)
     last = 0.0
     try:
-        with tqdm(total=len(p.tasks), desc="batch", unit="trial", file=sys.stderr,
-                  disable=None if progress else True) as bar:
+        with tqdm(
+            total=len(p.tasks),
+            desc="batch",
+            unit="trial",
+            file=sys.stderr,
+            disable=None if progress else True,
+        ) as bar:
             for fut in as_completed(list(futures)):
                 i = futures[fut]
                 try:
@@ -235,12 +288,22 @@ def _collect(client, p: _Plan, progress: bool, t0: float) -> BatchResult:
     return result
 
 
-def run(inputs: Sequence[str | os.PathLike] | None, out_dir: str | os.PathLike,
-        steps: str | Sequence[str] | None = None, *, label: dict | None = None,
-        fill: dict | None = None, manifest: str | os.PathLike | Manifest | None = None,
-        client=None, scheduler: str | None = None, workers: int | None = None,
-        memory_limit: str | float | None = "auto", dashboard: bool = False,
-        force: bool = False, progress: bool = True) -> BatchResult:
+def run(
+    inputs: Sequence[str | os.PathLike] | None,
+    out_dir: str | os.PathLike,
+    steps: str | Sequence[str] | None = None,
+    *,
+    label: dict | None = None,
+    fill: dict | None = None,
+    manifest: str | os.PathLike | Manifest | None = None,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    memory_limit: str | float | None = "auto",
+    dashboard: bool = False,
+    force: bool = False,
+    progress: bool = True,
+) -> BatchResult:
     """Label and fill many trials on a Dask cluster, as ``mocapkit label`` then ``mocapkit
     fill`` would one by one.
 

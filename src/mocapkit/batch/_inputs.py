@@ -71,8 +71,9 @@ def _expand(arg: str, exclude: Path | None) -> list[tuple[Path, Path]]:
         return [(f, base) for f in files]
     if path.is_file():
         if path.suffix.lower() not in _READABLE:
-            raise MocapkitError(f"unknown file type {path.suffix!r} (use .c3d, .trc, .txt or "
-                                ".csv)", arg)
+            raise MocapkitError(
+                f"unknown file type {path.suffix!r} (use .c3d, .trc, .txt or .csv)", arg
+            )
         path = path.resolve()
         return [(path, path.parent)]
     if glob.has_magic(arg):
@@ -96,8 +97,9 @@ def _expand_match(match: str, exclude: Path | None) -> list[tuple[Path, Path]]:
     return []
 
 
-def find_trials(inputs: list[str | os.PathLike], out_dir: str | os.PathLike | None = None
-                ) -> list[TrialPath]:
+def find_trials(
+    inputs: list[str | os.PathLike], out_dir: str | os.PathLike | None = None
+) -> list[TrialPath]:
     """Expand files, folders and globs into trials, in order, each file once.
 
     Parameters

@@ -58,8 +58,7 @@ class Manifest:
     folders: dict[str, StepOptions] = field(default_factory=dict)
     trials: dict[str, StepOptions] = field(default_factory=dict)
 
-    def options_for(self, rel: PurePosixPath, over: StepOptions | None = None
-                    ) -> StepOptions:
+    def options_for(self, rel: PurePosixPath, over: StepOptions | None = None) -> StepOptions:
         """Options of the trial at ``rel``: defaults, then ``over`` (the command line's),
         then its folders from the shallowest, then the trial's own."""
         opts = self.defaults if over is None else over.over(self.defaults)
@@ -98,8 +97,7 @@ def _section(table: dict, where: str, path: Path) -> StepOptions:
                 raise MocapkitError(f"{where}: {name} must be a table of options", path)
             out.for_step(key).update({_key(k): v for k, v in value.items()})
             continue
-        steps = ["label"] if key == "template" else \
-            [s for s in STEPS if key in step_keywords(s)]
+        steps = ["label"] if key == "template" else [s for s in STEPS if key in step_keywords(s)]
         if not steps:
             raise MocapkitError(f"{where}: unknown option {name!r}", path)
         for s in steps:
@@ -113,9 +111,8 @@ def _section(table: dict, where: str, path: Path) -> StepOptions:
 def _subsections(doc: dict, name: str, path: Path) -> dict[str, StepOptions]:
     tables = doc.get(name, {})
     if not isinstance(tables, dict) or not all(isinstance(v, dict) for v in tables.values()):
-        raise MocapkitError(f"[{name}.\"PATH\"] sections must be tables of options", path)
-    return {str(PurePosixPath(k)): _section(v, f"[{name}.{k!r}]", path)
-            for k, v in tables.items()}
+        raise MocapkitError(f'[{name}."PATH"] sections must be tables of options', path)
+    return {str(PurePosixPath(k)): _section(v, f"[{name}.{k!r}]", path) for k, v in tables.items()}
 
 
 def read_manifest(path: str | os.PathLike) -> Manifest:
@@ -139,9 +136,13 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         raise MocapkitError("inputs must be a list of paths or globs", path)
     steps = doc.get("steps")
     if steps is not None and not (isinstance(steps, list | str)):
-        raise MocapkitError("steps must be a list such as [\"label\", \"fill\"]", path)
+        raise MocapkitError('steps must be a list such as ["label", "fill"]', path)
     defaults = _section({k: v for k, v in doc.items() if k not in _TOP}, "top", path)
-    return Manifest(path=path, inputs=[str(path.parent / i) for i in inputs],
-                    steps=steps, defaults=defaults,
-                    folders=_subsections(doc, "folder", path),
-                    trials=_subsections(doc, "trial", path))
+    return Manifest(
+        path=path,
+        inputs=[str(path.parent / i) for i in inputs],
+        steps=steps,
+        defaults=defaults,
+        folders=_subsections(doc, "folder", path),
+        trials=_subsections(doc, "trial", path),
+    )

@@ -18,8 +18,14 @@ from mocapkit.errors import MocapkitError
 from mocapkit.fill import fill_file
 from mocapkit.track import label_file
 
-__all__ = ["STEPS", "StepOptions", "check_step_options", "options_hash", "parse_steps",
-           "step_keywords"]
+__all__ = [
+    "STEPS",
+    "StepOptions",
+    "check_step_options",
+    "options_hash",
+    "parse_steps",
+    "step_keywords",
+]
 
 # in the order they run
 STEPS: dict[str, Callable[..., dict]] = {"label": label_file, "fill": fill_file}
@@ -32,16 +38,20 @@ def parse_steps(steps: str | Iterable[str]) -> tuple[str, ...]:
     names = [n.strip() for n in names if n.strip()]
     unknown = [n for n in names if n not in STEPS]
     if unknown or not names:
-        raise MocapkitError(f"unknown steps {unknown or names!r}: use "
-                            f"{', '.join(STEPS)} (comma-separated)")
+        raise MocapkitError(
+            f"unknown steps {unknown or names!r}: use {', '.join(STEPS)} (comma-separated)"
+        )
     return tuple(s for s in STEPS if s in names)
 
 
 def step_keywords(step: str) -> dict[str, inspect.Parameter]:
     """The options a step takes, by name."""
     params = inspect.signature(STEPS[step]).parameters
-    return {n: p for n, p in params.items() if n not in _NOT_OPTIONS
-            and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    return {
+        n: p
+        for n, p in params.items()
+        if n not in _NOT_OPTIONS and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    }
 
 
 def _type_ok(value, default) -> bool:
@@ -59,17 +69,18 @@ def _type_ok(value, default) -> bool:
     return True
 
 
-def check_step_options(step: str, options: dict, where: str | os.PathLike | None = None
-                       ) -> None:
+def check_step_options(step: str, options: dict, where: str | os.PathLike | None = None) -> None:
     """Refuse an option the step does not take, or a value not of its default's type."""
     known = step_keywords(step)
     for key, value in options.items():
         if key not in known:
-            raise MocapkitError(f"unknown {step} option {key!r} (known: "
-                                f"{', '.join(sorted(known))})", where)
+            raise MocapkitError(
+                f"unknown {step} option {key!r} (known: {', '.join(sorted(known))})", where
+            )
         if not _type_ok(value, known[key].default):
-            raise MocapkitError(f"{step} option {key!r} must be like "
-                                f"{known[key].default!r}, got {value!r}", where)
+            raise MocapkitError(
+                f"{step} option {key!r} must be like {known[key].default!r}, got {value!r}", where
+            )
 
 
 @dataclass
@@ -111,7 +122,10 @@ def options_hash(steps: tuple[str, ...], options: StepOptions, cache: dict) -> s
     templates = options.label.get("template") or []
     if options.fill.get("template"):
         templates = [*templates, options.fill["template"]]
-    doc = {"steps": list(steps), **{s: options.for_step(s) for s in steps},
-           "templates": {str(Path(t)): _file_hash(t, cache) for t in templates}}
+    doc = {
+        "steps": list(steps),
+        **{s: options.for_step(s) for s in steps},
+        "templates": {str(Path(t)): _file_hash(t, cache) for t in templates},
+    }
     text = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -10,8 +10,15 @@ from pathlib import Path
 
 from mocapkit._json import to_json
 
-__all__ = ["BatchResult", "BatchSummary", "FillFigures", "LabelFigures", "TrialRecord",
-           "read_batch_json", "write_batch_json"]
+__all__ = [
+    "BatchResult",
+    "BatchSummary",
+    "FillFigures",
+    "LabelFigures",
+    "TrialRecord",
+    "read_batch_json",
+    "write_batch_json",
+]
 
 DONE, FAILED, SKIPPED = "done", "failed", "skipped"
 BATCH_JSON = "batch.json"
@@ -45,9 +52,13 @@ class FillFigures:
 
     @classmethod
     def from_report(cls, report: dict) -> FillFigures:
-        return cls(gaps=report["n_gaps"], gaps_filled=report["gaps_filled"],
-                   gaps_left=report["gaps_left"], samples_filled=report["samples_filled"],
-                   seconds=report["seconds"])
+        return cls(
+            gaps=report["n_gaps"],
+            gaps_filled=report["gaps_filled"],
+            gaps_left=report["gaps_left"],
+            samples_filled=report["samples_filled"],
+            seconds=report["seconds"],
+        )
 
 
 @dataclass
@@ -127,8 +138,11 @@ class BatchResult:
         return [t for t in self.trials if t.status == FAILED]
 
     def to_dict(self) -> dict:
-        return {"steps": list(self.steps), "trials": [asdict(t) for t in self.trials],
-                "summary": asdict(self.summary)}
+        return {
+            "steps": list(self.steps),
+            "trials": [asdict(t) for t in self.trials],
+            "summary": asdict(self.summary),
+        }
 
 
 def write_batch_json(result: BatchResult, path: str | os.PathLike) -> None:

@@ -97,16 +97,25 @@ def process_trial(task: TrialTask) -> TrialRecord:
     TrialRecord
     """
     t0, c0 = time.perf_counter(), time.process_time()
-    rec = TrialRecord(input=task.input, output=task.output, status=FAILED,
-                      worker=_worker_address(), options_hash=task.options_hash)
+    rec = TrialRecord(
+        input=task.input,
+        output=task.output,
+        status=FAILED,
+        worker=_worker_address(),
+        options_hash=task.options_hash,
+    )
     try:
         rec.input_hash = sha256_file(task.input)
         prev = task.previous
-        if prev is not None and prev.input_hash == rec.input_hash \
-                and os.path.isfile(task.output):
-            return replace(prev, status=SKIPPED, error=None, worker=rec.worker,
-                           seconds=time.perf_counter() - t0,
-                           cpu_seconds=time.process_time() - c0)
+        if prev is not None and prev.input_hash == rec.input_hash and os.path.isfile(task.output):
+            return replace(
+                prev,
+                status=SKIPPED,
+                error=None,
+                worker=rec.worker,
+                seconds=time.perf_counter() - t0,
+                cpu_seconds=time.process_time() - c0,
+            )
         Path(task.output).parent.mkdir(parents=True, exist_ok=True)
         tmpdir = Path(tempfile.mkdtemp(prefix="mocapkit-batch-"))
         try:

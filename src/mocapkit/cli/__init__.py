@@ -46,9 +46,21 @@ def _add_eval(sub) -> None:
 
 
 # -- subcommands register here, in the order `mocapkit --help` lists them -----------------
-_ADDERS: list[Callable] = [_add_info, _add_convert, _add_eval, _add_template, _add_train,
-                           _add_fill, _add_label, _add_identify, _add_view, _add_report,
-                           _add_batch, _add_live, _add_demo]
+_ADDERS: list[Callable] = [
+    _add_info,
+    _add_convert,
+    _add_eval,
+    _add_template,
+    _add_train,
+    _add_fill,
+    _add_label,
+    _add_identify,
+    _add_view,
+    _add_report,
+    _add_batch,
+    _add_live,
+    _add_demo,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -87,8 +99,7 @@ def check_paths(args: argparse.Namespace) -> None:
             continue
         out = Path(value)
         if out.resolve() in inputs:
-            raise MocapkitError("refusing to overwrite an input file; choose another output",
-                                out)
+            raise MocapkitError("refusing to overwrite an input file; choose another output", out)
         if out.resolve() in seen:
             raise MocapkitError(f"--{key} and --{seen[out.resolve()]} name the same file", out)
         seen[out.resolve()] = key
@@ -162,8 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("MOCAPKIT_DEBUG"):
             raise
         where = _main_input(args)
-        print(f"mocapkit {args.command}: {where + ': ' if where else ''}input nested too "
-              "deeply to read", file=sys.stderr)
+        print(
+            f"mocapkit {args.command}: {where + ': ' if where else ''}input nested too "
+            "deeply to read",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("mocapkit: interrupted", file=sys.stderr)

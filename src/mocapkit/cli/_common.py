@@ -39,7 +39,11 @@ def step_options(func, args, **renamed) -> dict:
 
 
 def _pointcloud_options(p) -> None:
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
-                   help="frame rate of a point-cloud text input (required for one: the "
-                        "text stores none)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="frame rate of a point-cloud text input (required for one: the text stores none)",
+    )
     p.add_argument("--units", default="mm", help="units of a point-cloud text input")

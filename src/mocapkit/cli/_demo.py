@@ -22,8 +22,16 @@ HIDDEN = 5  # markers occluded in every frame
 GHOSTS = 3  # ghost points in every frame
 MATCH_MM = 0.01  # a labeled point is the true marker's point within this (float32 C3D)
 
-OUTPUTS = ("template.toml", "raw.c3d", "labeled.c3d", "filled.c3d", "label.json",
-           "fill.json", "view.html", "report.html")
+OUTPUTS = (
+    "template.toml",
+    "raw.c3d",
+    "labeled.c3d",
+    "filled.c3d",
+    "label.json",
+    "fill.json",
+    "view.html",
+    "report.html",
+)
 
 
 @contextmanager
@@ -76,8 +84,12 @@ def score_labels(labeled, truth, raw, names: list[str]) -> dict:
         if len(pts):
             in_raw[f] = (np.abs(true[f][:, None] - pts[None]).max(axis=2) <= tol).any(axis=1)
     n = int(in_raw.sum())
-    out = {"points": n, "right": int((held & same).sum()), "wrong": int((held & ~same).sum()),
-           "missing": int((in_raw & ~held).sum())}
+    out = {
+        "points": n,
+        "right": int((held & same).sum()),
+        "wrong": int((held & ~same).sum()),
+        "missing": int((in_raw & ~held).sum()),
+    }
     for key in ("right", "wrong", "missing"):
         out[f"{key}_rate"] = out[key] / max(n, 1)
     return out
@@ -89,10 +101,19 @@ def _pages(out: Path, times: dict) -> list[str]:
     from mocapkit.cli import build_parser
 
     tpl, filled = str(out / "template.toml"), str(out / "filled.c3d")
-    commands = [["view", filled, "-o", str(out / "view.html"), "-t", tpl],
-                ["report", filled, "-o", str(out / "report.html"),
-                 "--fill-report", str(out / "fill.json"),
-                 "--label-report", str(out / "label.json")]]
+    commands = [
+        ["view", filled, "-o", str(out / "view.html"), "-t", tpl],
+        [
+            "report",
+            filled,
+            "-o",
+            str(out / "report.html"),
+            "--fill-report",
+            str(out / "fill.json"),
+            "--label-report",
+            str(out / "label.json"),
+        ],
+    ]
     with _step("pages", times):
         for argv in commands:
             args = build_parser().parse_args(argv)
@@ -111,10 +132,10 @@ def _fill(labeled_path: Path, output: Path, template, progress: bool) -> dict:
 
     trial = read(labeled_path).select(template.marker_names)
     n_gaps = len(find_gaps(trial.missing, interior=True))
-    with tqdm(total=n_gaps, desc="fill", unit="gap", file=sys.stderr,
-              disable=None if progress else True) as bar:
-        filled, report = fill(trial, method="auto", template=[template],
-                              progress=bar.update)
+    with tqdm(
+        total=n_gaps, desc="fill", unit="gap", file=sys.stderr, disable=None if progress else True
+    ) as bar:
+        filled, report = fill(trial, method="auto", template=[template], progress=bar.update)
     write(filled, output)
     report.update(input=str(labeled_path), output=str(output))
     return report
@@ -149,10 +170,12 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict:
         # identify_by_parts scores plates with no pair in range as the mean of nothing
         # (identify/_hierarchy.py _shape_error): harmless, said twice on this sample
         warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
-        warnings.filterwarnings("ignore", "invalid value encountered in scalar divide",
-                                RuntimeWarning)
-        label_report = label_file(out / "raw.c3d", out / "labeled.c3d",
-                                  [out / "template.toml"], progress=progress)
+        warnings.filterwarnings(
+            "ignore", "invalid value encountered in scalar divide", RuntimeWarning
+        )
+        label_report = label_file(
+            out / "raw.c3d", out / "labeled.c3d", [out / "template.toml"], progress=progress
+        )
     write_report(label_report, str(out / "label.json"))
     times["label"] = time.perf_counter() - t0
     t0 = time.perf_counter()  # 4. fill the template's markers, method auto
@@ -161,14 +184,23 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict:
     times["fill"] = time.perf_counter() - t0
     _pages(out, times)  # 5. the 3D player and the quality report
     with _step("score", times):  # against the walk's own labels, from labeled.c3d
-        accuracy = score_labels(read(out / "labeled.c3d"), motion, read(out / "raw.c3d"),
-                                list(template.marker_names))
+        accuracy = score_labels(
+            read(out / "labeled.c3d"), motion, read(out / "raw.c3d"), list(template.marker_names)
+        )
     times["total"] = time.perf_counter() - t_start
-    return {"out_dir": str(out), "sample": {k: str(v) for k, v in sample.items()},
-            "static_frames": static.n_frames, "motion_frames": motion.n_frames,
-            "markers": template.n_markers, "links": len(template.links),
-            "raw_points": int(len(case.truth)), "times": times, "accuracy": accuracy,
-            "label": label_report, "fill": fill_report}
+    return {
+        "out_dir": str(out),
+        "sample": {k: str(v) for k, v in sample.items()},
+        "static_frames": static.n_frames,
+        "motion_frames": motion.n_frames,
+        "markers": template.n_markers,
+        "links": len(template.links),
+        "raw_points": int(len(case.truth)),
+        "times": times,
+        "accuracy": accuracy,
+        "label": label_report,
+        "fill": fill_report,
+    }
 
 
 def _pct(k: int, n: int) -> str:
@@ -193,8 +225,7 @@ def summary(res: dict) -> str:
         f"  4 fill     {t['fill']:6.2f} s  {fil['gaps_filled']} of {fil['n_gaps']} gaps "
         f"filled (method auto), {left} left{ends}",
         f"  5 pages    {t['pages']:6.2f} s  view.html, report.html",
-        f"labels in labeled.c3d vs the walk's own, of {a['points']:,} marker points in "
-        "raw.c3d:",
+        f"labels in labeled.c3d vs the walk's own, of {a['points']:,} marker points in raw.c3d:",
         f"  right {_pct(a['right'], a['points'])}   wrong {_pct(a['wrong'], a['points'])}"
         f"   missing {_pct(a['missing'], a['points'])}",
         f"wrote {', '.join(OUTPUTS)} in {t['total']:.1f} s",
@@ -209,9 +240,17 @@ def _demo(args) -> int:
 
 
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="clean the sample capture shipped with mocapkit: "
-                                    "template, label, fill, view, report, and the accuracy")
-    p.add_argument("-o", "--output-dir", dest="out_dir", default="mocapkit-demo",
-                   metavar="DIR",
-                   help="folder for the outputs, created if absent (./mocapkit-demo)")
+    p = sub.add_parser(
+        "demo",
+        help="clean the sample capture shipped with mocapkit: "
+        "template, label, fill, view, report, and the accuracy",
+    )
+    p.add_argument(
+        "-o",
+        "--output-dir",
+        dest="out_dir",
+        default="mocapkit-demo",
+        metavar="DIR",
+        help="folder for the outputs, created if absent (./mocapkit-demo)",
+    )
     p.set_defaults(func=_demo)

@@ -28,27 +28,47 @@ def _label(args) -> int:
     check_instances(args.subjects, args.input)
     report = label_file(args.input, args.output, **step_options(label_file, args))
     write_report(report, args.report)
-    print(f"labeled {report['labeled_points']}/{report['points']} points in "
-          f"{report['frames']} frames; RF {report['rf']:.4f}; "
-          f"{report['swaps_repaired']} swaps repaired; {report['fps']:.0f} frames/s",
-          file=sys.stderr)
+    print(
+        f"labeled {report['labeled_points']}/{report['points']} points in "
+        f"{report['frames']} frames; RF {report['rf']:.4f}; "
+        f"{report['swaps_repaired']} swaps repaired; {report['fps']:.0f} frames/s",
+        file=sys.stderr,
+    )
     return 0
 
 
 def _label_arguments(p) -> None:
-    p.add_argument("--model", choices=("cv", "ca"), default="cv",
-                   help="Kalman motion model: constant velocity or acceleration (cv)")
-    p.add_argument("--acceleration", type=float, default=None, metavar="M_S2",
-                   help="1-sigma reachable acceleration in m/s^2 (120)")
-    p.add_argument("--budget", type=int, default=None,
-                   help="search nodes per identification (default of mocapkit.identify)")
+    p.add_argument(
+        "--model",
+        choices=("cv", "ca"),
+        default="cv",
+        help="Kalman motion model: constant velocity or acceleration (cv)",
+    )
+    p.add_argument(
+        "--acceleration",
+        type=float,
+        default=None,
+        metavar="M_S2",
+        help="1-sigma reachable acceleration in m/s^2 (120)",
+    )
+    p.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="search nodes per identification (default of mocapkit.identify)",
+    )
 
 
 def _add_label(sub) -> None:
     p = sub.add_parser("label", help="label markers over time (tracking + identification)")
     p.add_argument("input", help="C3D/TRC trajectories (labeled or not) or point-cloud text")
-    p.add_argument("-t", "--template", action="append", required=True,
-                   help="template file (repeat for several); a labeled C3D/TRC is learned")
+    p.add_argument(
+        "-t",
+        "--template",
+        action="append",
+        required=True,
+        help="template file (repeat for several); a labeled C3D/TRC is learned",
+    )
     p.add_argument("-o", "--output", required=True, help="labeled C3D/TRC")
     p.add_argument("--report", default=None, help="write a JSON report here")
     _label_step_arguments(p)
@@ -58,26 +78,45 @@ def _add_label(sub) -> None:
 def _label_step_arguments(p) -> None:
     """The options of the labeling step (all but input, -t, -o, --report): `mocapkit
     batch` takes them too and passes them, by name, to :func:`mocapkit.track.label_file`."""
-    p.add_argument("--subjects", type=int, default=1,
-                   help="instances of each template (subjects wearing it), default 1")
-    p.add_argument("--forward-only", action="store_true",
-                   help="no backward pass (what the streaming Labeler gives)")
-    p.add_argument("--calibrate", choices=("auto", "yes", "no"), default="auto",
-                   help="label by the template's reference pose and learn this subject's "
-                        "geometry from the frames labeled, pass after pass (label, "
-                        "calibrate, relabel): for a template from a static trial, a system "
-                        "file, another part of the capture or another subject. auto: when "
-                        "labeling with the template's own link ranges labels less than "
-                        "half of its marker-frames (default auto)")
-    p.add_argument("--save-template", default=None, metavar="T.toml",
-                   help="write the template learned from the labeled output (this "
-                        "subject's, for the subject's other trials)")
-    p.add_argument("--adapt", choices=("auto", "yes", "no"), default="auto",
-                   help="without calibration: calibrate a template learned on another "
-                        "subject by its marker plates (rigid groups) found alone, the links "
-                        "between them taken loosely, and the link ranges re-learned from "
-                        "those frames; markers rarely found are left out. auto: when the "
-                        "template finds nothing in a few probe frames (default auto)")
+    p.add_argument(
+        "--subjects",
+        type=int,
+        default=1,
+        help="instances of each template (subjects wearing it), default 1",
+    )
+    p.add_argument(
+        "--forward-only",
+        action="store_true",
+        help="no backward pass (what the streaming Labeler gives)",
+    )
+    p.add_argument(
+        "--calibrate",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="label by the template's reference pose and learn this subject's "
+        "geometry from the frames labeled, pass after pass (label, "
+        "calibrate, relabel): for a template from a static trial, a system "
+        "file, another part of the capture or another subject. auto: when "
+        "labeling with the template's own link ranges labels less than "
+        "half of its marker-frames (default auto)",
+    )
+    p.add_argument(
+        "--save-template",
+        default=None,
+        metavar="T.toml",
+        help="write the template learned from the labeled output (this "
+        "subject's, for the subject's other trials)",
+    )
+    p.add_argument(
+        "--adapt",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="without calibration: calibrate a template learned on another "
+        "subject by its marker plates (rigid groups) found alone, the links "
+        "between them taken loosely, and the link ranges re-learned from "
+        "those frames; markers rarely found are left out. auto: when the "
+        "template finds nothing in a few probe frames (default auto)",
+    )
     _label_arguments(p)
     _pointcloud_options(p)
 
@@ -90,9 +129,16 @@ def _eval_label(args) -> int:
     truth = read(args.truth)
     templates = _label_templates(args.template) if args.template else build_template(truth)
     mode = "fragment" if args.fragment else "shuffle"
-    result = evaluate_labeling(truth, templates, ghosts=args.ghosts, drop=args.drop,
-                               mode=mode, noise=args.noise, seed=args.seed,
-                               **_label_options(args))
+    result = evaluate_labeling(
+        truth,
+        templates,
+        ghosts=args.ghosts,
+        drop=args.drop,
+        mode=mode,
+        noise=args.noise,
+        seed=args.seed,
+        **_label_options(args),
+    )
     result.update(truth=str(args.truth), templates=[t.name for t in templates])
     if args.tolerance_sweep:
         result["rf_vs_tolerance"] = rf_vs_tolerance(truth, templates[0], seed=args.seed)
@@ -106,22 +152,40 @@ def _eval_label(args) -> int:
 def _add_eval_label(evsub) -> None:
     p = evsub.add_parser("label", help="strip labels, corrupt, relabel and score")
     p.add_argument("truth", metavar="TRUTH", help="labeled C3D/TRC")
-    p.add_argument("-t", "--template", action="append", default=None,
-                   help="template file (default: learned from TRUTH)")
+    p.add_argument(
+        "-t",
+        "--template",
+        action="append",
+        default=None,
+        help="template file (default: learned from TRUTH)",
+    )
     p.add_argument("--ghosts", type=int, default=3, help="ghost points per frame (3)")
     p.add_argument("--drop", type=int, default=5, help="markers occluded per frame (5)")
     how = p.add_mutually_exclusive_group()
-    how.add_argument("--shuffle", action="store_true",
-                     help="shuffle the points of every frame (default)")
-    how.add_argument("--fragment", action="store_true",
-                     help="cut trajectories into unlabeled fragments instead")
-    p.add_argument("--noise", type=float, default=0.0, metavar="MM",
-                   help="Gaussian noise added to every coordinate, mm")
+    how.add_argument(
+        "--shuffle", action="store_true", help="shuffle the points of every frame (default)"
+    )
+    how.add_argument(
+        "--fragment", action="store_true", help="cut trajectories into unlabeled fragments instead"
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="MM",
+        help="Gaussian noise added to every coordinate, mm",
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tolerance-sweep", action="store_true",
-                   help="also RF against link tolerance 2-40 mm (seed Fig. 11)")
-    p.add_argument("--points-sweep", action="store_true",
-                   help="also RF against 40-200 points with several instances (Table 12)")
+    p.add_argument(
+        "--tolerance-sweep",
+        action="store_true",
+        help="also RF against link tolerance 2-40 mm (seed Fig. 11)",
+    )
+    p.add_argument(
+        "--points-sweep",
+        action="store_true",
+        help="also RF against 40-200 points with several instances (Table 12)",
+    )
     p.add_argument("--json", default=None, help="write the results here too")
     _label_arguments(p)
     p.set_defaults(func=_eval_label)
@@ -137,10 +201,15 @@ def _identify(args) -> int:
     frames = read_frames(args.frames, rate=args.rate, units=args.units)
     templates = [t for path in args.template for t in read_template(path)]
     check_label_sizes(frames, templates, args.instances, args.frames)
-    trial, report = identify_frames(frames, templates, instances=args.instances,
-                                    tolerance=args.tolerance,
-                                    learn_reference=args.learn_reference, progress=True,
-                                    ambiguous=args.ambiguous)
+    trial, report = identify_frames(
+        frames,
+        templates,
+        instances=args.instances,
+        tolerance=args.tolerance,
+        learn_reference=args.learn_reference,
+        progress=True,
+        ambiguous=args.ambiguous,
+    )
     write(trial, args.output)
     report.update(input=str(args.frames), output=str(args.output))
     write_report(report, args.report)
@@ -150,18 +219,32 @@ def _identify(args) -> int:
 def _add_identify(sub) -> None:
     p = sub.add_parser("identify", help="label every frame alone by template graph matching")
     p.add_argument("frames", metavar="FRAMES", help="points of each frame (labels ignored)")
-    p.add_argument("-t", "--template", action="append", required=True,
-                   help="template file (repeat for several)")
+    p.add_argument(
+        "-t",
+        "--template",
+        action="append",
+        required=True,
+        help="template file (repeat for several)",
+    )
     p.add_argument("-o", "--output", required=True, help="labeled output (.c3d, .trc)")
     p.add_argument("--report", help="JSON: per-frame flags, identified share, timing")
     p.add_argument("--tolerance", type=float, help="absolute link tolerance in mm")
     p.add_argument("--instances", type=int, default=1, help="most instances per template")
-    p.add_argument("--learn-reference", type=int, default=0, metavar="N",
-                   help="learn reference poses from the first N frames first")
-    p.add_argument("--ambiguous", choices=("label", "leave"), default="label",
-                   help="an instance that another labeling fits as well (a near-symmetric "
-                        "board): label it by one deterministic choice, kept consistent "
-                        "from frame to frame, or leave those markers unlabeled; either way "
-                        "the frame is listed in the report's ambiguous_frames (label)")
+    p.add_argument(
+        "--learn-reference",
+        type=int,
+        default=0,
+        metavar="N",
+        help="learn reference poses from the first N frames first",
+    )
+    p.add_argument(
+        "--ambiguous",
+        choices=("label", "leave"),
+        default="label",
+        help="an instance that another labeling fits as well (a near-symmetric "
+        "board): label it by one deterministic choice, kept consistent "
+        "from frame to frame, or leave those markers unlabeled; either way "
+        "the frame is listed in the report's ambiguous_frames (label)",
+    )
     _pointcloud_options(p)
     p.set_defaults(func=_identify)

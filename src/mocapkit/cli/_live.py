@@ -17,21 +17,31 @@ def _live(args) -> int:
 
     templates = _label_templates(args.template)
     source = open_source(args.source, timeout=args.timeout)
-    if args.output and isinstance(source, FileSource) and \
-            Path(args.output).resolve() == Path(source.data).resolve():
-        raise MocapkitError("refusing to overwrite the input file; choose another output",
-                            args.output)
+    if (
+        args.output
+        and isinstance(source, FileSource)
+        and Path(args.output).resolve() == Path(source.data).resolve()
+    ):
+        raise MocapkitError(
+            "refusing to overwrite the input file; choose another output", args.output
+        )
     publisher = Publisher(args.publish).start() if args.publish else None
     if publisher is not None:
         print(f"mocapkit live: publishing on {publisher.url}", file=sys.stderr)
     print(f"mocapkit live: labeling {source.url}; Ctrl-C stops", file=sys.stderr)
     try:
-        res = run_live(source, templates, args.subjects, max_frames=args.frames,
-                       publisher=publisher, queue_size=args.queue,
-                       record=args.output is not None,
-                       interim=args.interim / 1000.0 if args.interim > 0 else None,
-                       lsl=args.publish_lsl,
-                       **_label_options(args))
+        res = run_live(
+            source,
+            templates,
+            args.subjects,
+            max_frames=args.frames,
+            publisher=publisher,
+            queue_size=args.queue,
+            record=args.output is not None,
+            interim=args.interim / 1000.0 if args.interim > 0 else None,
+            lsl=args.publish_lsl,
+            **_label_options(args),
+        )
     finally:
         if publisher is not None:
             publisher.close()
@@ -54,8 +64,7 @@ def _write_outputs(res, args) -> str:
             write(out, args.output)
             kept = f"; the {res.frames_labeled} frames labeled are in {args.output}"
         else:
-            print(f"mocapkit live: no frame came, {args.output} not written",
-                  file=sys.stderr)
+            print(f"mocapkit live: no frame came, {args.output} not written", file=sys.stderr)
     report = res.report()
     report.update(output=args.output, templates=[t.name for t in res.templates])
     write_report(report, args.report)
@@ -64,12 +73,14 @@ def _write_outputs(res, args) -> str:
 
 def _say(res) -> None:
     lat = res.latency.summary()
-    timing = f"; latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms" \
-        if lat["frames"] else ""
+    timing = f"; latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms" if lat["frames"] else ""
     end = {"interrupted": " (stopped by Ctrl-C)", "frames": " (--frames reached)"}
-    print(f"mocapkit live: labeled {res.frames_labeled} of {res.frames_received} frames "
-          f"({res.frames_dropped} dropped) at {res.info.rate:g} Hz{end.get(res.reason, '')}"
-          f"; RF {res.rf:.4f}{timing}", file=sys.stderr)
+    print(
+        f"mocapkit live: labeled {res.frames_labeled} of {res.frames_received} frames "
+        f"({res.frames_dropped} dropped) at {res.info.rate:g} Hz{end.get(res.reason, '')}"
+        f"; RF {res.rf:.4f}{timing}",
+        file=sys.stderr,
+    )
 
 
 def _positive_int(text: str) -> int:
@@ -85,36 +96,84 @@ def _positive_int(text: str) -> int:
 
 
 def _add_live_parser(sub) -> None:
-    p = sub.add_parser("live", help="label a running capture as it streams (QTM real-time "
-                                    "protocol, NatNet, or a file paced at its rate)")
-    p.add_argument("source", metavar="SOURCE",
-                   help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres], "
-                        "natnet://HOST[:PORT][?rate=HZ], lsl://NAME[?rate=HZ&units=mm] or "
-                        "file://PATH[?rate=HZ&speed=X]")
-    p.add_argument("-t", "--template", action="append", required=True,
-                   help="template file (repeat for several); a labeled C3D/TRC is learned")
-    p.add_argument("--subjects", type=int, default=1,
-                   help="instances of each template (subjects wearing it), default 1")
-    p.add_argument("-o", "--output", default=None,
-                   help="write the labeled stream here (C3D/TRC) when it ends or on Ctrl-C")
-    p.add_argument("--report", default=None,
-                   help="JSON: frames received/dropped, latency, labeler statistics")
-    p.add_argument("--frames", type=_positive_int, default=None, metavar="N",
-                   help="stop after labeling N frames")
-    p.add_argument("--publish", default=None, metavar="ws://HOST:PORT",
-                   help="send each labeled frame as JSON to websocket clients")
-    p.add_argument("--publish-lsl", default=None, metavar="NAME",
-                   help="publish each labeled frame as a Lab Streaming Layer stream (x, y, "
-                        "z of every marker; needs pylsl: pip install 'mocapkit[lsl]')")
-    p.add_argument("--queue", type=_positive_int, default=None, metavar="N",
-                   help="frames waiting for the labeler at most; the oldest are dropped "
-                        "(and counted) beyond (default: half a second of frames)")
-    p.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                   help="seconds to wait for the connection and each answer (5); for "
-                        "natnet also the silence after frames that ends in 'lost'")
-    p.add_argument("--interim", type=float, default=1.0, metavar="MS",
-                   help="a frame the labeler has not labeled this many ms after it came "
-                        "goes out labeled by its trajectory ids (1; 0: always wait)")
+    p = sub.add_parser(
+        "live",
+        help="label a running capture as it streams (QTM real-time "
+        "protocol, NatNet, or a file paced at its rate)",
+    )
+    p.add_argument(
+        "source",
+        metavar="SOURCE",
+        help="qtm://HOST[:PORT][?component=3dnolabels|3dnolabelsres], "
+        "natnet://HOST[:PORT][?rate=HZ], lsl://NAME[?rate=HZ&units=mm] or "
+        "file://PATH[?rate=HZ&speed=X]",
+    )
+    p.add_argument(
+        "-t",
+        "--template",
+        action="append",
+        required=True,
+        help="template file (repeat for several); a labeled C3D/TRC is learned",
+    )
+    p.add_argument(
+        "--subjects",
+        type=int,
+        default=1,
+        help="instances of each template (subjects wearing it), default 1",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        help="write the labeled stream here (C3D/TRC) when it ends or on Ctrl-C",
+    )
+    p.add_argument(
+        "--report", default=None, help="JSON: frames received/dropped, latency, labeler statistics"
+    )
+    p.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="stop after labeling N frames",
+    )
+    p.add_argument(
+        "--publish",
+        default=None,
+        metavar="ws://HOST:PORT",
+        help="send each labeled frame as JSON to websocket clients",
+    )
+    p.add_argument(
+        "--publish-lsl",
+        default=None,
+        metavar="NAME",
+        help="publish each labeled frame as a Lab Streaming Layer stream (x, y, "
+        "z of every marker; needs pylsl: pip install 'mocapkit[lsl]')",
+    )
+    p.add_argument(
+        "--queue",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="frames waiting for the labeler at most; the oldest are dropped "
+        "(and counted) beyond (default: half a second of frames)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="seconds to wait for the connection and each answer (5); for "
+        "natnet also the silence after frames that ends in 'lost'",
+    )
+    p.add_argument(
+        "--interim",
+        type=float,
+        default=1.0,
+        metavar="MS",
+        help="a frame the labeler has not labeled this many ms after it came "
+        "goes out labeled by its trajectory ids (1; 0: always wait)",
+    )
     _label_arguments(p)
     p.set_defaults(func=_live)
 
@@ -134,20 +193,29 @@ def _replay(args) -> int:
     trial = read(path, rate=args.rate or 100.0, units=args.units)
     if args.protocol == "natnet":
         return _replay_natnet(trial, path, args)
-    server = ReplayServer(trial, rate=args.rate, host=args.host,
-                          port=22223 if args.port is None else args.port, loop=args.loop)
+    server = ReplayServer(
+        trial,
+        rate=args.rate,
+        host=args.host,
+        port=22223 if args.port is None else args.port,
+        loop=args.loop,
+    )
 
     async def serve() -> None:
         # SIGTERM cancels the serving task inside the loop (raised from a signal handler
         # anywhere else, it can land where the loop's shutdown then waits on a streaming
         # thread)
-        asyncio.get_running_loop().add_signal_handler(signal.SIGTERM,
-                                                      asyncio.current_task().cancel)
+        asyncio.get_running_loop().add_signal_handler(
+            signal.SIGTERM, asyncio.current_task().cancel
+        )
         await server.open()
-        print(f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
-              f"{server.rate:g} Hz, {len(server.labels)} labeled markers) on "
-              f"qtm://{server.host}:{server.port}; Ctrl-C stops", file=sys.stderr,
-              flush=True)
+        print(
+            f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
+            f"{server.rate:g} Hz, {len(server.labels)} labeled markers) on "
+            f"qtm://{server.host}:{server.port}; Ctrl-C stops",
+            file=sys.stderr,
+            flush=True,
+        )
         await server.serve_forever()
 
     try:
@@ -167,17 +235,26 @@ def _replay_natnet(trial, path: Path, args) -> int:
 
     from mocapkit.live import NatNetReplayServer
 
-    server = NatNetReplayServer(trial, rate=args.rate, host=args.host,
-                                port=1510 if args.port is None else args.port,
-                                loop=args.loop, multicast=args.multicast,
-                                data_port=args.data_port)
+    server = NatNetReplayServer(
+        trial,
+        rate=args.rate,
+        host=args.host,
+        port=1510 if args.port is None else args.port,
+        loop=args.loop,
+        multicast=args.multicast,
+        data_port=args.data_port,
+    )
     stop, why = threading.Event(), []
     signal.signal(signal.SIGTERM, lambda *_: (why.append("term"), stop.set()))
     with server:
-        print(f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
-              f"{server.rate:g} Hz) on natnet://{server.host}:{server.port}"
-              f"{f' (frames to {args.multicast}:{args.data_port})' if args.multicast else ''}"
-              "; Ctrl-C stops", file=sys.stderr, flush=True)
+        print(
+            f"mocapkit replay: serving {path.name} ({server.n_frames} frames, "
+            f"{server.rate:g} Hz) on natnet://{server.host}:{server.port}"
+            f"{f' (frames to {args.multicast}:{args.data_port})' if args.multicast else ''}"
+            "; Ctrl-C stops",
+            file=sys.stderr,
+            flush=True,
+        )
         try:
             while not stop.wait(0.5):
                 pass
@@ -189,25 +266,44 @@ def _replay_natnet(trial, path: Path, args) -> int:
 
 
 def _add_replay_parser(sub) -> None:
-    p = sub.add_parser("replay", help="serve a recorded capture over the QTM real-time "
-                                      "protocol or NatNet (to test live labeling without "
-                                      "a system)")
+    p = sub.add_parser(
+        "replay",
+        help="serve a recorded capture over the QTM real-time "
+        "protocol or NatNet (to test live labeling without "
+        "a system)",
+    )
     p.add_argument("input", help="C3D/TRC trajectories or point-cloud text")
-    p.add_argument("--protocol", choices=("qtm", "natnet"), default="qtm",
-                   help="QTM's real-time protocol (TCP, default) or OptiTrack's NatNet "
-                        "(UDP)")
-    p.add_argument("--port", type=int, default=None,
-                   help="TCP port for qtm (default 22223, QTM's), UDP command port for "
-                        "natnet (default 1510, Motive's); 0: any free port")
-    p.add_argument("--multicast", default=None, metavar="GROUP",
-                   help="natnet: send frames to this multicast group (e.g. 239.255.42.99) "
-                        "instead of to each client")
-    p.add_argument("--data-port", type=int, default=1511,
-                   help="natnet: the multicast data port (1511)")
+    p.add_argument(
+        "--protocol",
+        choices=("qtm", "natnet"),
+        default="qtm",
+        help="QTM's real-time protocol (TCP, default) or OptiTrack's NatNet (UDP)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help="TCP port for qtm (default 22223, QTM's), UDP command port for "
+        "natnet (default 1510, Motive's); 0: any free port",
+    )
+    p.add_argument(
+        "--multicast",
+        default=None,
+        metavar="GROUP",
+        help="natnet: send frames to this multicast group (e.g. 239.255.42.99) "
+        "instead of to each client",
+    )
+    p.add_argument(
+        "--data-port", type=int, default=1511, help="natnet: the multicast data port (1511)"
+    )
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
-                   help="frames per second (default the file's; required for point-cloud "
-                        "text)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="frames per second (default the file's; required for point-cloud text)",
+    )
     p.add_argument("--loop", action="store_true", help="start over at the end, forever")
     p.add_argument("--units", default="mm", help="units of a point-cloud text input")
     p.set_defaults(func=_replay)

@@ -16,8 +16,7 @@ from pathlib import Path
 __all__ = ["files", "sample"]
 
 _HERE = Path(__file__).resolve().parent
-_SAMPLE = {"static": "PiG_Calibration-FlatFoot-Full.c3d",
-           "motion": "PiG_Motion-FlatFoot-Full.c3d"}
+_SAMPLE = {"static": "PiG_Calibration-FlatFoot-Full.c3d", "motion": "PiG_Motion-FlatFoot-Full.c3d"}
 
 
 def sample() -> dict[str, Path]:
@@ -28,5 +27,8 @@ def sample() -> dict[str, Path]:
 
 def files() -> list[Path]:
     """Every file shipped in :mod:`mocapkit.data` (captures, licence, README), sorted."""
-    return sorted(p for p in _HERE.iterdir()
-                  if p.is_file() and p.suffix != ".py" and not p.name.startswith("."))
+    return sorted(
+        p
+        for p in _HERE.iterdir()
+        if p.is_file() and p.suffix != ".py" and not p.name.startswith(".")
+    )

@@ -40,18 +40,26 @@ def truth_columns(trial: Trial, template: Template) -> list[int]:
     """Trial column of each template marker: ``Template:Marker`` if the trial has it, else
     the marker's name without subject prefix."""
     names = {split_subject(s)[1]: k for k, s in enumerate(trial.labels)}
-    names.update({m: trial.labels.index(f"{template.name}:{m}")
-                  for m in template.marker_names if f"{template.name}:{m}" in trial.labels})
+    names.update(
+        {
+            m: trial.labels.index(f"{template.name}:{m}")
+            for m in template.marker_names
+            if f"{template.name}:{m}" in trial.labels
+        }
+    )
     missing = [m for m in template.marker_names if m not in names]
     if missing:
-        raise MocapkitError(f"template {template.name!r}: markers not in the trial: "
-                            f"{', '.join(missing[:8])}{' ...' if len(missing) > 8 else ''}",
-                            trial.source.get("path"))
+        raise MocapkitError(
+            f"template {template.name!r}: markers not in the trial: "
+            f"{', '.join(missing[:8])}{' ...' if len(missing) > 8 else ''}",
+            trial.source.get("path"),
+        )
     return [names[m] for m in template.marker_names]
 
 
-def _events(rng: np.random.Generator, n_frames: int, per_frame: int, mean_life: float,
-            pool: np.ndarray) -> np.ndarray:
+def _events(
+    rng: np.random.Generator, n_frames: int, per_frame: int, mean_life: float, pool: np.ndarray
+) -> np.ndarray:
     """(F, K) boolean: ``per_frame`` of the K candidates switched on in every frame (fewer
     when fewer are available), each for a run with geometric length of mean
     ``mean_life`` frames."""
@@ -72,11 +80,20 @@ def _events(rng: np.random.Generator, n_frames: int, per_frame: int, mean_life: 
     return on
 
 
-def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, drop: int = 5,
-            mode: str = "shuffle", noise: float = 0.0, seed: int = 0,
-            ghost_life: float = 3.0, occlusion_life: float = 8.0,
-            fragment_life: float = 120.0,
-            fragment_range: tuple[int, int] | None = None) -> LabelingCase:
+def corrupt(
+    trial: Trial,
+    templates: Sequence[Template],
+    *,
+    ghosts: int = 3,
+    drop: int = 5,
+    mode: str = "shuffle",
+    noise: float = 0.0,
+    seed: int = 0,
+    ghost_life: float = 3.0,
+    occlusion_life: float = 8.0,
+    fragment_life: float = 120.0,
+    fragment_range: tuple[int, int] | None = None,
+) -> LabelingCase:
     """Strip the labels and corrupt a labeled trial like a real capture.
 
     Parameters
@@ -135,8 +152,11 @@ def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, dro
     # ghosts ride on a visible marker at a fixed offset, with a little jitter
     n_slots_g = max(ghosts * 4, 1)
     anchor = rng.integers(0, T, size=n_slots_g)
-    on = _events(rng, F, ghosts, ghost_life, seen[:, anchor]) if ghosts else \
-        np.zeros((F, n_slots_g), dtype=bool)
+    on = (
+        _events(rng, F, ghosts, ghost_life, seen[:, anchor])
+        if ghosts
+        else np.zeros((F, n_slots_g), dtype=bool)
+    )
     direction = rng.normal(size=(F, n_slots_g, 3))
     direction /= np.linalg.norm(direction, axis=2, keepdims=True)
     # a new offset at each ghost's birth, kept while it lives
@@ -157,14 +177,16 @@ def corrupt(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3, dro
             keep = rng.permutation(keep)
             frames.append(allpos[f, keep])
             truth.append(truth_col[keep])
-        seq = PointCloudSequence.from_frames(frames, rate=trial.rate, units=trial.units,
-                                             first_frame=trial.first_frame)
+        seq = PointCloudSequence.from_frames(
+            frames, rate=trial.rate, units=trial.units, first_frame=trial.first_frame
+        )
         return LabelingCase(seq, np.concatenate(truth).astype(np.int64), T)
     return _fragmented(trial, allpos, truth_col, rng, fragment_life, T, restart)
 
 
-def _fragment_runs(rng: np.random.Generator, F: int, T: int, drop: int,
-                   length: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+def _fragment_runs(
+    rng: np.random.Generator, F: int, T: int, drop: int, length: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
     """(F, T) hidden and (F, T) restart masks: each column a chain of fragments of
     ``length`` frames (uniform) and gaps (geometric, mean set so that ``drop`` columns
     are hidden per frame on average; 0 frames = a cut); ``restart`` marks the first frame
@@ -183,14 +205,20 @@ def _fragment_runs(rng: np.random.Generator, F: int, T: int, drop: int,
                 restart[f, c] = True
             f += int(rng.integers(lo, hi + 1))
             g = int(rng.geometric(1.0 / (gap + 1.0))) - 1 if gap > 0 else 0
-            hidden[f:f + g, c] = True
+            hidden[f : f + g, c] = True
             f += g
     return hidden, restart
 
 
-def _fragmented(trial: Trial, allpos: np.ndarray, truth_col: np.ndarray,
-                rng: np.random.Generator, life: float, T: int,
-                restart: np.ndarray | None = None) -> LabelingCase:
+def _fragmented(
+    trial: Trial,
+    allpos: np.ndarray,
+    truth_col: np.ndarray,
+    rng: np.random.Generator,
+    life: float,
+    T: int,
+    restart: np.ndarray | None = None,
+) -> LabelingCase:
     """Cut every column into fragments (at gaps and at random, or for the first ``T``
     columns where ``restart`` says) and pack them, in random order, into ``*N`` channels,
     one frame apart at least so that no two join."""
@@ -227,15 +255,19 @@ def _fragmented(trial: Trial, allpos: np.ndarray, truth_col: np.ndarray,
     for (f0, f1, c), ch in zip(frags, channel_of, strict=True):
         positions[f0:f1, perm[ch]] = allpos[f0:f1, c]
         owner[f0:f1, perm[ch]] = truth_col[c]
-    out = Trial(positions, [f"*{k}" for k in range(n_chan)], rate=trial.rate,
-                units=trial.units, first_frame=trial.first_frame,
-                source={"format": "fragments"})
+    out = Trial(
+        positions,
+        [f"*{k}" for k in range(n_chan)],
+        rate=trial.rate,
+        units=trial.units,
+        first_frame=trial.first_frame,
+        source={"format": "fragments"},
+    )
     observed = ~out.missing
     return LabelingCase(out, owner[observed], T)
 
 
-def _match_instances(res: LabelResult, truth: np.ndarray, groups: list[np.ndarray]
-                     ) -> np.ndarray:
+def _match_instances(res: LabelResult, truth: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
     """(T,) truth slot of each result slot: interchangeable instances of one template
     are matched to the truth copies they overlap most."""
     T = len(res.names)
@@ -319,7 +351,8 @@ def rescaled_subject(trial: Trial, template: Template, scale: float) -> Trial:
         seen = np.isfinite(block).all(axis=2, keepdims=True)
         # of the visible markers: the plate moves as one whatever is hidden
         centre = np.where(seen, block, 0.0).sum(axis=1, keepdims=True) / np.maximum(
-            seen.sum(axis=1, keepdims=True), 1)
+            seen.sum(axis=1, keepdims=True), 1
+        )
         pos[:, cols] = block + (scale - 1.0) * centre
     out.positions = pos
     return out
@@ -348,29 +381,52 @@ def name_metrics(res: LabelResult, names: np.ndarray) -> dict:
     observed = np.array([n is not None for n in names])
     labeled = res.labels >= 0
     n = max(int(observed.sum()), 1)
-    return {"marker_frames": int(observed.sum()),
-            "accuracy": float((observed & labeled & (got == names)).sum() / n),
-            "wrong_rate": float((labeled & (got != names)).sum() / n),
-            "labeled_points": int(labeled.sum())}
+    return {
+        "marker_frames": int(observed.sum()),
+        "accuracy": float((observed & labeled & (got == names)).sum() / n),
+        "wrong_rate": float((labeled & (got != names)).sum() / n),
+        "labeled_points": int(labeled.sum()),
+    }
 
 
-def evaluate_labeling(trial: Trial, templates: Sequence[Template], *, ghosts: int = 3,
-                      drop: int = 5, mode: str = "shuffle", noise: float = 0.0,
-                      seed: int = 0, **options) -> dict:
+def evaluate_labeling(
+    trial: Trial,
+    templates: Sequence[Template],
+    *,
+    ghosts: int = 3,
+    drop: int = 5,
+    mode: str = "shuffle",
+    noise: float = 0.0,
+    seed: int = 0,
+    **options,
+) -> dict:
     """Corrupt a labeled trial, label it and score the labels (``mocapkit eval label``)."""
-    case = corrupt(trial, templates, ghosts=ghosts, drop=drop, mode=mode, noise=noise,
-                   seed=seed)
+    case = corrupt(trial, templates, ghosts=ghosts, drop=drop, mode=mode, noise=noise, seed=seed)
     res = label(case.data, templates, **options)
     out = label_metrics(res, case.truth)
-    out.update(frames=res.sequence.n_frames, markers=case.n_slots, ghosts=ghosts, drop=drop,
-               mode=mode, noise_mm=noise, seed=seed,
-               swaps_repaired=len(res.swaps), labeler_rf=res.rf)
+    out.update(
+        frames=res.sequence.n_frames,
+        markers=case.n_slots,
+        ghosts=ghosts,
+        drop=drop,
+        mode=mode,
+        noise_mm=noise,
+        seed=seed,
+        swaps_repaired=len(res.swaps),
+        labeler_rf=res.rf,
+    )
     return out
 
 
-def rf_vs_tolerance(trial: Trial, template: Template,
-                    tolerances: Sequence[float] = (2, 5, 10, 15, 20, 25, 30, 35, 40), *,
-                    n_frames: int = 100, ghosts: int = 0, seed: int = 0) -> list[dict]:
+def rf_vs_tolerance(
+    trial: Trial,
+    template: Template,
+    tolerances: Sequence[float] = (2, 5, 10, 15, 20, 25, 30, 35, 40),
+    *,
+    n_frames: int = 100,
+    ghosts: int = 0,
+    seed: int = 0,
+) -> list[dict]:
     """The seed's Fig. 11: single-frame identification of ``n_frames`` random frames per
     absolute link tolerance (mm); RF is the fraction of frames whose whole template is
     identified correctly."""
@@ -379,8 +435,7 @@ def rf_vs_tolerance(trial: Trial, template: Template,
     rng = np.random.default_rng(seed)
     case = corrupt(trial, [template], ghosts=ghosts, drop=0, seed=seed)
     seq = case.data
-    frames = np.sort(rng.choice(seq.n_frames, size=min(n_frames, seq.n_frames),
-                                replace=False))
+    frames = np.sort(rng.choice(seq.n_frames, size=min(n_frames, seq.n_frames), replace=False))
     mm = unit_scale(trial.units) / 1000.0
     out = []
     for tol in tolerances:
@@ -390,18 +445,29 @@ def rf_vs_tolerance(trial: Trial, template: Template,
             rows = slice(seq.offsets[f], seq.offsets[f + 1])
             res = identify(seq.frame(f), [tpl])
             truth = case.truth[rows]
-            want = np.array([np.flatnonzero(truth == m)[0] if (truth == m).any() else -1
-                             for m in range(tpl.n_markers)])
+            want = np.array(
+                [
+                    np.flatnonzero(truth == m)[0] if (truth == m).any() else -1
+                    for m in range(tpl.n_markers)
+                ]
+            )
             got = res.instances[0].indices if res.instances else np.full_like(want, -1)
             ok += bool((got == want).all())
-        out.append({"tolerance_mm": float(tol), "rf": ok / len(frames),
-                    "frames": int(len(frames))})
+        out.append(
+            {"tolerance_mm": float(tol), "rf": ok / len(frames), "frames": int(len(frames))}
+        )
     return out
 
 
-def rf_vs_points(trial: Trial, template: Template,
-                 points: Sequence[int] = (40, 80, 120, 160, 200), *, n_frames: int = 300,
-                 seed: int = 0, **options) -> list[dict]:
+def rf_vs_points(
+    trial: Trial,
+    template: Template,
+    points: Sequence[int] = (40, 80, 120, 160, 200),
+    *,
+    n_frames: int = 300,
+    seed: int = 0,
+    **options,
+) -> list[dict]:
     """The seed's Table 12: RF against the number of points per frame. Scenes hold as many
     copies of the subject as fit (shifted 2 m apart and started at different frames) and
     ghost points up to the count; all copies are labeled as instances of one template."""
@@ -416,22 +482,29 @@ def rf_vs_points(trial: Trial, template: Template,
         for c in range(k):
             start = (c * trial.n_frames // k) % max(trial.n_frames - F, 1)
             shift = np.array([2000.0 * c, 0.0, 0.0]) * mm
-            pos.append(trial.positions[start:start + F, cols] + shift)
+            pos.append(trial.positions[start : start + F, cols] + shift)
             labels += [f"C{c}:{n}" for n in template.marker_names]
-        scene = Trial(np.concatenate(pos, axis=1), labels, rate=trial.rate,
-                      units=trial.units)
+        scene = Trial(np.concatenate(pos, axis=1), labels, rate=trial.rate, units=trial.units)
         copies = []
         for c in range(k):
             t = scaled_template(template, trial.units)
-            t = Template(f"C{c}", t.markers, t.links, t.tolerance, t.tolerance_mode,
-                         units=t.units)
+            t = Template(f"C{c}", t.markers, t.links, t.tolerance, t.tolerance_mode, units=t.units)
             copies.append(t)
         extra = max(n_points - k * M, 0)
         drop = max(k * M - n_points, 0)
         case = corrupt(scene, copies, ghosts=extra, drop=drop, seed=seed)
         res = label(case.data, [template], instances=k, **options)
         m = label_metrics(res, case.truth)
-        out.append({"points": int(n_points), "instances": k, "ghosts": extra, "drop": drop,
-                    "rf": m["rf"], "accuracy": m["accuracy"],
-                    "wrong_rate": m["wrong_rate"], "fps": m["fps"]})
+        out.append(
+            {
+                "points": int(n_points),
+                "instances": k,
+                "ghosts": extra,
+                "drop": drop,
+                "rf": m["rf"],
+                "accuracy": m["accuracy"],
+                "wrong_rate": m["wrong_rate"],
+                "fps": m["fps"],
+            }
+        )
     return out

@@ -40,8 +40,20 @@ from mocapkit.fill import learned_methods as learned_methods
 from mocapkit.fill import register_method as register_method
 from mocapkit.trial import Trial
 
-SEED_MARKERS = ("LSHO", "LELB", "LWRA", "RSHO", "RELB", "RWRA",
-                "LKNE", "LSHN", "LANK", "RKNE", "RSHN", "RANK")
+SEED_MARKERS = (
+    "LSHO",
+    "LELB",
+    "LWRA",
+    "RSHO",
+    "RELB",
+    "RWRA",
+    "LKNE",
+    "LSHN",
+    "LANK",
+    "RKNE",
+    "RSHN",
+    "RANK",
+)
 SEED_REMOVED = {2: ("LWRA", "RANK"), 4: ("LWRA", "RWRA", "LANK", "RANK")}
 SEED_LONG_GAPS = (100, 150, 200, 250, 300)
 PELVIS_SETS = (("LFWT", "RFWT", "LBWT", "RBWT"), ("LASI", "RASI", "LPSI", "RPSI"))
@@ -71,9 +83,14 @@ def _find(trial: Trial, names: Sequence[str]) -> list[int] | None:
         return None
 
 
-def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
-                   long_gaps: Sequence[int] = SEED_LONG_GAPS,
-                   repeats: int = 6, context: float = 1.0) -> list[Scenario]:
+def seed_scenarios(
+    trial: Trial,
+    seed: int = 0,
+    gap_frames: int | None = None,
+    long_gaps: Sequence[int] = SEED_LONG_GAPS,
+    repeats: int = 6,
+    context: float = 1.0,
+) -> list[Scenario]:
     """The seed paper's masks: 2 and 4 markers for 0.1 s (``gap_frames``), then the
     wrist and ankle for each of ``long_gaps`` frames; each at ``repeats`` random places,
     with at least ``context`` gap lengths of observed frames around each long gap."""
@@ -82,13 +99,21 @@ def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
     for n, names in SEED_REMOVED.items():
         cols = _find(trial, names)
         if cols is None:
-            raise MocapkitError(f"the seed protocol removes {', '.join(names)}: the trial "
-                                f"lacks some of them", trial.source.get("path"))
+            raise MocapkitError(
+                f"the seed protocol removes {', '.join(names)}: the trial lacks some of them",
+                trial.source.get("path"),
+            )
         rng = np.random.default_rng([seed, n, short])
         starts = spaced_starts(trial.n_frames, short, repeats, rng)
-        out.append(Scenario(f"{n} markers, {short} frames", "short",
-                            gap_mask(trial.missing.shape, cols, starts, short), short,
-                            list(names)))
+        out.append(
+            Scenario(
+                f"{n} markers, {short} frames",
+                "short",
+                gap_mask(trial.missing.shape, cols, starts, short),
+                short,
+                list(names),
+            )
+        )
     cols = _find(trial, SEED_REMOVED[2])
     for length in long_gaps:
         margin = int(round(context * length))
@@ -96,9 +121,15 @@ def seed_scenarios(trial: Trial, seed: int = 0, gap_frames: int | None = None,
             continue
         rng = np.random.default_rng([seed, 2, length])
         starts = spaced_starts(trial.n_frames, length, repeats, rng, margin)
-        out.append(Scenario(f"2 markers, {length} frames", "long",
-                            gap_mask(trial.missing.shape, cols, starts, length), length,
-                            list(SEED_REMOVED[2])))
+        out.append(
+            Scenario(
+                f"2 markers, {length} frames",
+                "long",
+                gap_mask(trial.missing.shape, cols, starts, length),
+                length,
+                list(SEED_REMOVED[2]),
+            )
+        )
     return out
 
 
@@ -108,14 +139,19 @@ def pelvis_markers(trial: Trial) -> list[str]:
     for names in PELVIS_SETS:
         if _find(trial, names) is not None:
             return list(names)
-    raise MocapkitError("no pelvis markers (LFWT RFWT LBWT RBWT or LASI RASI LPSI RPSI) "
-                        "to centre on", trial.source.get("path"))
+    raise MocapkitError(
+        "no pelvis markers (LFWT RFWT LBWT RBWT or LASI RASI LPSI RPSI) to centre on",
+        trial.source.get("path"),
+    )
 
 
-def kucherenko_scenarios(trial: Trial, seed: int = 0,
-                         lengths: Sequence[int] = KUCHERENKO_LENGTHS,
-                         ks: Sequence[int] = KUCHERENKO_K,
-                         dropout: Sequence[float] = KUCHERENKO_DROPOUT) -> list[Scenario]:
+def kucherenko_scenarios(
+    trial: Trial,
+    seed: int = 0,
+    lengths: Sequence[int] = KUCHERENKO_LENGTHS,
+    ks: Sequence[int] = KUCHERENKO_K,
+    dropout: Sequence[float] = KUCHERENKO_DROPOUT,
+) -> list[Scenario]:
     """Kucherenko et al. 2018: ``k`` random non-pelvis markers missing together for a
     gap starting at frame 120, and independent dropout of marker-frames."""
     pelvis = set(_find(trial, pelvis_markers(trial)))
@@ -129,34 +165,57 @@ def kucherenko_scenarios(trial: Trial, seed: int = 0,
                 continue
             rng = np.random.default_rng([seed, k, length])
             cols = np.sort(rng.choice(pool, size=k, replace=False))
-            out.append(Scenario(f"{k} markers, {length} frames", "fixed",
-                                gap_mask(trial.missing.shape, cols, [KUCHERENKO_START],
-                                         length),
-                                length, [trial.labels[c] for c in cols]))
+            out.append(
+                Scenario(
+                    f"{k} markers, {length} frames",
+                    "fixed",
+                    gap_mask(trial.missing.shape, cols, [KUCHERENKO_START], length),
+                    length,
+                    [trial.labels[c] for c in cols],
+                )
+            )
     for frac in dropout:
         rng = np.random.default_rng([seed, int(round(frac * 1000))])
-        out.append(Scenario(f"dropout {frac:.0%}", "dropout",
-                            dropout_mask(trial.missing.shape, frac, rng, pool), None,
-                            [trial.labels[c] for c in pool], frac))
+        out.append(
+            Scenario(
+                f"dropout {frac:.0%}",
+                "dropout",
+                dropout_mask(trial.missing.shape, frac, rng, pool),
+                None,
+                [trial.labels[c] for c in pool],
+                frac,
+            )
+        )
     return out
 
 
-def random_scenarios(trial: Trial, seed: int = 0, gap_frames: Sequence[int] = (12, 60, 120),
-                     fraction: float = 0.1) -> list[Scenario]:
+def random_scenarios(
+    trial: Trial, seed: int = 0, gap_frames: Sequence[int] = (12, 60, 120), fraction: float = 0.1
+) -> list[Scenario]:
     """Gaps of each length at random places in every marker (``fraction`` hidden)."""
     out = []
     for length in gap_frames:
         rng = np.random.default_rng([seed, length])
-        out.append(Scenario(f"random {length}-frame gaps", "random",
-                            random_gap_mask(trial.missing.shape, length, fraction, rng),
-                            length, list(trial.labels), fraction))
+        out.append(
+            Scenario(
+                f"random {length}-frame gaps",
+                "random",
+                random_gap_mask(trial.missing.shape, length, fraction, rng),
+                length,
+                list(trial.labels),
+                fraction,
+            )
+        )
     return out
 
 
-def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence[str],
-                  progress: Callable[[int], None] | None = None,
-                  extra: Callable[[Trial, Trial, np.ndarray], dict] | None = None
-                  ) -> list[dict]:
+def score_methods(
+    truth: Trial,
+    scenarios: Sequence[Scenario],
+    methods: Sequence[str],
+    progress: Callable[[int], None] | None = None,
+    extra: Callable[[Trial, Trial, np.ndarray], dict] | None = None,
+) -> list[dict]:
     """Run every method on every scenario (the same masks) and score it.
 
     ``extra(truth, filled, mask)``, when given, adds its own measures to each result.
@@ -180,24 +239,33 @@ def score_methods(truth: Trial, scenarios: Sequence[Scenario], methods: Sequence
             t0 = time.perf_counter()
             filled = registry[name](trial)
             seconds = time.perf_counter() - t0
-            if (filled.positions[~mask & ~truth.missing]
-                    != truth.positions[~mask & ~truth.missing]).any():
+            if (
+                filled.positions[~mask & ~truth.missing] != truth.positions[~mask & ~truth.missing]
+            ).any():
                 raise MocapkitError(f"method {name!r} changed observed samples")
             results[name] = fill_errors(truth, filled, mask) | {"seconds": round(seconds, 3)}
             if extra is not None:
                 results[name] |= extra(truth, filled, mask)
             if progress is not None:
                 progress(1)
-        out.append({"name": sc.name, "group": sc.group, "gap_frames": sc.gap_frames,
-                    "gap_seconds": None if sc.gap_frames is None
-                    else sc.gap_frames / truth.rate,
-                    "fraction": sc.fraction, "markers": sc.markers,
-                    "hidden_samples": int(mask.sum()), "results": results})
+        out.append(
+            {
+                "name": sc.name,
+                "group": sc.group,
+                "gap_frames": sc.gap_frames,
+                "gap_seconds": None if sc.gap_frames is None else sc.gap_frames / truth.rate,
+                "fraction": sc.fraction,
+                "markers": sc.markers,
+                "hidden_samples": int(mask.sum()),
+                "results": results,
+            }
+        )
     return out
 
 
-def build_scenarios(truth: Trial, protocol: str, seed: int = 0,
-                    gap_frames: int | None = None, repeats: int = 6) -> list[Scenario]:
+def build_scenarios(
+    truth: Trial, protocol: str, seed: int = 0, gap_frames: int | None = None, repeats: int = 6
+) -> list[Scenario]:
     """The scenarios of one protocol (``gap_frames`` overrides its gap lengths)."""
     if protocol == "seed":
         return seed_scenarios(truth, seed, gap_frames, repeats=repeats)
@@ -223,10 +291,16 @@ def prepare_truth(truth: Trial, protocol: str, markers: Sequence[str] | None = N
     return truth
 
 
-def run_protocol(truth: Trial, protocol: str = "seed", methods: Sequence[str] | None = None,
-                 markers: Sequence[str] | None = None, gap_frames: int | None = None,
-                 seed: int = 0, repeats: int = 6,
-                 progress: Callable[[int], None] | None = None) -> dict:
+def run_protocol(
+    truth: Trial,
+    protocol: str = "seed",
+    methods: Sequence[str] | None = None,
+    markers: Sequence[str] | None = None,
+    gap_frames: int | None = None,
+    seed: int = 0,
+    repeats: int = 6,
+    progress: Callable[[int], None] | None = None,
+) -> dict:
     """Benchmark fill methods on complete data.
 
     Parameters

@@ -17,35 +17,60 @@ from mocapkit.fill._analysis import GapInfo, analyze_gaps
 from mocapkit.fill._bones import learned_links, project_bones
 from mocapkit.fill._file import check_fill_options, fill_file
 from mocapkit.fill._fill import (
-                                 AVERAGE_CANDIDATES,
-                                 GAP_METHODS,
-                                 METHOD_NAMES,
-                                 SHORT_GAP_SECONDS,
-                                 average_fill,
-                                 fill,
+    AVERAGE_CANDIDATES,
+    GAP_METHODS,
+    METHOD_NAMES,
+    SHORT_GAP_SECONDS,
+    average_fill,
+    fill,
 )
 from mocapkit.fill._interp import linear_fill, spline_fill, woltring_fill, woltring_gcv
 from mocapkit.fill._pca import PCAFiller, PCAModel, train_pca
 from mocapkit.fill._registry import (
-                                 DEFAULT_METHODS,
-                                 METHODS,
-                                 learned_methods,
-                                 register_method,
-                                 registered_methods,
+    DEFAULT_METHODS,
+    METHODS,
+    learned_methods,
+    register_method,
+    registered_methods,
 )
 from mocapkit.fill._rigid import kabsch, pattern_fill, rigid_fill
 from mocapkit.fill._segments import (
-                                 distance_spread,
-                                 learn_segments,
-                                 segments_from_template,
-                                 template_links,
+    distance_spread,
+    learn_segments,
+    segments_from_template,
+    template_links,
 )
 
-__all__ = ["AVERAGE_CANDIDATES", "DEFAULT_METHODS", "GAP_METHODS", "METHODS", "METHOD_NAMES",
-           "SHORT_GAP_SECONDS", "GapInfo", "PCAFiller", "PCAModel", "analyze_gaps", "average_fill",
-           "check_fill_options", "distance_spread", "fill", "fill_file", "kabsch",
-           "learn_segments", "learned_links", "learned_methods", "register_method",
-           "registered_methods",
-           "linear_fill", "pattern_fill", "project_bones", "rigid_fill",
-           "segments_from_template", "spline_fill", "template_links", "train_pca",
-           "woltring_fill", "woltring_gcv"]
+__all__ = [
+    "AVERAGE_CANDIDATES",
+    "DEFAULT_METHODS",
+    "GAP_METHODS",
+    "METHODS",
+    "METHOD_NAMES",
+    "SHORT_GAP_SECONDS",
+    "GapInfo",
+    "PCAFiller",
+    "PCAModel",
+    "analyze_gaps",
+    "average_fill",
+    "check_fill_options",
+    "distance_spread",
+    "fill",
+    "fill_file",
+    "kabsch",
+    "learn_segments",
+    "learned_links",
+    "learned_methods",
+    "register_method",
+    "registered_methods",
+    "linear_fill",
+    "pattern_fill",
+    "project_bones",
+    "rigid_fill",
+    "segments_from_template",
+    "spline_fill",
+    "template_links",
+    "train_pca",
+    "woltring_fill",
+    "woltring_gcv",
+]

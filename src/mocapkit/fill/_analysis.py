@@ -42,8 +42,9 @@ class GapInfo:
         return asdict(self)
 
 
-def analyze_gaps(trial: Trial, segments: list[list[int]] | None = None,
-                 interior: bool = False) -> list[GapInfo]:
+def analyze_gaps(
+    trial: Trial, segments: list[list[int]] | None = None, interior: bool = False
+) -> list[GapInfo]:
     """Every gap of every marker, with its visible segment neighbours.
 
     Parameters
@@ -70,7 +71,16 @@ def analyze_gaps(trial: Trial, segments: list[list[int]] | None = None,
         inside = g.start > 0 and g.start + g.length < trial.n_frames
         rows = slice(max(g.start - 1, 0), min(g.start + g.length + 1, trial.n_frames))
         seen = [o for o in seg_of.get(g.marker, []) if not missing[rows, o].any()]
-        out.append(GapInfo(g.marker, trial.labels[g.marker], g.start, g.length,
-                           trial.first_frame + g.start, inside, g.length / trial.rate,
-                           [trial.labels[o] for o in seen]))
+        out.append(
+            GapInfo(
+                g.marker,
+                trial.labels[g.marker],
+                g.start,
+                g.length,
+                trial.first_frame + g.start,
+                inside,
+                g.length / trial.rate,
+                [trial.labels[o] for o in seen],
+            )
+        )
     return out

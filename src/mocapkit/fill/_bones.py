@@ -7,14 +7,17 @@ import numpy as np
 _ITERATIONS = 20
 
 
-def learned_links(mean: np.ndarray, std: np.ndarray, m: int, k: int = 4,
-                  n_std: float = 1.0) -> list[tuple[int, float, float]]:
+def learned_links(
+    mean: np.ndarray, std: np.ndarray, m: int, k: int = 4, n_std: float = 1.0
+) -> list[tuple[int, float, float]]:
     """The ``k`` most rigid partners of marker ``m``: ``(other, lo, hi)`` with the length
     interval ``mean +- n_std * std`` measured on the trial."""
-    order = [int(j) for j in np.argsort(np.where(np.isfinite(std[m]), std[m], np.inf))
-             if j != m and np.isfinite(std[m, j])]
-    return [(j, mean[m, j] - n_std * std[m, j], mean[m, j] + n_std * std[m, j])
-            for j in order[:k]]
+    order = [
+        int(j)
+        for j in np.argsort(np.where(np.isfinite(std[m]), std[m], np.inf))
+        if j != m and np.isfinite(std[m, j])
+    ]
+    return [(j, mean[m, j] - n_std * std[m, j], mean[m, j] + n_std * std[m, j]) for j in order[:k]]
 
 
 def project_bones(est: np.ndarray, partners: np.ndarray, bounds) -> np.ndarray:
@@ -53,8 +56,11 @@ def project_bones(est: np.ndarray, partners: np.ndarray, bounds) -> np.ndarray:
     for _ in range(_ITERATIONS):
         d = x[:, None, :] - p  # (L, K, 3)
         length = np.sqrt(np.einsum("lkc,lkc->lk", d, d))
-        gain = np.where(known & (length > 1e-12),
-                        (np.clip(length, lo, hi) - length) / np.maximum(length, 1e-12), 0.0)
+        gain = np.where(
+            known & (length > 1e-12),
+            (np.clip(length, lo, hi) - length) / np.maximum(length, 1e-12),
+            0.0,
+        )
         step = np.einsum("lk,lkc->lc", gain, d) / n
         x += step
         # stop once no point moves by more than 1e-4 of the typical link length

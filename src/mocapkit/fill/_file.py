@@ -17,8 +17,9 @@ from mocapkit.errors import MocapkitError
 __all__ = ["check_fill_options", "fill_file"]
 
 
-def check_fill_options(output: str | os.PathLike, smoothing: float | None = None,
-                       max_sigma: float | None = None) -> None:
+def check_fill_options(
+    output: str | os.PathLike, smoothing: float | None = None, max_sigma: float | None = None
+) -> None:
     """Before any work: a finite positive smoothing and max sigma, and an output type that
     can be written.
 
@@ -35,15 +36,24 @@ def check_fill_options(output: str | os.PathLike, smoothing: float | None = None
         raise MocapkitError(f"--max-sigma must be a finite number of mm > 0, got {max_sigma}")
     out = Path(output)
     if out.suffix.lower() not in (".c3d", ".trc", *POINTCLOUD_SUFFIXES):
-        raise MocapkitError(f"unknown output type {out.suffix!r} (use .c3d, .trc, .txt or "
-                            ".csv)", out)
+        raise MocapkitError(
+            f"unknown output type {out.suffix!r} (use .c3d, .trc, .txt or .csv)", out
+        )
 
 
-def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
-              template: str | os.PathLike | None = None, method: str = "auto",
-              max_gap: int | None = None, smoothing: float | None = None,
-              max_sigma: float | None = None, rate: float | None = None, units: str = "mm",
-              progress: bool = True) -> dict:
+def fill_file(
+    input: str | os.PathLike,
+    output: str | os.PathLike,
+    *,
+    template: str | os.PathLike | None = None,
+    method: str = "auto",
+    max_gap: int | None = None,
+    smoothing: float | None = None,
+    max_sigma: float | None = None,
+    rate: float | None = None,
+    units: str = "mm",
+    progress: bool = True,
+) -> dict:
     """Fill the gaps of a file and write the result, as ``mocapkit fill`` does.
 
     Parameters
@@ -82,11 +92,18 @@ def fill_file(input: str | os.PathLike, output: str | os.PathLike, *,
         if not names & (set(trial.labels) | set(trial.stripped_labels)):
             raise MocapkitError(f"none of the template's markers are in {input}", template)
     n_gaps = len(find_gaps(trial.missing, interior=True))
-    with tqdm(total=n_gaps, desc="fill", unit="gap", file=sys.stderr,
-              disable=None if progress else True) as bar:
-        filled, report = fill(trial, method=method, max_gap=max_gap, template=templates,
-                              smoothing=smoothing, max_sigma=max_sigma,
-                              progress=bar.update)
+    with tqdm(
+        total=n_gaps, desc="fill", unit="gap", file=sys.stderr, disable=None if progress else True
+    ) as bar:
+        filled, report = fill(
+            trial,
+            method=method,
+            max_gap=max_gap,
+            template=templates,
+            smoothing=smoothing,
+            max_sigma=max_sigma,
+            progress=bar.update,
+        )
     report["input"], report["output"] = str(input), str(output)
     write(filled, output)
     return report

@@ -55,8 +55,13 @@ class Problem:
     model-based methods from using them.
     """
 
-    def __init__(self, trial: Trial, templates: Sequence = (), short: int = 0,
-                 smoothing: float | None = None):
+    def __init__(
+        self,
+        trial: Trial,
+        templates: Sequence = (),
+        short: int = 0,
+        smoothing: float | None = None,
+    ):
         self.trial = trial
         self.rate = trial.rate
         self.observed = ~trial.missing
@@ -113,13 +118,14 @@ class Problem:
             self._lam[m] = woltring_gcv(self.trial.positions[:, m])
         return self._lam[m]
 
-    def donors(self, w: Window, k: int, max_rel: float | None = None,
-               pool: Sequence[int] | None = None) -> list[int]:
+    def donors(
+        self, w: Window, k: int, max_rel: float | None = None, pool: Sequence[int] | None = None
+    ) -> list[int]:
         """Up to ``k`` markers of ``pool`` (default all) observed through the gap and its
         ends, most rigidly linked to ``w.m`` first."""
         # visible in base first (cheap), then in the window, which may hide more markers
         rows = slice(w.s - 1, w.e + 1)
-        seen = self.base_finite[w.offset + w.s - 1:w.offset + w.e + 1].all(axis=0)
+        seen = self.base_finite[w.offset + w.s - 1 : w.offset + w.e + 1].all(axis=0)
         cand = np.arange(self.std.shape[0]) if pool is None else np.asarray(pool, int)
         spread = self.std[w.m, cand]
         ok = (cand != w.m) & seen[cand] & np.isfinite(spread)
@@ -162,13 +168,13 @@ def _linear(p: Problem, w: Window):
 def _spline(p: Problem, w: Window):
     c = max(2 * (w.e - w.s), 30)  # a cubic spline's reach: beyond this it changes nothing
     a = max(w.s - c, 0)
-    return spline_fill(w.x[a:w.e + c, w.m], w.rows - a)
+    return spline_fill(w.x[a : w.e + c, w.m], w.rows - a)
 
 
 def _woltring(p: Problem, w: Window):
     c = max(2 * (w.e - w.s), 60)
     a = max(w.s - c, 0)
-    return woltring_fill(w.x[a:w.e + c, w.m], w.rows - a, p.lam(w.m))
+    return woltring_fill(w.x[a : w.e + c, w.m], w.rows - a, p.lam(w.m))
 
 
 def _pattern(p: Problem, w: Window):
@@ -197,6 +203,7 @@ def _external(name: str) -> Callable:
             return None
         key = (w.m, w.offset + w.s, w.offset + w.e)
         return est.get(key)
+
     return run
 
 
@@ -227,7 +234,7 @@ def _test_intervals(w: Window, ok: np.ndarray, n: int = 2) -> list[tuple[int, in
                 a, b = w.s - margin - want, w.s - margin
             else:
                 a, b = w.e + margin, w.e + margin + want
-            if a >= 1 and b + 1 <= len(ok) and ok[a - 1:b + 1].all():
+            if a >= 1 and b + 1 <= len(ok) and ok[a - 1 : b + 1].all():
                 out.append((a, b))
                 break
     return out[:n]
@@ -240,7 +247,7 @@ def _judging_intervals(p: Problem, w: Window, learned_first: bool) -> list[tuple
     look as good as the network there and are not over the gap; bench_lstm, 600-frame
     gaps tested on 150 frames: 6.0 cm against 3.5 cm for the network alone), so the
     model is trusted."""
-    tests = _test_intervals(w, p.observed[w.offset:w.offset + len(w.x), w.m])
+    tests = _test_intervals(w, p.observed[w.offset : w.offset + len(w.x), w.m])
     if learned_first and 2 * sum(b - a for a, b in tests) < w.e - w.s:
         return []
     return tests
@@ -248,7 +255,7 @@ def _judging_intervals(p: Problem, w: Window, learned_first: bool) -> list[tuple
 
 def _absent(w: Window) -> np.ndarray:
     """(M,) bool: ``w.m`` and every marker that is not visible through the real gap."""
-    absent = ~np.isfinite(w.x[w.s - 1:w.e + 1]).all(axis=(0, 2))
+    absent = ~np.isfinite(w.x[w.s - 1 : w.e + 1]).all(axis=(0, 2))
     absent[w.m] = True
     return absent
 
@@ -262,9 +269,13 @@ def _hide(w: Window, a: int, b: int) -> Window:
     return Window(x, w.offset, w.m, a, b)
 
 
-def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CANDIDATES,
-                 validation: dict | None = None,
-                 bones: bool = False) -> tuple[np.ndarray | None, dict]:
+def average_fill(
+    p: Problem,
+    w: Window,
+    candidates: Sequence[str] = AVERAGE_CANDIDATES,
+    validation: dict | None = None,
+    bones: bool = False,
+) -> tuple[np.ndarray | None, dict]:
     """Model averaging: each candidate's estimate weighted by ``1 / e^2``, ``e`` its RMS
     error when it reconstructs observed stretches of the same marker next to the gap,
     with the markers that are missing in the gap hidden there too.
@@ -305,8 +316,7 @@ def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CAND
         trials.append((hw, w.x[a:b, w.m], got))
     err = {}
     for name in est:
-        sq = [np.sum((got[name] - truth) ** 2, axis=1) for _, truth, got in trials
-              if name in got]
+        sq = [np.sum((got[name] - truth) ** 2, axis=1) for _, truth, got in trials if name in got]
         if sq:
             err[name] = float(np.sqrt(np.mean(np.concatenate(sq))))
     if not err:  # nowhere to test: trust the order of the candidate list
@@ -336,8 +346,17 @@ def average_fill(p: Problem, w: Window, candidates: Sequence[str] = AVERAGE_CAND
 
 
 # -- fill -------------------------------------------------------------------------------
-METHOD_NAMES = ("auto", "linear", "spline", "woltring", "pattern", "rigid", "pca", "average",
-                "lstm")
+METHOD_NAMES = (
+    "auto",
+    "linear",
+    "spline",
+    "woltring",
+    "pattern",
+    "rigid",
+    "pca",
+    "average",
+    "lstm",
+)
 
 
 def _context(p: Problem, length: int, method: str) -> int:
@@ -351,11 +370,21 @@ def _context(p: Problem, length: int, method: str) -> int:
 ABSURD = 1e12  # coordinates beyond this (any unit) are corrupt data, not a capture
 
 
-def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
-         template=None, *, smoothing: float | None = None, bones: bool | None = None,
-         short_gap: float = SHORT_GAP_SECONDS, candidates: Sequence[str] | None = None,
-         lstm: bool | None = None, sigma: bool = True, max_sigma: float | None = None,
-         progress: Callable[[int], None] | None = None) -> tuple[Trial, dict]:
+def fill(
+    trial: Trial,
+    method: str = "auto",
+    max_gap: int | None = None,
+    template=None,
+    *,
+    smoothing: float | None = None,
+    bones: bool | None = None,
+    short_gap: float = SHORT_GAP_SECONDS,
+    candidates: Sequence[str] | None = None,
+    lstm: bool | None = None,
+    sigma: bool = True,
+    max_sigma: float | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Trial, dict]:
     """Fill the gaps of a trial.
 
     Parameters
@@ -405,22 +434,29 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
     """
     t0 = time.perf_counter()
     if method not in METHOD_NAMES:
-        raise MocapkitError(f"unknown fill method {method!r}; use one of "
-                            f"{', '.join(METHOD_NAMES)}")
+        raise MocapkitError(
+            f"unknown fill method {method!r}; use one of {', '.join(METHOD_NAMES)}"
+        )
     if max_gap is not None and int(max_gap) < 1:
         raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
     if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
         raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
     _check_max_sigma(max_sigma, sigma)
     if trial.n_markers == 0 or not np.isfinite(trial.positions).any():
-        raise MocapkitError("nothing to fill: the trial has no observed marker sample",
-                            trial.source.get("path"))
+        raise MocapkitError(
+            "nothing to fill: the trial has no observed marker sample", trial.source.get("path")
+        )
     big = float(np.nanmax(np.abs(trial.positions)))
     if big > ABSURD:  # differences and squares would overflow: not a position
-        raise MocapkitError(f"coordinates reach {big:.3g} {trial.units}: not a physical "
-                            "position", trial.source.get("path"))
-    templates = [] if template is None else (
-        list(template) if isinstance(template, list | tuple) else [template])
+        raise MocapkitError(
+            f"coordinates reach {big:.3g} {trial.units}: not a physical position",
+            trial.source.get("path"),
+        )
+    templates = (
+        []
+        if template is None
+        else (list(template) if isinstance(template, list | tuple) else [template])
+    )
     short = int(round(short_gap * trial.rate))
     cands = tuple(candidates or AVERAGE_CANDIDATES)
     for c in cands:
@@ -444,8 +480,9 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
 
     p = Problem(trial, templates, short=short, smoothing=smoothing)
     has_long = any(g.length > short for g in todo)
-    lstm_ok = method == "lstm" or (method == "auto" and lstm is not False and has_long
-                                   and _lstm_available(trial))
+    lstm_ok = method == "lstm" or (
+        method == "auto" and lstm is not False and has_long and _lstm_available(trial)
+    )
     if method == "lstm" and not lstm_ok:
         raise MocapkitError("method 'lstm' needs mocapkit.fill.lstm (and torch)")
     if method == "auto" and lstm_ok:
@@ -474,8 +511,11 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
         if name == "average":
             est, info = average_fill(p, w, cands, validation, bones=bones)
             if info.get("weights"):
-                g.method = "average(" + ", ".join(f"{k} {v:.2f}"
-                                                   for k, v in info["weights"].items()) + ")"
+                g.method = (
+                    "average("
+                    + ", ".join(f"{k} {v:.2f}" for k, v in info["weights"].items())
+                    + ")"
+                )
                 if info.get("bones"):
                     g.method += " + bones"
         else:
@@ -486,8 +526,8 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
         else:
             if bones and name != "average" and g.length > short:
                 est = _bone_projection(p, w, est)
-            out.positions[g.start:g.stop, g.marker] = est
-            out.filled[g.start:g.stop, g.marker] = True
+            out.positions[g.start : g.stop, g.marker] = est
+            out.filled[g.start : g.stop, g.marker] = True
         if progress is not None:
             progress(1)
     # interpolations: one curve per marker through all its samples fills all its gaps
@@ -496,23 +536,36 @@ def fill(trial: Trial, method: str = "auto", max_gap: int | None = None,
         est = _interpolate(p, name, trial.positions[:, m], rows, m)
         k = 0
         for g in group:  # a non-finite estimate (overflow) leaves its gap empty, reported
-            e, k = est[k:k + g.length], k + g.length
+            e, k = est[k : k + g.length], k + g.length
             if np.isfinite(e).all():
-                out.positions[g.start:g.stop, m] = e
-                out.filled[g.start:g.stop, m] = True
+                out.positions[g.start : g.stop, m] = e
+                out.filled[g.start : g.stop, m] = True
                 g.method = name
             else:
                 g.method, g.note = None, f"{name}: non-finite estimate"
         if progress is not None:
             progress(len(group))
     for g in todo:
-        g.visible_neighbours = [trial.labels[o] for o in p.segment_of(g.marker)
-                                if p.observed[g.start - 1:g.stop + 1, o].all()]
+        g.visible_neighbours = [
+            trial.labels[o]
+            for o in p.segment_of(g.marker)
+            if p.observed[g.start - 1 : g.stop + 1, o].all()
+        ]
     if sigma:
+
         def refill(t: Trial) -> Trial:
-            return fill(t, method, max_gap, template, smoothing=smoothing, bones=bones,
-                        short_gap=short_gap, candidates=candidates, lstm=lstm,
-                        sigma=False)[0]
+            return fill(
+                t,
+                method,
+                max_gap,
+                template,
+                smoothing=smoothing,
+                bones=bones,
+                short_gap=short_gap,
+                candidates=candidates,
+                lstm=lstm,
+                sigma=False,
+            )[0]
 
         _state_sigma(out, trial, [g for g in todo if g.method], refill, max_sigma, gaps)
     return _finish(out, trial, gaps, method, max_gap, t0)
@@ -527,8 +580,14 @@ def _check_max_sigma(max_sigma: float | None, sigma: bool) -> None:
         raise MocapkitError(f"max_sigma must be a finite number of mm > 0, got {max_sigma}")
 
 
-def _state_sigma(out: Trial, trial: Trial, done: list[GapInfo], refill: Callable,
-                 max_sigma: float | None, gaps: list[GapInfo]) -> None:
+def _state_sigma(
+    out: Trial,
+    trial: Trial,
+    done: list[GapInfo],
+    refill: Callable,
+    max_sigma: float | None,
+    gaps: list[GapInfo],
+) -> None:
     """``out.fill_sigma`` for the new samples (earlier fills' sigma kept), each gap's
     ``sigma_mm``; with ``max_sigma`` the samples above it emptied and reported."""
     from mocapkit.units import MM_PER_UNIT
@@ -538,7 +597,7 @@ def _state_sigma(out: Trial, trial: Trial, done: list[GapInfo], refill: Callable
     out.fill_sigma = new if old is None else np.where(np.isnan(new), old, new)
     mm = MM_PER_UNIT.get(trial.units.strip().lower(), 1.0)
     for g in done:
-        s = new[g.start:g.stop, g.marker] * mm
+        s = new[g.start : g.stop, g.marker] * mm
         g.sigma_mm = [round(float(v), 3) for v in s]
         if max_sigma is None or not (s > max_sigma).any():
             continue
@@ -555,8 +614,18 @@ def _state_sigma(out: Trial, trial: Trial, done: list[GapInfo], refill: Callable
         from mocapkit.gaps import missing_runs
 
         for a, n in zip(*missing_runs(over), strict=True):
-            gaps.append(GapInfo(g.marker, g.label, g.start + int(a), int(n),
-                                g.frame + int(a), True, n / trial.rate, note=note))
+            gaps.append(
+                GapInfo(
+                    g.marker,
+                    g.label,
+                    g.start + int(a),
+                    int(n),
+                    g.frame + int(a),
+                    True,
+                    n / trial.rate,
+                    note=note,
+                )
+            )
 
 
 INTERPOLATORS = ("linear", "spline", "woltring")
@@ -588,14 +657,15 @@ def _short_method(p: Problem, m: int, length: int, n_tests: int = 32) -> str:
         starts = np.flatnonzero(csum[span:] - csum[:-span] == span) + 1  # gap starts
         choice = "spline"
         if starts.size:
-            picks = starts[np.linspace(0, starts.size - 1, min(n_tests, starts.size))
-                           .astype(np.int64)]
+            picks = starts[
+                np.linspace(0, starts.size - 1, min(n_tests, starts.size)).astype(np.int64)
+            ]
             err = {"spline": 0.0, "woltring": 0.0}
             for s in picks:
                 a, b = max(s - ctx, 0), min(s + length + ctx, n)
                 x = p.trial.positions[a:b, m].copy()
-                truth = x[s - a:s - a + length].copy()
-                x[s - a:s - a + length] = np.nan
+                truth = x[s - a : s - a + length].copy()
+                x[s - a : s - a + length] = np.nan
                 rows = np.arange(s - a, s - a + length)
                 for name in err:
                     err[name] += float(np.sum((_interpolate(p, name, x, rows, m) - truth) ** 2))
@@ -604,14 +674,13 @@ def _short_method(p: Problem, m: int, length: int, n_tests: int = 32) -> str:
     return p.short_choice[key]
 
 
-def _bone_projection(p: Problem, w: Window, est: np.ndarray,
-                     n_std: float = 1.0) -> np.ndarray:
+def _bone_projection(p: Problem, w: Window, est: np.ndarray, n_std: float = 1.0) -> np.ndarray:
     """Template links keep their template lengths; without a template, the marker's most
     rigid partners keep the length measured at the two ends of the gap (blended across
     it), within ``n_std`` standard deviations of its variation over the trial."""
     links = [(b if a == w.m else a, lo, hi) for a, b, lo, hi in p.links if w.m in (a, b)]
     if links:
-        partners = w.x[w.s:w.e][:, [j for j, _, _ in links]]
+        partners = w.x[w.s : w.e][:, [j for j, _, _ in links]]
         return project_bones(est, partners, [(lo, hi) for _, lo, hi in links])
     links = learned_links(p.mean, p.std, w.m)
     if not links:
@@ -623,7 +692,7 @@ def _bone_projection(p: Problem, w: Window, est: np.ndarray,
     a = ((np.arange(w.s, w.e) - (w.s - 1)) / float(w.e - w.s + 1))[:, None]
     centre = (1.0 - a) * mean[0] + a * mean[1]  # (L, K)
     half = n_std * p.std[w.m, cols]
-    return project_bones(est, w.x[w.s:w.e][:, cols], (centre - half, centre + half))
+    return project_bones(est, w.x[w.s : w.e][:, cols], (centre - half, centre + half))
 
 
 def _lstm_available(trial: Trial) -> bool:
@@ -637,8 +706,9 @@ def _lstm_available(trial: Trial) -> bool:
         return False
 
 
-def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
-                  cands: Sequence[str]) -> dict:
+def _run_external(
+    p: Problem, todo: list[GapInfo], short: int, method: str, cands: Sequence[str]
+) -> dict:
     """Run the LSTM once on the gaps it may fill and once more on the test stretches of
     model averaging; store the first as a candidate and return the second."""
     from mocapkit.fill.lstm import fill_lstm
@@ -646,10 +716,11 @@ def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
     long = [g for g in todo if method == "lstm" or g.length > short]
     mask = np.zeros(p.observed.shape, dtype=bool)
     for g in long:
-        mask[g.start:g.stop, g.marker] = True
+        mask[g.start : g.stop, g.marker] = True
     filled = fill_lstm(p.trial, mask=mask).positions
-    p.external["lstm"] = {(g.marker, g.start, g.stop): filled[g.start:g.stop, g.marker]
-                          for g in long}
+    p.external["lstm"] = {
+        (g.marker, g.start, g.stop): filled[g.start : g.stop, g.marker] for g in long
+    }
     if method == "lstm" or "lstm" not in cands:
         return {}
     hidden = p.trial.copy()
@@ -659,7 +730,7 @@ def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
         absent = _absent(w)  # the test stretch copies the gap's visibility, as in _hide
         for a, b in _judging_intervals(p, w, cands[0] == "lstm"):
             tests[(g.marker, w.offset + a, w.offset + b)] = True
-            hidden.positions[w.offset + a:w.offset + b, absent] = np.nan
+            hidden.positions[w.offset + a : w.offset + b, absent] = np.nan
     if not tests:
         return {}
     vmask = np.zeros(p.observed.shape, dtype=bool)
@@ -669,8 +740,9 @@ def _run_external(p: Problem, todo: list[GapInfo], short: int, method: str,
     return {"lstm": {(m, a, b): pos[a:b, m] for m, a, b in tests}}
 
 
-def _finish(out: Trial, trial: Trial, gaps: list[GapInfo], method: str,
-            max_gap: int | None, t0: float) -> tuple[Trial, dict]:
+def _finish(
+    out: Trial, trial: Trial, gaps: list[GapInfo], method: str, max_gap: int | None, t0: float
+) -> tuple[Trial, dict]:
     # observed samples are never changed, whatever a method returned
     observed = ~trial.missing
     np.copyto(out.positions, trial.positions, where=observed[..., None])
@@ -678,8 +750,14 @@ def _finish(out: Trial, trial: Trial, gaps: list[GapInfo], method: str,
     done = [g for g in gaps if g.method]
     left = [g for g in gaps if not g.method]
     n_new = int(out.filled.sum() - trial.filled.sum())
-    out.add_log("fill", method=method, max_gap=max_gap, gaps_filled=len(done),
-                gaps_left=len(left), samples_filled=n_new)
+    out.add_log(
+        "fill",
+        method=method,
+        max_gap=max_gap,
+        gaps_filled=len(done),
+        gaps_left=len(left),
+        samples_filled=n_new,
+    )
     report = {
         "method": method,
         "max_gap": max_gap,

@@ -53,7 +53,7 @@ def spline_fill(x: np.ndarray, rows: np.ndarray, reach: int | None = 40) -> np.n
         near = np.zeros(len(x) + 1, dtype=np.int64)
         np.add.at(near, np.clip(rows - reach, 0, len(x)), 1)
         np.add.at(near, np.clip(rows + reach + 1, 0, len(x)), -1)
-        keep = np.cumsum(near)[:len(x)] > 0
+        keep = np.cumsum(near)[: len(x)] > 0
         t = t[keep[t]]
     if t.size < 2:
         raise MocapkitError("spline fill needs 2 observed samples")
@@ -77,7 +77,7 @@ def _penalty_banded(n: int) -> np.ndarray:
     for i in range(4):
         for j in range(i, 4):
             # K[r + i, r + j] += c_i c_j for every difference r; stored at ab[3 - (j - i), r + j]
-            ab[3 - (j - i), j:j + rows] += _D3[i] * _D3[j]
+            ab[3 - (j - i), j : j + rows] += _D3[i] * _D3[j]
     return ab
 
 
@@ -110,7 +110,7 @@ def woltring_gcv(x: np.ndarray, max_rows: int = 120) -> float:
     k = int(np.argmax(lengths))
     n = min(int(lengths[k]), max_rows)
     a = int(starts[k]) + (int(lengths[k]) - n) // 2
-    y = x[a:a + n]
+    y = x[a : a + n]
     y = y - y.mean(axis=0)
     s, u = eigh(_penalty_dense(n))
     s = np.clip(s, 0.0, None)

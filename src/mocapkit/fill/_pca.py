@@ -49,9 +49,13 @@ class PCAModel:
         return (v_m @ z).T / self.weight[:3] + self.mean[:3]
 
 
-def pca_from_moments(mean: np.ndarray, cov: np.ndarray, distance: np.ndarray,
-                     scale: float | None = None,
-                     energy: float | None = None) -> PCAModel | None:
+def pca_from_moments(
+    mean: np.ndarray,
+    cov: np.ndarray,
+    distance: np.ndarray,
+    scale: float | None = None,
+    energy: float | None = None,
+) -> PCAModel | None:
     """A :class:`PCAModel` from the mean ``(P,)`` and covariance ``(P, P)`` of the flat
     coordinates (missing marker first), with ``distance`` ``(P / 3,)`` to it."""
     energy = _ENERGY if energy is None else energy
@@ -74,8 +78,12 @@ def pca_from_moments(mean: np.ndarray, cov: np.ndarray, distance: np.ndarray,
     return PCAModel(np.arange(k), mean, weight, vec[:, :n_keep], prior, noise)
 
 
-def train_pca(frames: np.ndarray, distance: np.ndarray, scale: float | None = None,
-              energy: float | None = None) -> PCAModel | None:
+def train_pca(
+    frames: np.ndarray,
+    distance: np.ndarray,
+    scale: float | None = None,
+    energy: float | None = None,
+) -> PCAModel | None:
     """Fit a :class:`PCAModel` on complete frames.
 
     Parameters
@@ -126,8 +134,13 @@ class PCAFiller:
         Distance weighting scale (see :func:`train_pca`).
     """
 
-    def __init__(self, base: np.ndarray, observed: np.ndarray, mean_dist: np.ndarray,
-                 scale: float | None = None):
+    def __init__(
+        self,
+        base: np.ndarray,
+        observed: np.ndarray,
+        mean_dist: np.ndarray,
+        scale: float | None = None,
+    ):
         self.base = base
         self.observed = observed
         self.finite = np.isfinite(base).all(axis=2)
@@ -155,15 +168,16 @@ class PCAFiller:
             return mean, s2 / n - np.outer(mean, mean)
         ok = self.observed[:, m] & self.finite[:, cols[1:]].all(axis=1)
         if hidden is not None:
-            ok[hidden[0]:hidden[1]] = False
+            ok[hidden[0] : hidden[1]] = False
         rows = _sample(np.flatnonzero(ok))
         if rows.size < _MIN_TRAIN:
             return None
         x = self.base[rows][:, cols].reshape(rows.size, -1)
         return x.mean(axis=0), np.cov(x, rowvar=False, bias=True)
 
-    def model(self, m: int, predictors: np.ndarray,
-              hidden: tuple[int, int] | None = None) -> PCAModel | None:
+    def model(
+        self, m: int, predictors: np.ndarray, hidden: tuple[int, int] | None = None
+    ) -> PCAModel | None:
         """Model of marker ``m`` from ``predictors`` (the nearest 24 are used), trained
         without rows ``hidden``."""
         dist = self.mean_dist[m, predictors]
@@ -172,15 +186,19 @@ class PCAFiller:
         if key not in self._cache:
             cols = np.concatenate([[m], predictors])
             moments = self._moments(m, cols, hidden)
-            model = None if moments is None else pca_from_moments(
-                *moments, self.mean_dist[m, cols], self.scale)
+            model = (
+                None
+                if moments is None
+                else pca_from_moments(*moments, self.mean_dist[m, cols], self.scale)
+            )
             if model is not None:
                 model.cols = cols
             self._cache[key] = model
         return self._cache[key]
 
-    def fill(self, x: np.ndarray, offset: int, m: int, s: int, e: int,
-             blend: bool = True) -> np.ndarray | None:
+    def fill(
+        self, x: np.ndarray, offset: int, m: int, s: int, e: int, blend: bool = True
+    ) -> np.ndarray | None:
         """Estimate rows ``s .. e - 1`` of marker ``m`` in the window ``x``.
 
         ``x`` holds rows ``offset ..`` of the predictors, with ``m`` possibly hidden where
@@ -196,8 +214,9 @@ class PCAFiller:
         predictors = np.flatnonzero(present)
         if predictors.size < 2:
             return None
-        hid = np.flatnonzero(~np.isfinite(x[:, m]).all(axis=1)
-                             & self.observed[offset:offset + len(x), m])
+        hid = np.flatnonzero(
+            ~np.isfinite(x[:, m]).all(axis=1) & self.observed[offset : offset + len(x), m]
+        )
         hidden = None if hid.size == 0 else (offset + int(hid[0]), offset + int(hid[-1]) + 1)
         model = self.model(m, predictors, hidden)
         if model is None:

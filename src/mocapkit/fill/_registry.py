@@ -61,5 +61,6 @@ def learned_methods(trial: Trial) -> list[str]:
         from mocapkit.fill.lstm._evaluate import MODEL_DIRS
     except ImportError:
         return []
-    return [name for name, path in MODEL_DIRS.items()
-            if name in METHODS and model_matches(trial, path)]
+    return [
+        name for name, path in MODEL_DIRS.items() if name in METHODS and model_matches(trial, path)
+    ]

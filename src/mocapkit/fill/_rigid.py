@@ -14,13 +14,14 @@ def _blend(s: int, e: int) -> np.ndarray:
 
 def _reference_rows(ok: np.ndarray, s: int, e: int, n_ref: int) -> tuple[np.ndarray, np.ndarray]:
     """Up to ``n_ref`` usable rows just before ``s`` and just after ``e - 1``."""
-    before = np.flatnonzero(ok[max(s - n_ref, 0):s]) + max(s - n_ref, 0)
-    after = np.flatnonzero(ok[e:e + n_ref]) + e
+    before = np.flatnonzero(ok[max(s - n_ref, 0) : s]) + max(s - n_ref, 0)
+    after = np.flatnonzero(ok[e : e + n_ref]) + e
     return before, after
 
 
-def rigid_fill(x: np.ndarray, m: int, s: int, e: int, donors: list[int],
-               n_ref: int = 5) -> np.ndarray | None:
+def rigid_fill(
+    x: np.ndarray, m: int, s: int, e: int, donors: list[int], n_ref: int = 5
+) -> np.ndarray | None:
     """Rigid-body fill: the missing marker keeps its place relative to >= 3 donors.
 
     The donors' least-squares rigid motion (:func:`kabsch`) from a reference frame carries
@@ -60,8 +61,9 @@ def rigid_fill(x: np.ndarray, m: int, s: int, e: int, donors: list[int],
     return np.einsum("fij,fj->fi", r, p) + t
 
 
-def pattern_fill(x: np.ndarray, m: int, s: int, e: int, donors: list[int],
-                 weights: np.ndarray | None = None) -> np.ndarray | None:
+def pattern_fill(
+    x: np.ndarray, m: int, s: int, e: int, donors: list[int], weights: np.ndarray | None = None
+) -> np.ndarray | None:
     """Pattern fill: follow the donors' motion, ``F = V(F) - V(D) + D`` generalised.
 
     Each donor ``d`` gives ``x_d(t) + (1 - a) o_before + a o_after``, its offsets to the
@@ -76,7 +78,7 @@ def pattern_fill(x: np.ndarray, m: int, s: int, e: int, donors: list[int],
     if not donors:
         return None
     d = x[:, donors]
-    if not (np.isfinite(d[s - 1:e + 1]).all() and np.isfinite(x[[s - 1, e], m]).all()):
+    if not (np.isfinite(d[s - 1 : e + 1]).all() and np.isfinite(x[[s - 1, e], m]).all()):
         return None
     w = np.ones(len(donors)) if weights is None else np.asarray(weights, float)
     w = w / w.sum()

@@ -16,8 +16,9 @@ from mocapkit.trial import Trial
 _MAX_FRAMES = 1500  # frames sampled for the spread: the estimate is stable well before
 
 
-def distance_spread(positions: np.ndarray,
-                    max_frames: int = _MAX_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+def distance_spread(
+    positions: np.ndarray, max_frames: int = _MAX_FRAMES
+) -> tuple[np.ndarray, np.ndarray]:
     """Mean and standard deviation of every pairwise marker distance.
 
     Parameters
@@ -38,7 +39,7 @@ def distance_spread(positions: np.ndarray,
     mean = np.full((n_markers, n_markers), np.nan)
     std = np.full((n_markers, n_markers), np.nan)
     for i in range(n_markers):
-        d = np.linalg.norm(pos[:, i:i + 1] - pos, axis=2)  # (F', M), NaN where either missing
+        d = np.linalg.norm(pos[:, i : i + 1] - pos, axis=2)  # (F', M), NaN where either missing
         n = np.isfinite(d).sum(axis=0)
         ok = n >= 3
         with np.errstate(invalid="ignore"):
@@ -49,8 +50,9 @@ def distance_spread(positions: np.ndarray,
     return mean, std
 
 
-def learn_segments(trial: Trial, threshold: float = 0.04,
-                   spread: tuple[np.ndarray, np.ndarray] | None = None) -> list[list[int]]:
+def learn_segments(
+    trial: Trial, threshold: float = 0.04, spread: tuple[np.ndarray, np.ndarray] | None = None
+) -> list[list[int]]:
     """Group markers that move as one body, by clustering their distance variability.
 
     Complete-linkage clustering of the relative spread ``std / mean`` of each pair's
@@ -73,8 +75,11 @@ def learn_segments(trial: Trial, threshold: float = 0.04,
     rel = np.where(np.isfinite(rel), rel, 1.0)  # never seen together: unrelated
     rel = 0.5 * (rel + rel.T)
     np.fill_diagonal(rel, 0.0)
-    labels = fcluster(linkage(squareform(rel, checks=False), method="complete"),
-                      t=threshold, criterion="distance")
+    labels = fcluster(
+        linkage(squareform(rel, checks=False), method="complete"),
+        t=threshold,
+        criterion="distance",
+    )
     groups = [np.flatnonzero(labels == c).tolist() for c in np.unique(labels)]
     return sorted(groups, key=len, reverse=True)
 
@@ -90,7 +95,7 @@ def segments_from_template(trial: Trial, templates: Sequence) -> list[list[int]]
     column.update({name: k for k, name in enumerate(trial.labels)})
     groups = []
     for tpl in templates:
-        for group in (tpl.rigid_groups or tpl.chains):
+        for group in tpl.rigid_groups or tpl.chains:
             cols = [column[n] for n in group if n in column]
             if len(cols) >= 2:
                 groups.append(cols)

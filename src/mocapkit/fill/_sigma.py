@@ -95,7 +95,7 @@ def _candidates(starts: np.ndarray, s: int, e: int, length: int) -> list[int]:
     before, after = starts[starts + length <= s], starts[starts >= e]
     first = ([int(before[-1])] if before.size else []) + ([int(after[0])] if after.size else [])
     dist = np.minimum(np.abs(starts - s), np.abs(starts - e))
-    rest = starts[np.argsort(dist, kind="stable")][:4 * STRETCHES_PER_GAP + 8]
+    rest = starts[np.argsort(dist, kind="stable")][: 4 * STRETCHES_PER_GAP + 8]
     return first + [int(a) for a in rest if int(a) not in first]
 
 
@@ -110,15 +110,17 @@ class _Rounds:
     def place(self, lo: int, hi: int, absent: np.ndarray) -> int | None:
         for r, h in enumerate(self.hidden):
             others = h[lo:hi].any(axis=0)
-            if others.any() and ((others & ~absent).sum() > TOLERATED
-                                 or (absent & ~others).sum() > TOLERATED):
+            if others.any() and (
+                (others & ~absent).sum() > TOLERATED or (absent & ~others).sum() > TOLERATED
+            ):
                 continue
             return r
         return None
 
 
-def choose_stretches(observed: np.ndarray, groups: list[list[GapInfo]],
-                     n: int = STRETCHES_PER_GAP) -> list[Stretch]:
+def choose_stretches(
+    observed: np.ndarray, groups: list[list[GapInfo]], n: int = STRETCHES_PER_GAP
+) -> list[Stretch]:
     """Observed stretches to hide, as long as each group's gap or shorter (half, a
     quarter), nearest to it, not overlapping one another for the same marker, spread over
     at most :data:`ROUNDS` refills (:class:`_Rounds`).
@@ -138,7 +140,7 @@ def choose_stretches(observed: np.ndarray, groups: list[list[GapInfo]],
         g0 = group[0]
         s, e, length = g0.start, g0.stop, g0.length
         cols = [g.marker for g in group]
-        absent = ~observed[max(s - 1, 0):min(e + 1, n_frames)].all(axis=0)
+        absent = ~observed[max(s - 1, 0) : min(e + 1, n_frames)].all(axis=0)
         absent[cols] = True
         free = (observed[:, cols] & ~taken[:, cols]).all(axis=1)
         for want in (length, length // 2, length // 4):
@@ -175,8 +177,8 @@ def hidden_copy(base: Trial, stretches: list[Stretch]) -> tuple[Trial, np.ndarra
     t.fill_sigma = None
     mask = np.zeros(base.positions.shape[:2], dtype=bool)
     for st in stretches:
-        t.positions[st.a:st.b, st.absent] = np.nan
-        mask[st.a:st.b, st.markers] = True
+        t.positions[st.a : st.b, st.absent] = np.nan
+        mask[st.a : st.b, st.markers] = True
     return t, mask
 
 
@@ -195,16 +197,17 @@ def activity(speed: np.ndarray, a: int, b: int) -> float:
     """Mean :func:`body_speed` over rows ``a - 1 .. b``: a gap while the body moves fast
     is harder than a calm one of the same length (stretches found in the calm part of a
     capture would otherwise under-state a gap in its fast part)."""
-    return float(np.mean(speed[max(a - 1, 0):b + 1]))
+    return float(np.mean(speed[max(a - 1, 0) : b + 1]))
 
 
-def score_stretches(truth: np.ndarray, filled: np.ndarray, stretches: list[Stretch],
-                    speed: np.ndarray) -> None:
+def score_stretches(
+    truth: np.ndarray, filled: np.ndarray, stretches: list[Stretch], speed: np.ndarray
+) -> None:
     """3D errors of each stretch's markers (NaN where the fill left it empty) and the
     :func:`activity` during it."""
     for st in stretches:
         for m in st.markers:
-            diff = filled[st.a:st.b, m] - truth[st.a:st.b, m]
+            diff = filled[st.a : st.b, m] - truth[st.a : st.b, m]
             st.errors[m] = np.linalg.norm(diff, axis=1)
             st.bends[m] = activity(speed, st.a, st.b)
 
@@ -320,8 +323,7 @@ class _Scored:
     errors: np.ndarray
 
 
-def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
-              offset: float) -> SigmaModel:
+def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch], offset: float) -> SigmaModel:
     """Exponents, local and pooled scales, and inflations from scored stretches."""
     p = fit_exponent(stretches)
     raw = []  # (group, marker, family, k^2, bend, errors)
@@ -334,8 +336,9 @@ def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
             b = st.bends.get(m, float("nan"))
             raw.append((st.group, m, _family(method), k2, b if np.isfinite(b) else 0.0, e))
     beta = fit_beta([(r[3], r[4]) for r in raw], offset)
-    scored = [_Scored(k, m, name, k2 / (b + offset) ** (2 * beta), b, e)
-              for k, m, name, k2, b, e in raw]
+    scored = [
+        _Scored(k, m, name, k2 / (b + offset) ** (2 * beta), b, e) for k, m, name, k2, b, e in raw
+    ]
     local: dict[tuple[int, int], list[float]] = {}
     fam: dict[str, list[float]] = {}
     for s in scored:
@@ -343,8 +346,7 @@ def fit_model(groups: list[list[GapInfo]], stretches: list[Stretch],
         fam.setdefault(s.family, []).append(s.k2n)
     pooled = {name: _trimmed_mean(v) for name, v in fam.items()}
     every = [k2 for v in fam.values() for k2 in v]
-    model = SigmaModel(p, beta, offset, local, pooled,
-                       _trimmed_mean(every) if every else None)
+    model = SigmaModel(p, beta, offset, local, pooled, _trimmed_mean(every) if every else None)
     model.inflation, model.inflation_all = inflations(model, scored)
     return model
 
@@ -376,8 +378,9 @@ def inflations(model: SigmaModel, scored: list[_Scored]) -> tuple[dict[str, floa
             return INFLATION
         c = max(float(np.quantile(r, 0.95)) / RADIUS_95, 1e-6)
         w = TRIAL_WEIGHT * len(parts) / (len(parts) + INFLATION_PRIOR)
-        return float(np.clip(np.exp(w * np.log(c) + (1 - w) * np.log(INFLATION)),
-                             *INFLATION_RANGE))
+        return float(
+            np.clip(np.exp(w * np.log(c) + (1 - w) * np.log(INFLATION)), *INFLATION_RANGE)
+        )
 
     per = {name: shrunk(parts) for name, parts in ratios.items()}
     return per, shrunk([r for parts in ratios.values() for r in parts])
@@ -402,8 +405,9 @@ def _prior_scale2(trial: Trial, g: GapInfo) -> float:
     return float(np.mean(np.sum((v - v.mean(axis=0)) ** 2, axis=1)) / 3.0)
 
 
-def state_sigma(trial: Trial, out: Trial, gaps: list[GapInfo],
-                refill: Callable[[Trial], Trial]) -> np.ndarray:
+def state_sigma(
+    trial: Trial, out: Trial, gaps: list[GapInfo], refill: Callable[[Trial], Trial]
+) -> np.ndarray:
     """(F, M) 1-sigma of every filled sample of ``gaps`` (trial units), NaN elsewhere.
 
     Parameters
@@ -439,7 +443,7 @@ def state_sigma(trial: Trial, out: Trial, gaps: list[GapInfo],
             g.sigma_source = source
             c = model.factor(g.method)
             s = c * np.sqrt(max(k2, 0.0)) * edge_distance(g.length) ** model.exponent
-            sigma[g.start:g.stop, g.marker] = np.maximum(s, floor)
+            sigma[g.start : g.stop, g.marker] = np.maximum(s, floor)
     return sigma
 
 

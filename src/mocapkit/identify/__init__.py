@@ -28,9 +28,24 @@ from mocapkit.identify._search import (
     matcher_for,
 )
 
-__all__ = ["CompiledTemplate", "DEFAULT_BUDGET", "Identification", "InstanceMatch",
-           "Matcher", "SequenceIdentification", "compile_template", "default_max_missing",
-           "estimate_reference", "identification_report", "identify", "identify_by_parts",
-           "identify_frames",
-           "matcher_for", "plate_templates", "rigid_align", "rigid_pairs", "to_trial",
-           "trajectory_labels"]
+__all__ = [
+    "CompiledTemplate",
+    "DEFAULT_BUDGET",
+    "Identification",
+    "InstanceMatch",
+    "Matcher",
+    "SequenceIdentification",
+    "compile_template",
+    "default_max_missing",
+    "estimate_reference",
+    "identification_report",
+    "identify",
+    "identify_by_parts",
+    "identify_frames",
+    "matcher_for",
+    "plate_templates",
+    "rigid_align",
+    "rigid_pairs",
+    "to_trial",
+    "trajectory_labels",
+]

@@ -32,8 +32,15 @@ class Limits:
 
     @classmethod
     def of(cls, ct: CompiledTemplate) -> Limits:
-        return cls(ct.lo.tolist(), ct.hi.tolist(), ct.center.tolist(), ct.weight.tolist(),
-                   ct.support.tolist(), float(ct.ambiguity), bool(ct.mirror_strict))
+        return cls(
+            ct.lo.tolist(),
+            ct.hi.tolist(),
+            ct.center.tolist(),
+            ct.weight.tolist(),
+            ct.support.tolist(),
+            float(ct.ambiguity),
+            bool(ct.mirror_strict),
+        )
 
 
 def _local(ct: Limits, adj, dist, idx, m: int, p: int, skip: int):
@@ -54,8 +61,9 @@ def _local(ct: Limits, adj, dist, idx, m: int, p: int, skip: int):
     return True, count, sse
 
 
-def disambiguate(ct: Limits, adj, dist, idx: list[int], fixed: list[int],
-                 free: list[bool]) -> list[int]:
+def disambiguate(
+    ct: Limits, adj, dist, idx: list[int], fixed: list[int], free: list[bool]
+) -> list[int]:
     """Markers of the assignment ``idx`` that an alternative explains (nearly) as well.
 
     Tried: swapping two found markers ``a`` and ``b``, moving a found marker onto a free
@@ -78,7 +86,7 @@ def disambiguate(ct: Limits, adj, dist, idx: list[int], fixed: list[int],
     amb = [False] * m_total
     for ia, a in enumerate(found):
         pa = idx[a]
-        for b in found[ia + 1:]:
+        for b in found[ia + 1 :]:
             if amb[a] and amb[b]:
                 continue
             pb = idx[b]
@@ -177,15 +185,16 @@ def _moved(ct: Limits, adj, dist, idx, moves) -> tuple[bool, int, float]:
     return True, n_links, sse_new - sse_old
 
 
-def _double_swaps(ct: Limits, adj, dist, idx, found: list[int], amb: list[bool],
-                  margin: float) -> None:
+def _double_swaps(
+    ct: Limits, adj, dist, idx, found: list[int], amb: list[bool], margin: float
+) -> None:
     """Two pairs swapped together (a head's four markers, left for right): each swap alone
     breaks exactly the links to the other pair. Marks the four as ambiguous when the
     double swap fits within ``margin``."""
     fails: dict[tuple[int, int], tuple[int, int]] = {}
     pairs = []
     for ia, a in enumerate(found):
-        for b in found[ia + 1:]:
+        for b in found[ia + 1 :]:
             if amb[a] or amb[b]:
                 continue
             f: list[int] = []
@@ -199,8 +208,9 @@ def _double_swaps(ct: Limits, adj, dist, idx, found: list[int], amb: list[bool],
         c, d = fails[(a, b)]
         if a > c or fails.get((c, d)) != (a, b):
             continue
-        ok, n_links, grow = _moved(ct, adj, dist, idx,
-                                   [(a, idx[b]), (b, idx[a]), (c, idx[d]), (d, idx[c])])
+        ok, n_links, grow = _moved(
+            ct, adj, dist, idx, [(a, idx[b]), (b, idx[a]), (c, idx[d]), (d, idx[c])]
+        )
         if ok and grow <= margin * n_links:
             amb[a] = amb[b] = amb[c] = amb[d] = True
 
@@ -233,8 +243,9 @@ def _viable(ct: Limits, adj, dist, idx, fixed, found: list[int]):
     return out
 
 
-def _relabels(ct: Limits, adj, dist, idx, found: list[int], amb: list[bool],
-              margin: float, viable) -> None:
+def _relabels(
+    ct: Limits, adj, dist, idx, found: list[int], amb: list[bool], margin: float, viable
+) -> None:
     """Two or three found markers whose points are passed around among them and markers not
     found (a hand's markers shifted along the arm, a head seen mirrored, with one of them
     hidden): each such set ``S`` comes from a point that another label fits but for links
@@ -273,8 +284,11 @@ def _relabeled(ct: Limits, adj, dist, idx, group: tuple, viable, margin: float) 
     inside = set(group)
     options = []
     for a in group:  # an anchored marker has no options: its point never moves
-        opts = [x for x, broken in viable.get(a, ()) if all(o in inside for o in broken)
-                and (idx[x] < 0 or x in inside)]
+        opts = [
+            x
+            for x, broken in viable.get(a, ())
+            if all(o in inside for o in broken) and (idx[x] < 0 or x in inside)
+        ]
         if not opts:
             return False
         options.append(opts)
@@ -285,8 +299,20 @@ def _relabeled(ct: Limits, adj, dist, idx, group: tuple, viable, margin: float) 
     return _relabel_step(ct, adj, dist, idx, group, options, new, 0, [], sse0, n0, margin)
 
 
-def _relabel_step(ct: Limits, adj, dist, idx, group, options, new, k: int, placed: list,
-                  sse0: float, n0: int, margin: float) -> bool:
+def _relabel_step(
+    ct: Limits,
+    adj,
+    dist,
+    idx,
+    group,
+    options,
+    new,
+    k: int,
+    placed: list,
+    sse0: float,
+    n0: int,
+    margin: float,
+) -> bool:
     if k == len(group):
         return _relabel_fits(ct, adj, dist, new, placed, sse0, n0, margin)
     p = idx[group[k]]
@@ -295,8 +321,7 @@ def _relabel_step(ct: Limits, adj, dist, idx, group, options, new, k: int, place
             continue
         new[x] = p
         placed.append(x)
-        if _relabel_step(ct, adj, dist, idx, group, options, new, k + 1, placed, sse0, n0,
-                         margin):
+        if _relabel_step(ct, adj, dist, idx, group, options, new, k + 1, placed, sse0, n0, margin):
             return True
         placed.pop()
         new[x] = -1
@@ -328,8 +353,9 @@ def _placeable(ct: Limits, adj, dist, new, placed: list, x: int, p: int) -> bool
     return True
 
 
-def _relabel_fits(ct: Limits, adj, dist, new, placed: list, sse0: float, n0: int,
-                  margin: float) -> bool:
+def _relabel_fits(
+    ct: Limits, adj, dist, new, placed: list, sse0: float, n0: int, margin: float
+) -> bool:
     """A complete relabeling (labels ``placed`` at their points in ``new``): every
     relabeled marker keeps its support and the mean weighted squared residual of the
     changed links grows by at most ``margin``."""
@@ -351,8 +377,9 @@ def _relabel_fits(ct: Limits, adj, dist, new, placed: list, sse0: float, n0: int
     return n0 > 0 and n1 > 0 and sse1 / n1 - sse0 / n0 <= margin
 
 
-def _group_swaps(ct: Limits, adj, dist, idx, fixed, found: list[int], amb: list[bool],
-                 margin: float, viable) -> None:
+def _group_swaps(
+    ct: Limits, adj, dist, idx, fixed, found: list[int], amb: list[bool], margin: float, viable
+) -> None:
     """Groups of 4 to ``MAX_GROUP`` found markers whose points all take new labels
     together (a hand's markers traded with the other hand's, the wrists hidden: each hand
     fits every link to the rest of the body). Grown from each found marker by a bounded
@@ -405,8 +432,9 @@ class _Groups:
             if len(group) < 4:  # smaller sets are _relabels's
                 return False
             sse0, n0 = _group_sse(self.ct, self.adj, self.dist, self.idx, group)
-            return _relabel_fits(self.ct, self.adj, self.dist, self.new, self.placed, sse0,
-                                 n0, self.margin)
+            return _relabel_fits(
+                self.ct, self.adj, self.dist, self.new, self.placed, sse0, n0, self.margin
+            )
         p = self.idx[group[k]]
         for x, broken in self.viable[group[k]]:
             if self.nodes >= GROUP_BUDGET:
@@ -415,8 +443,10 @@ class _Groups:
             if x in self.placed:
                 continue
             pulled = ([x] if self.idx[x] >= 0 else []) + broken
-            if (any(self.fixed[m] >= 0 for m in pulled)  # anchored points never move
-                    or len(set(group) | set(pulled)) > MAX_GROUP):
+            if (
+                any(self.fixed[m] >= 0 for m in pulled)  # anchored points never move
+                or len(set(group) | set(pulled)) > MAX_GROUP
+            ):
                 continue
             joined = self._join(pulled)
             if _placeable(self.ct, self.adj, self.dist, self.new, self.placed, x, p):

@@ -91,8 +91,9 @@ def _links(template: Template):
             e = np.array(extra, dtype=np.int64)
             # Same summation order as the search, so a noiseless frame has zero residual.
             diff = ref[e[:, 0]] - ref[e[:, 1]]
-            length = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]
-                             + diff[:, 2] * diff[:, 2])
+            length = np.sqrt(
+                diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2]
+            )
             elo, ehi = _bounds(template, length)
             pairs += extra
             lo, hi = np.concatenate([lo, elo]), np.concatenate([hi, ehi])
@@ -127,8 +128,11 @@ def _order(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _signed_volume(a, b, c, d) -> float:
     u, v, w = b - a, c - a, d - a
-    return float(u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
-                 + u[2] * (v[0] * w[1] - v[1] * w[0]))
+    return float(
+        u[0] * (v[1] * w[2] - v[2] * w[1])
+        - u[1] * (v[0] * w[2] - v[2] * w[0])
+        + u[2] * (v[0] * w[1] - v[1] * w[0])
+    )
 
 
 def is_rigid(template: Template) -> bool:
@@ -165,12 +169,15 @@ def _quads(template: Template) -> tuple[np.ndarray, np.ndarray]:
     scored = scored[:MAX_QUADS]
     if not scored:
         return empty
-    return (np.array([q for _, q, _ in scored], dtype=np.int32),
-            np.array([s for _, _, s in scored], dtype=np.int32))
+    return (
+        np.array([q for _, q, _ in scored], dtype=np.int32),
+        np.array([s for _, _, s in scored], dtype=np.int32),
+    )
 
 
-def compile_template(template: Template, max_missing: int | None = None,
-                     min_support: int = MIN_SUPPORT) -> CompiledTemplate:
+def compile_template(
+    template: Template, max_missing: int | None = None, min_support: int = MIN_SUPPORT
+) -> CompiledTemplate:
     """Flatten one template for the search; see the module docstring."""
     n = template.n_markers
     if n == 0:
@@ -194,10 +201,19 @@ def compile_template(template: Template, max_missing: int | None = None,
     need = np.maximum(support, degree - k).astype(np.int32)
     need[degree == 0] = 1  # a marker without links has no candidate edge: never labeled
     quads, quad_sign = _quads(template)
-    return CompiledTemplate(n, a.astype(np.int32), b.astype(np.int32),
-                            np.ascontiguousarray(lo, np.float64),
-                            np.ascontiguousarray(hi, np.float64),
-                            np.ascontiguousarray(center, np.float64),
-                            _weights(lo, hi, center),
-                            _order(n, a, b), need, support, k, quads, quad_sign,
-                            is_rigid(template))
+    return CompiledTemplate(
+        n,
+        a.astype(np.int32),
+        b.astype(np.int32),
+        np.ascontiguousarray(lo, np.float64),
+        np.ascontiguousarray(hi, np.float64),
+        np.ascontiguousarray(center, np.float64),
+        _weights(lo, hi, center),
+        _order(n, a, b),
+        need,
+        support,
+        k,
+        quads,
+        quad_sign,
+        is_rigid(template),
+    )

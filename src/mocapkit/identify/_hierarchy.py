@@ -42,8 +42,9 @@ PLATE_INSTANCES = 3  # plates of one shape on a body (e.g. left and right, a spa
 def rigid_pairs(template: Template) -> np.ndarray:
     """(K,) bool: the links of ``template`` inside one of its rigid groups."""
     group = {n: g for g, names in enumerate(template.rigid_groups) for n in names}
-    return np.array([l.a in group and group[l.a] == group.get(l.b) for l in template.links],
-                    dtype=bool)
+    return np.array(
+        [l.a in group and group[l.a] == group.get(l.b) for l in template.links], dtype=bool
+    )
 
 
 def stretched(template: Template, stretch: float, scale: float = 1.0) -> Template:
@@ -65,8 +66,7 @@ def subject_scale(points: np.ndarray, found: np.ndarray, template: Template) -> 
     if not keep.any():
         return 1.0
     a, b = found[ends[keep, 0]], found[ends[keep, 1]]
-    mid = np.array([0.5 * (l.min + l.max) for l, k in zip(template.links, keep, strict=True)
-                    if k])
+    mid = np.array([0.5 * (l.min + l.max) for l, k in zip(template.links, keep, strict=True) if k])
     ratio = np.linalg.norm(points[a] - points[b], axis=1) / np.maximum(mid, 1e-9)
     # rounded (SCALE_STEP)
     return round(float(np.median(ratio)) / SCALE_STEP) * SCALE_STEP
@@ -81,24 +81,40 @@ def plate_template(template: Template, group: list[str]) -> Template:
     keep = [k for k, l in enumerate(template.links) if l.a in names and l.b in names]
     lo, hi = template.link_bounds()
     cap = PLATE_SLACK_MM / mm_per_unit(template.units)
-    links = [Link(template.links[k].a, template.links[k].b,
-                  float(lo[k] - min(PLATE_STRETCH * lo[k], cap)),
-                  float(hi[k] + min(PLATE_STRETCH * hi[k], cap)), tolerance=0.0)
-             for k in keep]
+    links = [
+        Link(
+            template.links[k].a,
+            template.links[k].b,
+            float(lo[k] - min(PLATE_STRETCH * lo[k], cap)),
+            float(hi[k] + min(PLATE_STRETCH * hi[k], cap)),
+            tolerance=0.0,
+        )
+        for k in keep
+    ]
     ref = None if template.reference is None else template.reference[idx]
     if ref is not None and np.isnan(ref).any():
         ref = None
     # reference pairs not linked get the cap (the compiled search links every pair)
-    return Template(name=group[0], markers=[copy.copy(template.markers[i]) for i in idx],
-                    links=links, tolerance=cap, tolerance_mode=ABSOLUTE,
-                    rigid_groups=[list(group)], reference=ref, units=template.units)
+    return Template(
+        name=group[0],
+        markers=[copy.copy(template.markers[i]) for i in idx],
+        links=links,
+        tolerance=cap,
+        tolerance_mode=ABSOLUTE,
+        rigid_groups=[list(group)],
+        reference=ref,
+        units=template.units,
+    )
 
 
 def plate_templates(template: Template) -> list[tuple[np.ndarray, Template]]:
     """(marker positions in ``template``, sub-template) of each rigid group that can be
     found alone (at least :data:`MIN_PLATE` markers)."""
-    return [(np.array([template.index(n) for n in g]), plate_template(template, g))
-            for g in template.rigid_groups if len(g) >= MIN_PLATE]
+    return [
+        (np.array([template.index(n) for n in g]), plate_template(template, g))
+        for g in template.rigid_groups
+        if len(g) >= MIN_PLATE
+    ]
 
 
 def plate_candidates(points: np.ndarray, plates, budget: int) -> list[list[np.ndarray]]:
@@ -111,8 +127,15 @@ def plate_candidates(points: np.ndarray, plates, budget: int) -> list[list[np.nd
     """
     out = []
     for _, sub in plates:
-        res = identify(points, [sub], instances=PLATE_INSTANCES, budget=budget, relax=None,
-                       ambiguity=None, mirror_check=False)
+        res = identify(
+            points,
+            [sub],
+            instances=PLATE_INSTANCES,
+            budget=budget,
+            relax=None,
+            ambiguity=None,
+            mirror_check=False,
+        )
         ends = sub.link_index
         lo, hi = sub.link_bounds()
         mid = np.array([0.5 * (l.min + l.max) for l in sub.links])
@@ -144,8 +167,14 @@ def _relabelings(indices: np.ndarray) -> set[tuple]:
     return {tuple(indices.tolist())}
 
 
-def _shape_error(points: np.ndarray, c: np.ndarray, ends: np.ndarray, lo: np.ndarray,
-                 hi: np.ndarray, mid: np.ndarray) -> float | None:
+def _shape_error(
+    points: np.ndarray,
+    c: np.ndarray,
+    ends: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    mid: np.ndarray,
+) -> float | None:
     """RMS relative length error of the plate labeled ``c`` (G,), None if a link is out
     of range."""
     a, b = c[ends[:, 0]], c[ends[:, 1]]
@@ -183,13 +212,15 @@ def _between(template: Template, plates, stretch: float):
     rows = []
     for (a, b), l, h in zip(template.link_index, lo, hi, strict=True):
         if int(a) in where and int(b) in where and where[int(a)][0] != where[int(b)][0]:
-            rows.append((*where[int(a)], *where[int(b)], l * (1 - stretch), h * (1 + stretch),
-                         l, h))
+            rows.append(
+                (*where[int(a)], *where[int(b)], l * (1 - stretch), h * (1 + stretch), l, h)
+            )
     return rows
 
 
-def assign_plates(points: np.ndarray, candidates: list[list[np.ndarray]], between,
-                  max_nodes: int = 20000) -> list[int]:
+def assign_plates(
+    points: np.ndarray, candidates: list[list[np.ndarray]], between, max_nodes: int = 20000
+) -> list[int]:
     """Choose one candidate per plate (-1: none), points disjoint, every link between
     chosen plates in range; most markers, then the smallest summed relative error.
 
@@ -261,17 +292,26 @@ def _linked_order(links: list[list[tuple]], n_candidates: list[int]) -> list[int
     left = set(range(n))
     order: list[int] = []
     while left:
+
         def key(p: int) -> tuple:
             near = sum(1 for row in links[p] if row[1] in order)
             return (-near, n_candidates[p], -len(links[p]), p)
+
         nxt = min(left, key=key)
         order.append(nxt)
         left.discard(nxt)
     return order
 
 
-def identify_by_parts(points, template: Template, *, stretch: float = 0.25,
-                      fine: float = 0.1, budget: int = 20000, plates=None) -> np.ndarray:
+def identify_by_parts(
+    points,
+    template: Template,
+    *,
+    stretch: float = 0.25,
+    fine: float = 0.1,
+    budget: int = 20000,
+    plates=None,
+) -> np.ndarray:
     """Label one frame with a template of another subject (see the module docstring).
 
     Parameters
@@ -309,18 +349,22 @@ def identify_by_parts(points, template: Template, *, stretch: float = 0.25,
         return np.full(template.n_markers, -1, dtype=np.int64)
     # Links scale with the body, but not all alike (a head is not taller than it is on a
     # smaller subject): each accepts from the template's lengths to the subject's.
-    return complete(pts, stretched(template, fine, subject_scale(pts, out, template)), out,
-                    budget)
+    return complete(pts, stretched(template, fine, subject_scale(pts, out, template)), out, budget)
 
 
-def complete(points: np.ndarray, template: Template, found: np.ndarray,
-             budget: int) -> np.ndarray:
+def complete(points: np.ndarray, template: Template, found: np.ndarray, budget: int) -> np.ndarray:
     """``found`` (M,) with markers added by the whole-template search anchored on it."""
     # any marker not found yet may be hidden: the anchors are the instance already (as
     # many as the template has, not the frame's count: anchors are never missing, so the
     # search is the same, and every frame reuses one compiled matcher)
-    res = identify(points, [template], anchors=[(0, found)], budget=budget, relax=None,
-                   max_missing=template.n_markers)
+    res = identify(
+        points,
+        [template],
+        anchors=[(0, found)],
+        budget=budget,
+        relax=None,
+        max_missing=template.n_markers,
+    )
     if not res.instances:
         return found
     # the anchored search keeps the anchors; it only adds markers

@@ -36,8 +36,9 @@ def trajectory_labels(matcher: Matcher) -> list[list[list[str]]]:
     return out
 
 
-def to_trial(frames: PointCloudSequence, result: SequenceIdentification,
-             matcher: Matcher) -> Trial:
+def to_trial(
+    frames: PointCloudSequence, result: SequenceIdentification, matcher: Matcher
+) -> Trial:
     """One trajectory per template marker (NaN where not found), then every point that got
     no label as unlabeled trajectories ``*0``, ``*1``... (the k-th unlabeled point of a
     frame goes to ``*k``), so no input point is lost."""
@@ -56,10 +57,16 @@ def to_trial(frames: PointCloudSequence, result: SequenceIdentification,
             start = column[(m.template, m.instance)]
             found = m.indices >= 0
             pos[f, start + np.flatnonzero(found)] = pts[m.indices[found]]
-        pos[f, len(flat):len(flat) + res.unassigned.size] = pts[res.unassigned]
-    trial = Trial(pos, flat + [f"*{k}" for k in range(n_unlabeled)], rate=frames.rate,
-                  units=frames.units, first_frame=frames.first_frame, log=list(frames.log),
-                  source={k: v for k, v in frames.source.items() if k != "channel"})
+        pos[f, len(flat) : len(flat) + res.unassigned.size] = pts[res.unassigned]
+    trial = Trial(
+        pos,
+        flat + [f"*{k}" for k in range(n_unlabeled)],
+        rate=frames.rate,
+        units=frames.units,
+        first_frame=frames.first_frame,
+        log=list(frames.log),
+        source={k: v for k, v in frames.source.items() if k != "channel"},
+    )
     return trial
 
 
@@ -89,9 +96,13 @@ def _whole_partial(trial: Trial, columns: list[list[str]]) -> tuple[np.ndarray, 
     return whole, part
 
 
-def identification_report(result: SequenceIdentification, matcher: Matcher,
-                          engine: str, trial: Trial | None = None,
-                          ambiguous: str = "leave") -> dict:
+def identification_report(
+    result: SequenceIdentification,
+    matcher: Matcher,
+    engine: str,
+    trial: Trial | None = None,
+    ambiguous: str = "leave",
+) -> dict:
     """Per-frame flags, the share of frames each template instance is whole (every marker
     labeled) and partly found, and the time per frame.
 
@@ -134,8 +145,13 @@ def identification_report(result: SequenceIdentification, matcher: Matcher,
     instances = {}
     for i, (name, key) in enumerate(names.items()):
         w, p = float(whole[:, i].mean()) if n else 0.0, float(part[:, i].mean()) if n else 0.0
-        instances[name] = {"whole": w, "partial": p, "complete": w, "identified": p,
-                           "ambiguous_frames": amb[key]}
+        instances[name] = {
+            "whole": w,
+            "partial": p,
+            "complete": w,
+            "identified": p,
+            "ambiguous_frames": amb[key],
+        }
     ms = np.asarray(result.seconds) * 1e3
     return {
         "frames": n,
@@ -144,17 +160,19 @@ def identification_report(result: SequenceIdentification, matcher: Matcher,
         "ambiguous": ambiguous,
         "instances": instances,
         "frame_flags": per_frame,
-        "timing": {"engine": engine, "total_s": float(ms.sum() / 1e3),
-                   "median_ms": float(np.median(ms)) if n else 0.0,
-                   "p95_ms": float(np.percentile(ms, 95)) if n else 0.0},
+        "timing": {
+            "engine": engine,
+            "total_s": float(ms.sum() / 1e3),
+            "median_ms": float(np.median(ms)) if n else 0.0,
+            "p95_ms": float(np.percentile(ms, 95)) if n else 0.0,
+        },
     }
 
 
 AMBIGUOUS_CHOICES = ("label", "leave")
 
 
-def _flag_ambiguous(labeled: SequenceIdentification, checked: SequenceIdentification
-                    ) -> None:
+def _flag_ambiguous(labeled: SequenceIdentification, checked: SequenceIdentification) -> None:
     """Copy the ``"ambiguous"`` flag of the instances of ``checked`` (the ambiguity check
     on) onto those of ``labeled`` (the same search without it), in place."""
     for res, chk in zip(labeled.frames, checked.frames, strict=True):
@@ -197,8 +215,9 @@ class Symmetries:
         link_of = {}
         for l, (a, b) in enumerate(zip(ct.link_a.tolist(), ct.link_b.tolist(), strict=True)):
             link_of[(a, b)] = link_of[(b, a)] = l
-        links = [(a, b, l) for (a, b), l in link_of.items()
-                 if a < b and a in inside and b in inside]
+        links = [
+            (a, b, l) for (a, b), l in link_of.items() if a < b and a in inside and b in inside
+        ]
         if not links:
             return out
         center, half = ct.center.tolist(), ((ct.hi - ct.lo) / 2).tolist()
@@ -238,8 +257,12 @@ def _fit(ct, pts: np.ndarray, idx: np.ndarray) -> tuple[bool, int, float]:
     return ok, int(both.sum()), float(r @ r)
 
 
-def flag_symmetric(frames: PointCloudSequence, result: SequenceIdentification,
-                   matcher: Matcher, margin: float = AMBIGUITY_MARGIN) -> int:
+def flag_symmetric(
+    frames: PointCloudSequence,
+    result: SequenceIdentification,
+    matcher: Matcher,
+    margin: float = AMBIGUITY_MARGIN,
+) -> int:
     """Flag ``"ambiguous"``, in place, the instances that a near-symmetry of their template
     (:class:`Symmetries`) relabels with every link in range, as many links checked and a
     weighted squared residual up by at most ``margin`` per link: the test of the
@@ -273,16 +296,18 @@ def flag_symmetric(frames: PointCloudSequence, result: SequenceIdentification,
     return flagged
 
 
-def _distance(pts: np.ndarray, idx: np.ndarray, q: np.ndarray, known: np.ndarray
-              ) -> tuple[float, int]:
+def _distance(
+    pts: np.ndarray, idx: np.ndarray, q: np.ndarray, known: np.ndarray
+) -> tuple[float, int]:
     """Summed squared distance of the labeled points to positions ``q`` (where
     ``known``), and over how many markers."""
     has = (idx >= 0) & known
     return float(((pts[idx[has]] - q[has]) ** 2).sum()), int(has.sum())
 
 
-def keep_consistent(frames: PointCloudSequence, result: SequenceIdentification,
-                    matcher: Matcher) -> int:
+def keep_consistent(
+    frames: PointCloudSequence, result: SequenceIdentification, matcher: Matcher
+) -> int:
     """Keep the labeling of ambiguous instances consistent over time, in place.
 
     In a frame where an instance is flagged ``"ambiguous"``, its labels may be relabeled
@@ -306,8 +331,7 @@ def keep_consistent(frames: PointCloudSequence, result: SequenceIdentification,
             if prev is not None and f - prev[0] > reach:
                 prev = None
             e = _entry(matcher, m)
-            perms = syms.of(e, m.indices) if "ambiguous" in m.flags and prev is not None \
-                else []
+            perms = syms.of(e, m.indices) if "ambiguous" in m.flags and prev is not None else []
             if perms:
                 ct = matcher.compiled[e]
                 q = prev[1]
@@ -336,10 +360,17 @@ def keep_consistent(frames: PointCloudSequence, result: SequenceIdentification,
     return changed
 
 
-def identify_frames(frames: PointCloudSequence, templates, *, instances=1,
-                    tolerance: float | None = None, learn_reference: int = 0,
-                    use_core: bool | None = None, progress: bool = False,
-                    ambiguous: str = "label") -> tuple[Trial, dict]:
+def identify_frames(
+    frames: PointCloudSequence,
+    templates,
+    *,
+    instances=1,
+    tolerance: float | None = None,
+    learn_reference: int = 0,
+    use_core: bool | None = None,
+    progress: bool = False,
+    ambiguous: str = "label",
+) -> tuple[Trial, dict]:
     """Identify every frame independently (no tracking) and build the labeled trial.
 
     Parameters
@@ -373,8 +404,9 @@ def identify_frames(frames: PointCloudSequence, templates, *, instances=1,
     from mocapkit.identify._pose import estimate_reference
 
     if ambiguous not in AMBIGUOUS_CHOICES:
-        raise MocapkitError(f"ambiguous must be one of {', '.join(AMBIGUOUS_CHOICES)}, "
-                            f"got {ambiguous!r}")
+        raise MocapkitError(
+            f"ambiguous must be one of {', '.join(AMBIGUOUS_CHOICES)}, got {ambiguous!r}"
+        )
     templates = list(templates)
     if tolerance is not None:
         templates = [t.with_tolerance(tolerance, "absolute") for t in templates]
@@ -396,9 +428,15 @@ def identify_frames(frames: PointCloudSequence, templates, *, instances=1,
     else:
         matcher = checked
     trial = to_trial(frames, result, matcher)
-    trial.add_log("identify", templates=[t.name for t in templates],
-                  instances=list(matcher.quotas), tolerance=tolerance,
-                  learn_reference=learn_reference, engine=engine, ambiguous=ambiguous)
+    trial.add_log(
+        "identify",
+        templates=[t.name for t in templates],
+        instances=list(matcher.quotas),
+        tolerance=tolerance,
+        learn_reference=learn_reference,
+        engine=engine,
+        ambiguous=ambiguous,
+    )
     report = identification_report(result, matcher, engine, trial, ambiguous)
     report["consistency_relabeled"] = relabeled
     return trial, report

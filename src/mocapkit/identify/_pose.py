@@ -28,9 +28,14 @@ def _median_pose(samples: np.ndarray, iterations: int = 3) -> np.ndarray:
     return ref - ref.mean(axis=0)
 
 
-def estimate_reference(frames, template: Template | Sequence[Template], *,
-                       n_frames: int = 300, rigid: bool = True,
-                       min_frames: int = 10) -> Template | list[Template]:
+def estimate_reference(
+    frames,
+    template: Template | Sequence[Template],
+    *,
+    n_frames: int = 300,
+    rigid: bool = True,
+    min_frames: int = 10,
+) -> Template | list[Template]:
     """Learn the reference pose of one or several templates from unlabeled frames.
 
     Complete instances (no marker missing, all templates jointly, a single supporting
@@ -72,8 +77,10 @@ def estimate_reference(frames, template: Template | Sequence[Template], *,
     out = []
     for t, tpl in enumerate(templates):
         if len(samples[t]) < min_frames:
-            raise MocapkitError(f"template {tpl.name!r}: only {len(samples[t])} complete "
-                                f"instances in {len(frame_list)} frames, need {min_frames}")
+            raise MocapkitError(
+                f"template {tpl.name!r}: only {len(samples[t])} complete "
+                f"instances in {len(frame_list)} frames, need {min_frames}"
+            )
         new = copy.deepcopy(tpl)
         new.reference = _median_pose(np.stack(samples[t]))
         if rigid and not new.rigid_groups:

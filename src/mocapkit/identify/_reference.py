@@ -131,8 +131,7 @@ class _Search:
         self.base_cand, self.edges = cand  # candidates, links with a candidate edge
         self.used = used
         self.degree = [len(a) for a in adj]
-        self.mult = [max([sum(1 for _, o2 in a if o2 == o) for _, o in a], default=1)
-                     for a in adj]
+        self.mult = [max([sum(1 for _, o2 in a if o2 == o) for _, o in a], default=1) for a in adj]
         self.cand: list[list[int]] = []
         self.is_cand: list[set[int]] = []
         # Domains, kept incrementally: the free candidates of a marker consistent with its
@@ -296,8 +295,7 @@ class _Search:
         """Whether a placed neighbour of ``markers`` can no longer reach its support."""
         for m in markers:
             for _, n in self.adj[m]:
-                if (self.assign[n] >= 0 and self.fixed[n] < 0
-                        and self._potential(n) < self.req[n]):
+                if self.assign[n] >= 0 and self.fixed[n] < 0 and self._potential(n) < self.req[n]:
                     return True
         return False
 
@@ -377,7 +375,8 @@ class _Search:
             return
         rms = math.sqrt(sse / nl) if nl > 0 else 0.0
         if self.best is not None and not (
-                n_found > self.best_found or (n_found == self.best_found and rms < self.best_rms)):
+            n_found > self.best_found or (n_found == self.best_found and rms < self.best_rms)
+        ):
             return
         if self.mirror_check and self._mirrored():
             self.flags |= MIRRORED
@@ -408,8 +407,7 @@ class _Search:
 def length_rms(ct: CompiledTemplate, dist, indices: list[int]) -> float:
     """RMS of ``distance - expected length`` over the links between found markers."""
     sse, count = 0.0, 0
-    for a, b, c in zip(ct.link_a.tolist(), ct.link_b.tolist(), ct.center.tolist(),
-                       strict=True):
+    for a, b, c in zip(ct.link_a.tolist(), ct.link_b.tolist(), ct.center.tolist(), strict=True):
         pa, pb = indices[a], indices[b]
         if pa < 0 or pb < 0:
             continue
@@ -440,14 +438,21 @@ def _candidates(ct: CompiledTemplate, cp, first_link: int, n: int):
         ends = np.unique(np.concatenate([cp.pairs.i[rows], cp.pairs.j[rows]]))
         count[ct.link_a[l], ends] += 1
         count[ct.link_b[l], ends] += 1
-    return ([np.flatnonzero(count[m] >= ct.need[m]).tolist() for m in range(ct.n_markers)],
-            count.tolist())
+    return (
+        [np.flatnonzero(count[m] >= ct.need[m]).tolist() for m in range(ct.n_markers)],
+        count.tolist(),
+    )
 
 
-def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
-                             points: np.ndarray, usable: np.ndarray,
-                             anchors: list[tuple[int, np.ndarray]], budget: int,
-                             mirror_check: bool) -> RawFrame:
+def identify_frame_reference(
+    cts: list[CompiledTemplate],
+    quotas: list[int],
+    points: np.ndarray,
+    usable: np.ndarray,
+    anchors: list[tuple[int, np.ndarray]],
+    budget: int,
+    mirror_check: bool,
+) -> RawFrame:
     """Joint identification of one frame; see the module docstring.
 
     Parameters
@@ -489,14 +494,14 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
     def search(e: int, fixed: list[int]):
         if cand[e] is None:
             cand[e] = _candidates(cts[e], cp, int(first[e]), n)
-        s = _Search(cts[e], adjs[e], dist, rows, pts, cand[e], fixed, used, state,
-                    mirror_check)
+        s = _Search(cts[e], adjs[e], dist, rows, pts, cand[e], fixed, used, state, mirror_check)
         return s.run(), s
 
     limits: list = [None] * len(cts)
 
-    def commit(e: int, best: list[int], s: _Search, extra_flags: int,
-               fixed: list[int]) -> set[int]:
+    def commit(
+        e: int, best: list[int], s: _Search, extra_flags: int, fixed: list[int]
+    ) -> set[int]:
         nonlocal frame_flags
         t = e % max(n_templates, 1)
         flags = s.flags | extra_flags
@@ -514,8 +519,16 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
         if n_found < cts[t].n_markers:
             flags |= PARTIAL
         frame_flags |= s.flags & (MIRRORED | BUDGET)
-        out.append(RawInstance(t, count[t], np.array(labels, dtype=np.int64),
-                               length_rms(cts[e], dist, labels), n_found, flags))
+        out.append(
+            RawInstance(
+                t,
+                count[t],
+                np.array(labels, dtype=np.int64),
+                length_rms(cts[e], dist, labels),
+                n_found,
+                flags,
+            )
+        )
         count[t] += 1
         for p in taken:
             used[p] = True
@@ -553,8 +566,10 @@ def identify_frame_reference(cts: list[CompiledTemplate], quotas: list[int],
             live = [t for t in range(n_templates) if count[t] < quotas[t] and not dead[t]]
             if not live:
                 break
-            t = min(live, key=lambda t: (cts[t].n_markers - cache[t][1].best_found,
-                                         cache[t][1].best_rms, t))
+            t = min(
+                live,
+                key=lambda t: (cts[t].n_markers - cache[t][1].best_found, cache[t][1].best_rms, t),
+            )
             best, s = cache[t]
             taken = commit(first_entry + t, best, s, extra, [-1] * cts[t].n_markers)
             dirty[t] = True

@@ -33,9 +33,14 @@ from mocapkit.identify._reference import (
 from mocapkit.template.model import Template
 from mocapkit.trial import PointCloudSequence
 
-FLAG_NAMES = {PARTIAL: "partial", MIRRORED: "mirrored_rejected", ANCHORED: "anchored",
-              AMBIGUOUS: "ambiguous",
-              BUDGET: "budget_exhausted", RELAXED: "relaxed"}
+FLAG_NAMES = {
+    PARTIAL: "partial",
+    MIRRORED: "mirrored_rejected",
+    ANCHORED: "anchored",
+    AMBIGUOUS: "ambiguous",
+    BUDGET: "budget_exhausted",
+    RELAXED: "relaxed",
+}
 DEFAULT_BUDGET = 200_000
 DEFAULT_RELAX = 2.0
 
@@ -125,9 +130,17 @@ class SequenceIdentification:
 
 
 def _build(raw: RawFrame, finite: np.ndarray) -> Identification:
-    instances = [InstanceMatch(r.template, r.instance, np.asarray(r.indices, np.int64),
-                               float(r.residual), int(r.n_found), _flag_set(int(r.flags)))
-                 for r in raw.instances]
+    instances = [
+        InstanceMatch(
+            r.template,
+            r.instance,
+            np.asarray(r.indices, np.int64),
+            float(r.residual),
+            int(r.n_found),
+            _flag_set(int(r.flags)),
+        )
+        for r in raw.instances
+    ]
     instances.sort(key=lambda m: (m.template, m.instance))
     labeled = np.zeros(finite.size, dtype=bool)
     for m in instances:
@@ -141,8 +154,16 @@ def _raw_from_flat(flat, sizes: list[int]) -> list[RawInstance]:
     out, start = [], 0
     for k in range(tmpl.size):
         m = sizes[int(tmpl[k])]
-        out.append(RawInstance(int(tmpl[k]), int(inst[k]), indices[start:start + m],
-                               float(residual[k]), int(n_found[k]), int(flags[k])))
+        out.append(
+            RawInstance(
+                int(tmpl[k]),
+                int(inst[k]),
+                indices[start : start + m],
+                float(residual[k]),
+                int(n_found[k]),
+                int(flags[k]),
+            )
+        )
         start += m
     return out
 
@@ -174,10 +195,15 @@ class Matcher:
         missing one. ``None`` disables the check.
     """
 
-    def __init__(self, templates: Sequence[Template], instances: int | Sequence[int] = 1,
-                 max_missing: int | Sequence[int | None] | None = None,
-                 min_support: int = MIN_SUPPORT, relax: float | None = DEFAULT_RELAX,
-                 ambiguity: float | None = AMBIGUITY_MARGIN):
+    def __init__(
+        self,
+        templates: Sequence[Template],
+        instances: int | Sequence[int] = 1,
+        max_missing: int | Sequence[int | None] | None = None,
+        min_support: int = MIN_SUPPORT,
+        relax: float | None = DEFAULT_RELAX,
+        ambiguity: float | None = AMBIGUITY_MARGIN,
+    ):
         self.templates = list(templates)
         if not self.templates:
             raise MocapkitError("identify needs at least one template")
@@ -190,16 +216,20 @@ class Matcher:
             raise MocapkitError("instances must be >= 0")
         missing = _per_template(max_missing, n, "max_missing")
         self.compiled: list[CompiledTemplate] = [
-            compile_template(t, k, min_support) for t, k in zip(self.templates, missing,
-                                                                strict=True)]
+            compile_template(t, k, min_support)
+            for t, k in zip(self.templates, missing, strict=True)
+        ]
         if relax is not None and float(relax) != 1.0:
             if not float(relax) > 1.0:
                 raise MocapkitError(f"relax must be > 1 (a wider tolerance), got {relax}")
             self.compiled += [
-                compile_template(_scaled(t, float(relax)),
-                                 min(ct.max_missing + 1, max(ct.n_markers - 3, ct.max_missing)),
-                                 min_support)
-                for t, ct in zip(self.templates, self.compiled, strict=True)]
+                compile_template(
+                    _scaled(t, float(relax)),
+                    min(ct.max_missing + 1, max(ct.n_markers - 3, ct.max_missing)),
+                    min_support,
+                )
+                for t, ct in zip(self.templates, self.compiled, strict=True)
+            ]
         if ambiguity is not None and not float(ambiguity) >= 0.0:
             raise MocapkitError(f"ambiguity must be >= 0 or None, got {ambiguity}")
         margin = -1.0 if ambiguity is None else float(ambiguity)
@@ -218,17 +248,23 @@ class Matcher:
             self._core = ext.Matcher(
                 [ct.n_markers for ct in cts],
                 np.cumsum([0] + [ct.link_a.size for ct in cts]).tolist(),
-                cat([ct.link_a for ct in cts]).tolist(), cat([ct.link_b for ct in cts]).tolist(),
-                cat([ct.lo for ct in cts]).tolist(), cat([ct.hi for ct in cts]).tolist(),
-                cat([ct.center for ct in cts]).tolist(), cat([ct.weight for ct in cts]).tolist(),
+                cat([ct.link_a for ct in cts]).tolist(),
+                cat([ct.link_b for ct in cts]).tolist(),
+                cat([ct.lo for ct in cts]).tolist(),
+                cat([ct.hi for ct in cts]).tolist(),
+                cat([ct.center for ct in cts]).tolist(),
+                cat([ct.weight for ct in cts]).tolist(),
                 cat([ct.order for ct in cts]).tolist(),
-                cat([ct.need for ct in cts]).tolist(), cat([ct.support for ct in cts]).tolist(),
+                cat([ct.need for ct in cts]).tolist(),
+                cat([ct.support for ct in cts]).tolist(),
                 [ct.max_missing for ct in cts],
                 np.cumsum([0] + [ct.quad_sign.size for ct in cts]).tolist(),
                 cat([ct.quads.reshape(-1) for ct in cts]).tolist(),
                 cat([ct.quad_sign for ct in cts]).tolist(),
-                [int(ct.mirror_strict) for ct in cts], [ct.ambiguity for ct in cts],
-                list(self.quotas))
+                [int(ct.mirror_strict) for ct in cts],
+                [ct.ambiguity for ct in cts],
+                list(self.quotas),
+            )
         return self._core
 
     def _engine(self, use_core: bool | None):
@@ -239,8 +275,16 @@ class Matcher:
             raise MocapkitError("use_core=True but the C++ extension is not available")
         return matcher
 
-    def identify(self, points, *, anchors=None, candidates=None, mirror_check: bool = True,
-                 budget: int = DEFAULT_BUDGET, use_core: bool | None = None) -> Identification:
+    def identify(
+        self,
+        points,
+        *,
+        anchors=None,
+        candidates=None,
+        mirror_check: bool = True,
+        budget: int = DEFAULT_BUDGET,
+        use_core: bool | None = None,
+    ) -> Identification:
         """Identify one frame; see :func:`mocapkit.identify.identify`."""
         pts = _as_points(points)
         finite = np.isfinite(pts).all(axis=1)
@@ -248,25 +292,38 @@ class Matcher:
         if candidates is not None:
             cand = np.asarray(candidates)
             if cand.shape != (len(pts),) or cand.dtype != bool:
-                raise MocapkitError(f"candidates must be a ({len(pts)},) bool array, "
-                                    f"got {cand.dtype} {cand.shape}")
+                raise MocapkitError(
+                    f"candidates must be a ({len(pts)},) bool array, got {cand.dtype} {cand.shape}"
+                )
             usable &= cand
         anchor_list = self._anchors(anchors, pts, finite)
         budget = _check_budget(budget)
         matcher = self._engine(use_core)
         if matcher is None:
-            raw = identify_frame_reference(self.compiled, self.quotas, pts, usable,
-                                           anchor_list, budget, bool(mirror_check))
+            raw = identify_frame_reference(
+                self.compiled, self.quotas, pts, usable, anchor_list, budget, bool(mirror_check)
+            )
         else:
             flat, flags, nodes = matcher.identify(
-                pts, usable.astype(np.uint8), [t for t, _ in anchor_list],
-                [int(p) for _, a in anchor_list for p in a], budget, bool(mirror_check))
+                pts,
+                usable.astype(np.uint8),
+                [t for t, _ in anchor_list],
+                [int(p) for _, a in anchor_list for p in a],
+                budget,
+                bool(mirror_check),
+            )
             raw = RawFrame(_raw_from_flat(flat, self.sizes), int(flags), int(nodes))
         return _build(raw, finite)
 
-    def identify_sequence(self, frames: PointCloudSequence, *, mirror_check: bool = True,
-                          budget: int = DEFAULT_BUDGET, use_core: bool | None = None,
-                          progress: bool = False) -> SequenceIdentification:
+    def identify_sequence(
+        self,
+        frames: PointCloudSequence,
+        *,
+        mirror_check: bool = True,
+        budget: int = DEFAULT_BUDGET,
+        use_core: bool | None = None,
+        progress: bool = False,
+    ) -> SequenceIdentification:
         """Identify every frame of a point-cloud sequence independently."""
         if not isinstance(frames, PointCloudSequence):
             raise MocapkitError("identify_sequence expects a PointCloudSequence")
@@ -275,24 +332,34 @@ class Matcher:
         out: list[Identification] = []
         if matcher is not None:
             inst_off, flat, flags, nodes, time_ns, cpu_ns = matcher.identify_sequence(
-                frames.points, frames.offsets, budget, bool(mirror_check))
+                frames.points, frames.offsets, budget, bool(mirror_check)
+            )
             raws = _raw_from_flat(flat, self.sizes)
             for f in range(frames.n_frames):
-                frame_raw = RawFrame(raws[inst_off[f]:inst_off[f + 1]], int(flags[f]),
-                                     int(nodes[f]))
+                frame_raw = RawFrame(
+                    raws[inst_off[f] : inst_off[f + 1]], int(flags[f]), int(nodes[f])
+                )
                 out.append(_build(frame_raw, np.ones(frames.counts[f], dtype=bool)))
-            return SequenceIdentification(out, np.asarray(time_ns, np.float64) * 1e-9,
-                                          np.asarray(cpu_ns, np.float64) * 1e-9)
+            return SequenceIdentification(
+                out, np.asarray(time_ns, np.float64) * 1e-9, np.asarray(cpu_ns, np.float64) * 1e-9
+            )
         import time
 
         from tqdm import tqdm
 
         seconds, cpu = np.zeros(frames.n_frames), np.zeros(frames.n_frames)
-        for f in tqdm(range(frames.n_frames), disable=None if progress else True,
-                      desc="identify", unit="frame"):
+        for f in tqdm(
+            range(frames.n_frames),
+            disable=None if progress else True,
+            desc="identify",
+            unit="frame",
+        ):
             t0, c0 = time.perf_counter(), time.thread_time()
-            out.append(self.identify(frames.frame(f), mirror_check=mirror_check,
-                                     budget=budget, use_core=False))
+            out.append(
+                self.identify(
+                    frames.frame(f), mirror_check=mirror_check, budget=budget, use_core=False
+                )
+            )
             seconds[f], cpu[f] = time.perf_counter() - t0, time.thread_time() - c0
         return SequenceIdentification(out, seconds, cpu)
 
@@ -307,23 +374,29 @@ class Matcher:
                 raise MocapkitError("each anchor must be (template_index, indices)") from None
             t = int(t)
             if not 0 <= t < len(self.compiled):
-                raise MocapkitError(f"anchor names template {t}, but there are "
-                                    f"{len(self.compiled)}")
+                raise MocapkitError(
+                    f"anchor names template {t}, but there are {len(self.compiled)}"
+                )
             idx = np.asarray(idx, dtype=np.int64).reshape(-1)
             m = self.compiled[t].n_markers
             if idx.size != m:
-                raise MocapkitError(f"anchor of template {self.templates[t].name!r} needs "
-                                    f"{m} indices, got {idx.size}")
+                raise MocapkitError(
+                    f"anchor of template {self.templates[t].name!r} needs "
+                    f"{m} indices, got {idx.size}"
+                )
             known = idx[idx >= 0]
             if (idx < -1).any() or (known >= len(pts)).any():
-                raise MocapkitError(f"anchor of template {self.templates[t].name!r} names a "
-                                    "point out of range")
+                raise MocapkitError(
+                    f"anchor of template {self.templates[t].name!r} names a point out of range"
+                )
             if not finite[known].all():
-                raise MocapkitError(f"anchor of template {self.templates[t].name!r} names a "
-                                    "missing (NaN) point")
+                raise MocapkitError(
+                    f"anchor of template {self.templates[t].name!r} names a missing (NaN) point"
+                )
             if np.unique(known).size != known.size:
-                raise MocapkitError(f"anchor of template {self.templates[t].name!r} uses a "
-                                    "point twice")
+                raise MocapkitError(
+                    f"anchor of template {self.templates[t].name!r} uses a point twice"
+                )
             out.append((t, idx))
         everything = np.concatenate([a[a >= 0] for _, a in out]) if out else np.empty(0)
         if np.unique(everything).size != everything.size:
@@ -362,23 +435,33 @@ CACHE_SIZE = 64
 
 def _fingerprint(t: Template) -> tuple:
     ref = None if t.reference is None else t.reference.tobytes()
-    return (t.name, tuple(m.name for m in t.markers),
-            tuple((l.a, l.b, l.min, l.max, l.tolerance) for l in t.links), t.tolerance,
-            t.tolerance_mode, tuple(map(tuple, t.rigid_groups)), ref)
+    return (
+        t.name,
+        tuple(m.name for m in t.markers),
+        tuple((l.a, l.b, l.min, l.max, l.tolerance) for l in t.links),
+        t.tolerance,
+        t.tolerance_mode,
+        tuple(map(tuple, t.rigid_groups)),
+        ref,
+    )
 
 
-def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX,
-                ambiguity=AMBIGUITY_MARGIN) -> Matcher:
+def matcher_for(
+    templates, instances=1, max_missing=None, relax=DEFAULT_RELAX, ambiguity=AMBIGUITY_MARGIN
+) -> Matcher:
     """A :class:`Matcher`, reused while the templates and options are unchanged."""
     if isinstance(templates, Matcher):
         return templates
     if isinstance(templates, Template):
         templates = [templates]
     templates = list(templates)
-    key = (tuple(_fingerprint(t) if isinstance(t, Template) else id(t) for t in templates),
-           instances if isinstance(instances, int) else tuple(instances),
-           max_missing if max_missing is None or isinstance(max_missing, int)
-           else tuple(max_missing), relax, ambiguity)
+    key = (
+        tuple(_fingerprint(t) if isinstance(t, Template) else id(t) for t in templates),
+        instances if isinstance(instances, int) else tuple(instances),
+        max_missing if max_missing is None or isinstance(max_missing, int) else tuple(max_missing),
+        relax,
+        ambiguity,
+    )
     hit = _CACHE.get(key)
     if hit is None:
         hit = Matcher(templates, instances, max_missing, relax=relax, ambiguity=ambiguity)
@@ -390,12 +473,20 @@ def matcher_for(templates, instances=1, max_missing=None, relax=DEFAULT_RELAX,
     return hit
 
 
-def identify(points, templates, *, instances: int | Sequence[int] = 1,
-             max_missing: int | Sequence[int] | None = None, anchors=None, candidates=None,
-             mirror_check: bool = True, budget: int = DEFAULT_BUDGET,
-             use_core: bool | None = None,
-             relax: float | None = DEFAULT_RELAX,
-             ambiguity: float | None = AMBIGUITY_MARGIN) -> Identification:
+def identify(
+    points,
+    templates,
+    *,
+    instances: int | Sequence[int] = 1,
+    max_missing: int | Sequence[int] | None = None,
+    anchors=None,
+    candidates=None,
+    mirror_check: bool = True,
+    budget: int = DEFAULT_BUDGET,
+    use_core: bool | None = None,
+    relax: float | None = DEFAULT_RELAX,
+    ambiguity: float | None = AMBIGUITY_MARGIN,
+) -> Identification:
     """Label one frame's points by matching templates (seed Algorithm 1, extended).
 
     Parameters
@@ -430,5 +521,10 @@ def identify(points, templates, *, instances: int | Sequence[int] = 1,
     Identification
     """
     return matcher_for(templates, instances, max_missing, relax, ambiguity).identify(
-        points, anchors=anchors, candidates=candidates, mirror_check=mirror_check,
-        budget=budget, use_core=use_core)
+        points,
+        anchors=anchors,
+        candidates=candidates,
+        mirror_check=mirror_check,
+        budget=budget,
+        use_core=use_core,
+    )

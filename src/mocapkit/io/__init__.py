@@ -22,9 +22,21 @@ from mocapkit.io._pointcloud import read_pointcloud, write_pointcloud
 from mocapkit.io._trc import read_trc, write_trc
 from mocapkit.trial import MAX_COORDINATE, PointCloudSequence, Trial
 
-__all__ = ["POINTCLOUD_SUFFIXES", "atomic_path", "check_output_path", "read", "read_c3d",
-           "read_frames", "read_pointcloud", "read_trc", "require_rate", "write", "write_c3d",
-           "write_pointcloud", "write_trc"]
+__all__ = [
+    "POINTCLOUD_SUFFIXES",
+    "atomic_path",
+    "check_output_path",
+    "read",
+    "read_c3d",
+    "read_frames",
+    "read_pointcloud",
+    "read_trc",
+    "require_rate",
+    "write",
+    "write_c3d",
+    "write_pointcloud",
+    "write_trc",
+]
 
 POINTCLOUD_SUFFIXES = (".txt", ".csv")
 
@@ -65,8 +77,7 @@ def _read(path: Path, rate: float, units: str) -> Trial:
         return read_trc(path)
     if suffix in POINTCLOUD_SUFFIXES:
         return read_pointcloud(path, rate=rate, units=units).to_trial()
-    raise InputFileError(f"unknown file type {path.suffix!r} (use .c3d, .trc, .txt or .csv)",
-                         path)
+    raise InputFileError(f"unknown file type {path.suffix!r} (use .c3d, .trc, .txt or .csv)", path)
 
 
 def require_rate(path: str | os.PathLike, rate: float | None) -> float:
@@ -80,14 +91,16 @@ def require_rate(path: str | os.PathLike, rate: float | None) -> float:
     """
     if rate is None:
         if _suffix(Path(path)) in POINTCLOUD_SUFFIXES:
-            raise InputFileError("a point-cloud text holds no frame rate: give it with "
-                                 "--rate HZ", path)
+            raise InputFileError(
+                "a point-cloud text holds no frame rate: give it with --rate HZ", path
+            )
         return 100.0  # unused: the file has its own
     return float(rate)
 
 
-def read_frames(path: str | os.PathLike, *, rate: float | None = 100.0,
-                units: str = "mm") -> PointCloudSequence:
+def read_frames(
+    path: str | os.PathLike, *, rate: float | None = 100.0, units: str = "mm"
+) -> PointCloudSequence:
     """Read any supported file as unlabeled points per frame (``rate`` as in :func:`read`)."""
     path = Path(path)
     rate = require_rate(path, rate)
@@ -100,21 +113,27 @@ def _check_trial(trial: Trial, path: Path) -> None:
     """What no reader would take back is refused before writing: no frames, no markers,
     coordinates changed to infinity or beyond any position, labels that are not text."""
     pos = trial.positions
-    if not isinstance(pos, np.ndarray) or pos.ndim != 3 or pos.shape[2] != 3 or \
-            pos.dtype.kind != "f":
-        raise MocapkitError("trial positions must be a float (frames, markers, 3) array",
-                            path)
+    if (
+        not isinstance(pos, np.ndarray)
+        or pos.ndim != 3
+        or pos.shape[2] != 3
+        or pos.dtype.kind != "f"
+    ):
+        raise MocapkitError("trial positions must be a float (frames, markers, 3) array", path)
     if trial.n_frames == 0 or trial.n_markers == 0:
-        raise MocapkitError(f"nothing to write: {trial.n_frames} frames of "
-                            f"{trial.n_markers} markers", path)
+        raise MocapkitError(
+            f"nothing to write: {trial.n_frames} frames of {trial.n_markers} markers", path
+        )
     if len(trial.labels) != trial.n_markers:
-        raise MocapkitError(f"{len(trial.labels)} labels for {trial.n_markers} markers",
-                            path)
+        raise MocapkitError(f"{len(trial.labels)} labels for {trial.n_markers} markers", path)
     absurd = np.abs(pos) > MAX_COORDINATE  # NaN compares False
     if absurd.any():
         f, m, _ = np.argwhere(absurd)[0]
-        raise MocapkitError(f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
-                            f"coordinate at frame {f}, marker {m} ({trial.labels[m]!r})", path)
+        raise MocapkitError(
+            f"{'infinite' if np.isinf(pos[f, m]).any() else 'absurd'} "
+            f"coordinate at frame {f}, marker {m} ({trial.labels[m]!r})",
+            path,
+        )
     for k, label in enumerate(trial.labels, start=1):
         if not isinstance(label, str):
             raise MocapkitError(f"label {k} is not text", path)
@@ -124,8 +143,7 @@ def _check_trial(trial: Trial, path: Path) -> None:
             raise MocapkitError(f"label {k} ({label!r}) is not valid text", path) from None
 
 
-def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
-          nan: bool = False) -> None:
+def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *, nan: bool = False) -> None:
     """Write a trial (or point cloud) to a file chosen by suffix, atomically.
 
     ``nan=True`` writes missing TRC cells as ``NaN`` instead of blank.
@@ -133,13 +151,13 @@ def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
     path = Path(path)
     suffix = _suffix(path)
     if not isinstance(data, Trial | PointCloudSequence):
-        raise MocapkitError(f"can only write a Trial or a PointCloudSequence, not "
-                            f"{type(data).__name__}", path)
+        raise MocapkitError(
+            f"can only write a Trial or a PointCloudSequence, not {type(data).__name__}", path
+        )
     check_not_input(path, data.source)
     check_output_path(path)
     if suffix in POINTCLOUD_SUFFIXES:
-        seq = data if isinstance(data, PointCloudSequence) else \
-            PointCloudSequence.from_trial(data)
+        seq = data if isinstance(data, PointCloudSequence) else PointCloudSequence.from_trial(data)
         return write_pointcloud(seq, path)
     trial = data.to_trial() if isinstance(data, PointCloudSequence) else data
     _check_trial(trial, path)
@@ -147,5 +165,6 @@ def write(data: Trial | PointCloudSequence, path: str | os.PathLike, *,
         return write_c3d(trial, path)
     if suffix == ".trc":
         return write_trc(trial, path, nan=nan)
-    raise MocapkitError(f"unknown output type {path.suffix!r} (use .c3d, .trc, .txt or .csv)",
-                        path)
+    raise MocapkitError(
+        f"unknown output type {path.suffix!r} (use .c3d, .trc, .txt or .csv)", path
+    )

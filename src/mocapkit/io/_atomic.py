@@ -22,8 +22,7 @@ def check_not_input(path: Path, source: dict) -> None:
     """Refuse to overwrite the file a trial was read from: inputs are never modified."""
     src = source.get("path")
     if src and Path(src).exists() and path.exists() and path.samefile(src):
-        raise MocapkitError("refusing to overwrite the input file; choose another output",
-                            path)
+        raise MocapkitError("refusing to overwrite the input file; choose another output", path)
 
 
 def is_stream(path: str | os.PathLike) -> bool:
@@ -47,8 +46,7 @@ def check_output_path(path: str | os.PathLike) -> None:
     if real.is_dir():
         raise MocapkitError("is an existing folder, not a file name for the output", path)
     if real.exists() and not real.is_file():
-        raise MocapkitError("is a special file (not a regular file); refusing to replace it",
-                            path)
+        raise MocapkitError("is a special file (not a regular file); refusing to replace it", path)
     if not os.access(real.parent, os.W_OK | os.X_OK):
         raise MocapkitError(f"output folder {str(real.parent)!r} is not writable", path)
 
@@ -68,8 +66,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             yield real
         return
     # The temporary name keeps the suffix, in lower case: ezc3d appends ".c3d" otherwise.
-    fd, tmp = tempfile.mkstemp(prefix=f".{real.stem}.", suffix=f".tmp{real.suffix.lower()}",
-                               dir=real.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{real.stem}.", suffix=f".tmp{real.suffix.lower()}", dir=real.parent
+    )
     os.close(fd)
     # mkstemp makes the file private (0600); an output should get the user's usual mode.
     umask = os.umask(0)

@@ -72,8 +72,9 @@ def _check_complete(c: ezc3d.c3d, path: Path) -> None:
     per_frame = (pts.shape[1] * 4 + ana.shape[1] * (ana.shape[2] // max(got, 1))) * word
     data_bytes = path.stat().st_size - (start - 1) * 512
     if per_frame == 0 or data_bytes != got * per_frame:
-        raise InputFileError(f"truncated C3D: {got} of the {expected} frames its header "
-                             "promises", path)
+        raise InputFileError(
+            f"truncated C3D: {got} of the {expected} frames its header promises", path
+        )
 
 
 def _param(group: dict, name: str, default=None):
@@ -151,23 +152,36 @@ def _trial(c: ezc3d.c3d, positions: np.ndarray, residuals: np.ndarray, path: Pat
     raw = [str(s) for s in _param(point, "LABELS", [])]
     labels = _strings(point, "LABELS", positions.shape[1])
     if any(_text(s) != s for s in raw):
-        warnings.warn(f"{path}: POINT:LABELS are not UTF-8; read as Latin-1",
-                      MocapkitWarning, stacklevel=3)
+        warnings.warn(
+            f"{path}: POINT:LABELS are not UTF-8; read as Latin-1", MocapkitWarning, stacklevel=3
+        )
     units = _param(point, "UNITS", None)
     rate = float(c["header"]["points"]["frame_rate"] or _param(point, "RATE", [0])[0] or 0)
     if not rate > 0:
         raise InputFileError("POINT:RATE is missing or not positive", path)
-    source = {"path": str(path.absolute()), "format": "c3d",
-              "units_in_file": units is not None,
-              "model_outputs": sorted({_text(s).strip()
-                                       for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS",
-                                                 "SCALARS")
-                                       for s in _param(point, g, [])} & set(labels)),
-              "n_analog_channels": int(c["data"]["analogs"].shape[1])}
-    return Trial(positions, labels, rate=rate,
-                 units=_text(units[0]).strip() if units is not None else "mm",
-                 first_frame=int(c["header"]["points"]["first_frame"]) + 1,
-                 residuals=residuals, source=source)
+    source = {
+        "path": str(path.absolute()),
+        "format": "c3d",
+        "units_in_file": units is not None,
+        "model_outputs": sorted(
+            {
+                _text(s).strip()
+                for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS")
+                for s in _param(point, g, [])
+            }
+            & set(labels)
+        ),
+        "n_analog_channels": int(c["data"]["analogs"].shape[1]),
+    }
+    return Trial(
+        positions,
+        labels,
+        rate=rate,
+        units=_text(units[0]).strip() if units is not None else "mm",
+        first_frame=int(c["header"]["points"]["first_frame"]) + 1,
+        residuals=residuals,
+        source=source,
+    )
 
 
 def _first_frame(value) -> int | None:
@@ -294,8 +308,9 @@ def _check_writable(trial: Trial, path: Path) -> None:
     for k, label in enumerate(trial.labels, start=1):
         size = len(label.encode("utf-8"))
         if size > _CHUNK:
-            raise MocapkitError(f"label {k} is {size} bytes long; a C3D label holds at most "
-                                f"{_CHUNK}", path)
+            raise MocapkitError(
+                f"label {k} is {size} bytes long; a C3D label holds at most {_CHUNK}", path
+            )
     if len(trial.units.encode("utf-8")) > _CHUNK:
         raise MocapkitError(f"units {trial.units[:20]!r}... are too long for C3D", path)
 
@@ -325,8 +340,13 @@ def _set_point_parameters(c: ezc3d.c3d, trial: Trial, old_labels) -> np.ndarray:
         descriptions = _strings(c["parameters"]["POINT"], "DESCRIPTIONS", n_m)
     else:
         masks = np.zeros((7, n_m, n_f), dtype=bool)
-        old = dict(zip(old_labels or [], _strings(c["parameters"]["POINT"], "DESCRIPTIONS",
-                                                   len(old_labels or [])), strict=True))
+        old = dict(
+            zip(
+                old_labels or [],
+                _strings(c["parameters"]["POINT"], "DESCRIPTIONS", len(old_labels or [])),
+                strict=True,
+            )
+        )
         descriptions = [old.get(s, "") for s in trial.labels]
     _set_strings(c, "POINT", "LABELS", trial.labels)
     _set_strings(c, "POINT", "DESCRIPTIONS", [d[:_CHUNK] for d in descriptions])
@@ -348,8 +368,12 @@ def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
     zeros = (trial.positions == 0).all(axis=2)
     # SIGMA: the stated 1-sigma of filled samples (POINT:UNITS), [marker, start, float16
     # base64] runs; the point residuals keep their C3D meaning
-    for name, obj in (("LOG", trial.log), ("FILLED", filled_runs(trial.filled)),
-                      ("ZEROS", filled_runs(zeros)), ("SIGMA", sigma_runs(trial))):
+    for name, obj in (
+        ("LOG", trial.log),
+        ("FILLED", filled_runs(trial.filled)),
+        ("ZEROS", filled_runs(zeros)),
+        ("SIGMA", sigma_runs(trial)),
+    ):
         text = json.dumps(obj, separators=(",", ":"), default=str)
         _set_strings(c, "MOCAPKIT", name, _chunks(text))
     # the templates a labeled trial was labeled with (native TOML), for viewers
@@ -381,6 +405,5 @@ def write_c3d(trial: Trial, path: str | Path) -> None:
         try:
             c.write(str(tmp))
         except Exception as exc:
-            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else \
-                type(exc).__name__
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise MocapkitError(f"cannot write C3D ({reason})", path) from None

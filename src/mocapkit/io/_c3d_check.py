@@ -16,14 +16,17 @@ from mocapkit.errors import InputFileError
 from mocapkit.io._c3d_layout import BLOCK, C3DLayoutError, Layout, parse_layout
 
 # parameters ezc3d reads as numbers: a text type there crashes it
-_NUMERIC = {"POINT": ("USED", "FRAMES", "SCALE", "RATE", "DATA_START"),
-            "ANALOG": ("USED", "GEN_SCALE", "RATE", "SCALE", "OFFSET", "BITS"),
-            "FORCE_PLATFORM": ("USED", "TYPE", "ZERO", "CORNERS", "ORIGIN", "CHANNEL",
-                               "CAL_MATRIX"),
-            "TRIAL": ("ACTUAL_START_FIELD", "ACTUAL_END_FIELD", "CAMERA_RATE"),
-            "EVENT": ("USED", "TIMES")}
-_TEXT = {"POINT": ("LABELS", "DESCRIPTIONS", "UNITS"),
-         "ANALOG": ("LABELS", "DESCRIPTIONS", "UNITS")}
+_NUMERIC = {
+    "POINT": ("USED", "FRAMES", "SCALE", "RATE", "DATA_START"),
+    "ANALOG": ("USED", "GEN_SCALE", "RATE", "SCALE", "OFFSET", "BITS"),
+    "FORCE_PLATFORM": ("USED", "TYPE", "ZERO", "CORNERS", "ORIGIN", "CHANNEL", "CAL_MATRIX"),
+    "TRIAL": ("ACTUAL_START_FIELD", "ACTUAL_END_FIELD", "CAMERA_RATE"),
+    "EVENT": ("USED", "TIMES"),
+}
+_TEXT = {
+    "POINT": ("LABELS", "DESCRIPTIONS", "UNITS"),
+    "ANALOG": ("LABELS", "DESCRIPTIONS", "UNITS"),
+}
 _MAX_PREFIX = 64 * 1024 * 1024  # bytes read for the parameter section, at most
 
 
@@ -54,8 +57,7 @@ def check_c3d(path: str | Path) -> Layout:
     """
     path = Path(path)
     lay = read_layout(path)
-    for check in (_check_types, _check_header, _check_scale_rate, _check_analog,
-                  _check_size):
+    for check in (_check_types, _check_header, _check_scale_rate, _check_analog, _check_size):
         reason = check(lay)
         if reason:
             raise InputFileError(f"cannot read C3D (malformed: {reason})", path)
@@ -82,16 +84,23 @@ def _check_types(lay: Layout) -> str:
 
 def _check_header(lay: Layout) -> str:
     if lay.data_start <= lay.param_block:
-        return (f"the header puts the data at block {lay.data_start}, not after the "
-                f"parameters (block {lay.param_block})")
+        return (
+            f"the header puts the data at block {lay.data_start}, not after the "
+            f"parameters (block {lay.param_block})"
+        )
     if (lay.data_start - 1) * BLOCK > lay.size:
         return f"the header puts the data at block {lay.data_start}, past the end of the file"
     start = lay.number("POINT", "DATA_START")
     # ezc3d writes POINT:DATA_START modulo 256 once the parameters pass 255 blocks
-    if start is not None and start > 0 and int(start) not in (lay.data_start,
-                                                              lay.data_start % 256):
-        return (f"the header puts the data at block {lay.data_start}, POINT:DATA_START at "
-                f"block {int(start)}")
+    if (
+        start is not None
+        and start > 0
+        and int(start) not in (lay.data_start, lay.data_start % 256)
+    ):
+        return (
+            f"the header puts the data at block {lay.data_start}, POINT:DATA_START at "
+            f"block {int(start)}"
+        )
     used = lay.number("POINT", "USED")
     if used is not None and int(used) % 65536 != lay.n_points:
         return f"the header counts {lay.n_points} points, POINT:USED {int(used)}"
@@ -109,8 +118,10 @@ def _check_scale_rate(lay: Layout) -> str:
     if scale is not None and (not math.isfinite(scale) or scale == 0):
         return f"POINT:SCALE is {scale:g}"
     if scale is not None and (scale < 0) != (lay.scale < 0):
-        return (f"the header's point scale ({lay.scale:g}) and POINT:SCALE ({scale:g}) "
-                "disagree on float or integer data")
+        return (
+            f"the header's point scale ({lay.scale:g}) and POINT:SCALE ({scale:g}) "
+            "disagree on float or integer data"
+        )
     if not math.isfinite(lay.rate) or lay.rate < 0:
         return f"the header's frame rate is {lay.rate:g}"
     rate = lay.number("POINT", "RATE")
@@ -130,10 +141,14 @@ def _check_analog(lay: Layout) -> str:
         return ""
     if not math.isfinite(rate) or rate <= 0:
         return f"ANALOG:RATE is {rate:g} with {used} analog channels"
-    if lay.analog_per_channel and abs(rate / point_rate - lay.analog_per_channel) > \
-            0.01 * lay.analog_per_channel:
-        return (f"ANALOG:RATE {rate:g} Hz is not {lay.analog_per_channel} samples per "
-                f"frame at {point_rate:g} Hz, as the header says")
+    if (
+        lay.analog_per_channel
+        and abs(rate / point_rate - lay.analog_per_channel) > 0.01 * lay.analog_per_channel
+    ):
+        return (
+            f"ANALOG:RATE {rate:g} Hz is not {lay.analog_per_channel} samples per "
+            f"frame at {point_rate:g} Hz, as the header says"
+        )
     return ""
 
 
@@ -154,6 +169,8 @@ def _check_size(lay: Layout) -> str:
     if per_frame == 0 or data >= frames * per_frame:
         return ""
     if data % per_frame:
-        return (f"truncated: the data ends inside frame {data // per_frame + 1} of the "
-                f"{frames} its header promises")
+        return (
+            f"truncated: the data ends inside frame {data // per_frame + 1} of the "
+            f"{frames} its header promises"
+        )
     return ""

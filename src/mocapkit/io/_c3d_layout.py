@@ -47,8 +47,9 @@ class Parameter:
             return []
         width = self.dims[0] if self.dims else 1
         text = self.raw.decode("latin-1")
-        return [text[k : k + width].strip() for k in range(0, len(text), width or 1)] \
-            if width else []
+        return (
+            [text[k : k + width].strip() for k in range(0, len(text), width or 1)] if width else []
+        )
 
 
 @dataclass
@@ -110,8 +111,10 @@ def _processor(buf: bytes, param_at: int) -> int:
         raise C3DLayoutError("the parameter section starts past the end of the file")
     proc = buf[param_at + 3]
     if proc not in (INTEL, DEC, MIPS):
-        raise C3DLayoutError(f"unknown processor type {proc} in the parameter section "
-                             "(expected 84 Intel, 85 DEC or 86 MIPS)")
+        raise C3DLayoutError(
+            f"unknown processor type {proc} in the parameter section "
+            "(expected 84 Intel, 85 DEC or 86 MIPS)"
+        )
     return proc
 
 
@@ -128,11 +131,20 @@ def _header(buf: bytes) -> Layout:
     e = ">" if proc == MIPS else "<"
     words = struct.unpack(f"{e}10H", buf[2:22])  # words 2..11, unsigned
     n_points, analog, first, last, _gap = words[:5]
-    return Layout(size=len(buf), processor=proc, param_block=param_block,
-                  n_param_blocks=buf[param_at + 2], n_points=n_points,
-                  analog_per_frame=analog, first_frame=first, last_frame=last,
-                  scale=_float32(buf[12:16], proc), data_start=words[7],
-                  analog_per_channel=words[8], rate=_float32(buf[20:24], proc))
+    return Layout(
+        size=len(buf),
+        processor=proc,
+        param_block=param_block,
+        n_param_blocks=buf[param_at + 2],
+        n_points=n_points,
+        analog_per_frame=analog,
+        first_frame=first,
+        last_frame=last,
+        scale=_float32(buf[12:16], proc),
+        data_start=words[7],
+        analog_per_channel=words[8],
+        rate=_float32(buf[20:24], proc),
+    )
 
 
 def _int8(buf: bytes, at: int) -> int:
@@ -151,8 +163,10 @@ def _item(buf: bytes, at: int, end: int, lay: Layout) -> tuple[int, int]:
     step = struct.unpack_from(f"{lay.endian}h", buf, off_at)[0]
     nxt = off_at + step if step else 0
     if step < 0 or (step and nxt > end):
-        raise C3DLayoutError(f"parameter item {name!r} points to byte {off_at + step}, "
-                             "outside the parameter section")
+        raise C3DLayoutError(
+            f"parameter item {name!r} points to byte {off_at + step}, "
+            "outside the parameter section"
+        )
     pos = off_at + 2
     if gid < 0:
         if pos + 1 > end:
@@ -165,20 +179,23 @@ def _item(buf: bytes, at: int, end: int, lay: Layout) -> tuple[int, int]:
         raise C3DLayoutError(f"parameter {name!r} runs past the parameter section")
     ptype, ndims = _int8(buf, pos), buf[pos + 1]
     if ptype not in TYPE_SIZES:
-        raise C3DLayoutError(f"parameter {name!r} has unknown type {ptype} "
-                             "(expected -1, 1, 2 or 4)")
+        raise C3DLayoutError(
+            f"parameter {name!r} has unknown type {ptype} (expected -1, 1, 2 or 4)"
+        )
     if ndims > MAX_DIMS:
-        raise C3DLayoutError(f"parameter {name!r} claims {ndims} dimensions (at most "
-                             f"{MAX_DIMS})")
+        raise C3DLayoutError(f"parameter {name!r} claims {ndims} dimensions (at most {MAX_DIMS})")
     dims = tuple(buf[pos + 2 : pos + 2 + ndims])
     data_at = pos + 2 + ndims
     size = (math.prod(dims) if ndims else 1) * TYPE_SIZES[ptype]
     stop = data_at + size
     if stop + 1 > end or (nxt and stop > nxt):
-        raise C3DLayoutError(f"parameter {name!r} claims {size} bytes of values "
-                             f"(dimensions {list(dims)}), more than its place in the file")
+        raise C3DLayoutError(
+            f"parameter {name!r} claims {size} bytes of values "
+            f"(dimensions {list(dims)}), more than its place in the file"
+        )
     lay.params.setdefault(gid, {})[name] = Parameter(  # grouped by id until groups known
-        "", name, ptype, dims, at, pos, data_at, bytes(buf[data_at:stop]))
+        "", name, ptype, dims, at, pos, data_at, bytes(buf[data_at:stop])
+    )
     return nxt, stop + 1 + buf[stop]
 
 

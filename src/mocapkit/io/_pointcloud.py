@@ -14,8 +14,9 @@ from mocapkit.trial import MAX_COORDINATE, PointCloudSequence
 MAX_POINTS_PER_FRAME = 10_000  # beyond this a line is an absurd frame, not a capture
 
 
-def read_pointcloud(path: str | Path, rate: float = 100.0,
-                    units: str = "mm") -> PointCloudSequence:
+def read_pointcloud(
+    path: str | Path, rate: float = 100.0, units: str = "mm"
+) -> PointCloudSequence:
     """Read a point-cloud text file (``.txt`` tab/space separated, ``.csv`` commas).
 
     The text holds neither rate nor units, so they are arguments.
@@ -42,17 +43,20 @@ def read_pointcloud(path: str | Path, rate: float = 100.0,
                     continue
                 raise InputFileError(f"line {k}: a cell is not a number", path) from None
             if vals.size % 3:
-                raise InputFileError(f"line {k}: {vals.size} numbers are not x y z triplets",
-                                     path)
+                raise InputFileError(f"line {k}: {vals.size} numbers are not x y z triplets", path)
             if vals.size // 3 > MAX_POINTS_PER_FRAME:
-                raise InputFileError(f"line {k}: absurd frame of {vals.size // 3} points "
-                                     f"(limit {MAX_POINTS_PER_FRAME})", path)
+                raise InputFileError(
+                    f"line {k}: absurd frame of {vals.size // 3} points "
+                    f"(limit {MAX_POINTS_PER_FRAME})",
+                    path,
+                )
             pts = vals.reshape(-1, 3)
             if np.isinf(pts).any():
                 raise InputFileError(f"line {k}: infinite coordinate", path)
             if (np.abs(pts) > MAX_COORDINATE).any():
-                raise InputFileError(f"line {k}: absurd coordinate (beyond "
-                                     f"{MAX_COORDINATE:g})", path)
+                raise InputFileError(
+                    f"line {k}: absurd coordinate (beyond {MAX_COORDINATE:g})", path
+                )
             frames.append(pts)
     if not any(len(f) for f in frames):
         raise InputFileError("the file holds no points", path)

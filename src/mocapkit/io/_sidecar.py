@@ -44,8 +44,11 @@ def runs_mask(runs, shape: tuple[int, int]) -> tuple[np.ndarray, int]:
         return mask, 1
     bad = 0
     for run in runs:
-        ok = isinstance(run, list) and len(run) == 3 and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in run)
+        ok = (
+            isinstance(run, list)
+            and len(run) == 3
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in run)
+        )
         if not ok or not (0 <= run[0] < shape[1] and 0 <= run[1] < run[2] <= shape[0]):
             bad += 1
             continue
@@ -92,14 +95,19 @@ def apply_sigma_runs(trial: Trial, runs) -> int:
         try:
             m, s, text = run
             values = np.frombuffer(base64.b64decode(text, validate=True), dtype="<f2")
-            ok = isinstance(m, int) and isinstance(s, int) and 0 <= m < shape[1] \
-                and 0 <= s and s + values.size <= shape[0]
+            ok = (
+                isinstance(m, int)
+                and isinstance(s, int)
+                and 0 <= m < shape[1]
+                and 0 <= s
+                and s + values.size <= shape[0]
+            )
         except (TypeError, ValueError, binascii.Error):
             ok = False
         if not ok:
             bad += 1
             continue
-        sigma[s:s + values.size, m] = values.astype(np.float64)
+        sigma[s : s + values.size, m] = values.astype(np.float64)
     sigma[~trial.filled] = np.nan
     trial.fill_sigma = sigma
     return bad
@@ -136,8 +144,12 @@ def apply_provenance(trial: Trial, log, filled, where: str, sigma=None) -> None:
 
 
 def warn_damaged(where: str, what: str) -> None:
-    warnings.warn(f"{where}: damaged mocapkit provenance ({what}); the data is kept, the "
-                  "damaged part is dropped", MocapkitWarning, stacklevel=3)
+    warnings.warn(
+        f"{where}: damaged mocapkit provenance ({what}); the data is kept, the "
+        "damaged part is dropped",
+        MocapkitWarning,
+        stacklevel=3,
+    )
 
 
 def write_sidecar(trial: Trial, path: Path) -> None:
@@ -147,8 +159,17 @@ def write_sidecar(trial: Trial, path: Path) -> None:
     if (not trial.log and not trial.filled.any()) or is_stream(path):
         return
     with atomic_path(side) as tmp:
-        tmp.write_text(json.dumps({"log": trial.log, "filled": filled_runs(trial.filled),
-                                   "sigma": sigma_runs(trial)}, indent=1, default=str))
+        tmp.write_text(
+            json.dumps(
+                {
+                    "log": trial.log,
+                    "filled": filled_runs(trial.filled),
+                    "sigma": sigma_runs(trial),
+                },
+                indent=1,
+                default=str,
+            )
+        )
 
 
 def read_sidecar(trial: Trial, path: Path) -> None:
@@ -163,5 +184,6 @@ def read_sidecar(trial: Trial, path: Path) -> None:
     if not isinstance(data, dict):
         warn_damaged(str(side), "not a JSON object")
         return
-    apply_provenance(trial, data.get("log", []), data.get("filled", []), str(side),
-                     data.get("sigma"))
+    apply_provenance(
+        trial, data.get("log", []), data.get("filled", []), str(side), data.get("sigma")
+    )

@@ -13,8 +13,16 @@ from mocapkit.io._atomic import atomic_path
 from mocapkit.io._sidecar import read_sidecar, write_sidecar
 from mocapkit.trial import Trial
 
-_HEADER_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units",
-                "OrigDataRate", "OrigDataStartFrame", "OrigNumFrames")
+_HEADER_KEYS = (
+    "DataRate",
+    "CameraRate",
+    "NumFrames",
+    "NumMarkers",
+    "Units",
+    "OrigDataRate",
+    "OrigDataStartFrame",
+    "OrigNumFrames",
+)
 _MAX_CELLS = 100_000  # a row wider than this is not a TRC row but a corrupt file
 
 
@@ -61,8 +69,9 @@ def read_trc(path: str | Path) -> Trial:
     try:
         rate = float(header.get("DataRate") or header.get("CameraRate"))
     except ValueError:
-        raise InputFileError(f"broken TRC header: DataRate {header.get('DataRate')!r} "
-                             "is not a number", path) from None
+        raise InputFileError(
+            f"broken TRC header: DataRate {header.get('DataRate')!r} is not a number", path
+        ) from None
     if not np.isfinite(rate) or rate <= 0:
         raise InputFileError(f"broken TRC header: DataRate {rate} is not positive", path)
     units = header.get("Units", "")
@@ -78,8 +87,10 @@ def read_trc(path: str | Path) -> Trial:
     if not rows:
         raise InputFileError("the file holds no frames", path)
     if len(rows) > 1 and not text.endswith("\n") and len(rows[-1]) < len(rows[-2]):
-        raise InputFileError(f"truncated TRC: the last row ends after {len(rows[-1])} of "
-                             f"{len(rows[-2])} cells", path)
+        raise InputFileError(
+            f"truncated TRC: the last row ends after {len(rows[-1])} of {len(rows[-2])} cells",
+            path,
+        )
     width = max(len(r) for r in rows)
     if width > _MAX_CELLS:
         raise InputFileError(f"absurd row of {width} cells", path)
@@ -88,8 +99,10 @@ def read_trc(path: str | Path) -> Trial:
         declared = int(float(header.get("NumMarkers", "0")))
     except ValueError:
         declared = 0
-    if declared and declared <= n_markers and all(
-        len([c for c in r[2 + 3 * declared :] if c]) == 0 for r in rows[:50]
+    if (
+        declared
+        and declared <= n_markers
+        and all(len([c for c in r[2 + 3 * declared :] if c]) == 0 for r in rows[:50])
     ):
         n_markers = declared
     table = np.full((len(rows), 2 + 3 * n_markers), np.nan)
@@ -97,19 +110,24 @@ def read_trc(path: str | Path) -> Trial:
         try:
             cells = [_cell(c) for c in r[: table.shape[1]]]
         except ValueError:
-            raise InputFileError(f"line {k + 6 + (len(lines) - 5 - len(body))}: "
-                                 "a cell is not a number", path) from None
+            raise InputFileError(
+                f"line {k + 6 + (len(lines) - 5 - len(body))}: a cell is not a number", path
+            ) from None
         table[k, : len(cells)] = cells
     positions = table[:, 2:].reshape(len(rows), n_markers, 3)
     if np.isinf(positions).any():
         raise InputFileError("infinite coordinates", path)
-    labels = [names_row[2 + 3 * m] if 2 + 3 * m < len(names_row) else ""
-              for m in range(n_markers)]
+    labels = [names_row[2 + 3 * m] if 2 + 3 * m < len(names_row) else "" for m in range(n_markers)]
     frames = table[:, 0]
     first = int(frames[0]) if np.isfinite(frames[0]) else 1
-    trial = Trial(positions, labels, rate=rate, units=units, first_frame=first,
-                  source={"path": str(path.absolute()), "format": "trc", "header": header,
-                          "separator": sep})
+    trial = Trial(
+        positions,
+        labels,
+        rate=rate,
+        units=units,
+        first_frame=first,
+        source={"path": str(path.absolute()), "format": "trc", "header": header, "separator": sep},
+    )
     read_sidecar(trial, path)
     return trial
 
@@ -122,10 +140,16 @@ def _number(v: float) -> str:
 def _header_values(trial: Trial) -> list[str]:
     """Line 3 of the header; the Orig* fields of a TRC source are kept as they were."""
     rate = _number(trial.rate)
-    values = {"DataRate": rate, "CameraRate": rate, "NumFrames": str(trial.n_frames),
-              "NumMarkers": str(trial.n_markers), "Units": trial.units or "mm",
-              "OrigDataRate": rate, "OrigDataStartFrame": str(trial.first_frame),
-              "OrigNumFrames": str(trial.n_frames)}
+    values = {
+        "DataRate": rate,
+        "CameraRate": rate,
+        "NumFrames": str(trial.n_frames),
+        "NumMarkers": str(trial.n_markers),
+        "Units": trial.units or "mm",
+        "OrigDataRate": rate,
+        "OrigDataStartFrame": str(trial.first_frame),
+        "OrigNumFrames": str(trial.n_frames),
+    }
     old = trial.source.get("header", {}) if trial.source.get("format") == "trc" else {}
     for key in ("CameraRate", "OrigDataRate", "OrigDataStartFrame", "OrigNumFrames"):
         if old.get(key):
@@ -141,8 +165,10 @@ def _check_writable(trial: Trial, path: Path) -> None:
     """Labels and units a TRC cannot hold are refused before anything is written."""
     for k, label in enumerate(trial.labels, start=1):
         if any(ch in label for ch in "\t\r\n\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"):
-            raise MocapkitError(f"label {k} ({label[:40]!r}) holds a tab or line break, "
-                                "which a TRC cannot hold", path)
+            raise MocapkitError(
+                f"label {k} ({label[:40]!r}) holds a tab or line break, which a TRC cannot hold",
+                path,
+            )
     if any(ch in trial.units for ch in "\t\r\n"):
         raise MocapkitError(f"units {trial.units!r} hold a tab or line break", path)
 
@@ -153,12 +179,14 @@ def write_trc(trial: Trial, path: str | Path, *, nan: bool = False) -> None:
     path = Path(path)
     _check_writable(trial, path)
     n_f, n_m = trial.n_frames, trial.n_markers
-    hdr = ["PathFileType\t4\t(X/Y/Z)\t" + path.name,
-           "\t".join(_HEADER_KEYS),
-           "\t".join(_header_values(trial)),
-           "\t".join(["Frame#", "Time"] + [f"{s}\t\t" for s in trial.labels]).rstrip("\t"),
-           "\t".join(["", ""] + [f"X{m + 1}\tY{m + 1}\tZ{m + 1}" for m in range(n_m)]),
-           ""]
+    hdr = [
+        "PathFileType\t4\t(X/Y/Z)\t" + path.name,
+        "\t".join(_HEADER_KEYS),
+        "\t".join(_header_values(trial)),
+        "\t".join(["Frame#", "Time"] + [f"{s}\t\t" for s in trial.labels]).rstrip("\t"),
+        "\t".join(["", ""] + [f"X{m + 1}\tY{m + 1}\tZ{m + 1}" for m in range(n_m)]),
+        "",
+    ]
     miss = "NaN" if nan else ""
     flat = trial.positions.reshape(n_f, n_m * 3)
     times = trial.times

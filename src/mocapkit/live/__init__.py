@@ -31,8 +31,27 @@ from mocapkit.live._replay import ReplayServer
 from mocapkit.live._session import LiveResult, run_live
 from mocapkit.live._source import FileSource, Source, SourceInfo, open_source
 
-__all__ = ["DEFAULT_INTERIM", "DEFAULT_QUEUE", "DEFAULT_QUEUE_SECONDS", "FileSource",
-           "Frame", "FrameQueue", "Interim", "LatencyStats", "LiveError", "LiveResult",
-           "LslOutlet", "LslSource", "NatNetReplayServer", "NatNetSource", "Publisher",
-           "QtmSource", "ReplayServer", "Source", "SourceInfo", "frame_message",
-           "open_source", "run_live"]
+__all__ = [
+    "DEFAULT_INTERIM",
+    "DEFAULT_QUEUE",
+    "DEFAULT_QUEUE_SECONDS",
+    "FileSource",
+    "Frame",
+    "FrameQueue",
+    "Interim",
+    "LatencyStats",
+    "LiveError",
+    "LiveResult",
+    "LslOutlet",
+    "LslSource",
+    "NatNetReplayServer",
+    "NatNetSource",
+    "Publisher",
+    "QtmSource",
+    "ReplayServer",
+    "Source",
+    "SourceInfo",
+    "frame_message",
+    "open_source",
+    "run_live",
+]

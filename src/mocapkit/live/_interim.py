@@ -42,8 +42,9 @@ class Interim:
         Gets, for each interim frame, the seconds from packet received to its labels out.
     """
 
-    def __init__(self, after: float, deliver: Callable[[Frame, np.ndarray], None],
-                 latency: LatencyStats):
+    def __init__(
+        self, after: float, deliver: Callable[[Frame, np.ndarray], None], latency: LatencyStats
+    ):
         self.after, self.deliver, self.latency = float(after), deliver, latency
         self._cond = threading.Condition()
         self._pending: deque[Frame] = deque()
@@ -54,8 +55,7 @@ class Interim:
         self._runs: dict[int, int] = {}  # id -> first frame of its current run
         self._busy: tuple[int, float] | None = None  # the labeler's frame (seq), since
         self.frames = 0  # frames delivered with interim labels
-        self._thread = threading.Thread(target=self._run, name="mocapkit-interim",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._run, name="mocapkit-interim", daemon=True)
 
     def start(self) -> Interim:
         self._thread.start()
@@ -69,8 +69,9 @@ class Interim:
         self._runs = {i: run.get(i, seq) for i in ids}
         frame.seq, frame.since = seq, np.array([self._runs[i] for i in ids], np.int64)
         busy = self._busy
-        late = busy is not None and (seq - busy[0] > 1 or
-                                     time.perf_counter() - busy[1] > self.after)
+        late = busy is not None and (
+            seq - busy[0] > 1 or time.perf_counter() - busy[1] > self.after
+        )
         with self._cond:
             self._seq = seq + 1
             if not (late and self._label(frame)):

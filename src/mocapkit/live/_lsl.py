@@ -14,16 +14,23 @@ import numpy as np
 from mocapkit.live._queue import Frame, FrameQueue, LiveError
 from mocapkit.live._source import Source, SourceInfo
 
-UNITS = {"mm": "mm", "millimeters": "mm", "millimetres": "mm", "cm": "cm",
-         "centimeters": "cm", "m": "m", "meters": "m", "metres": "m"}
+UNITS = {
+    "mm": "mm",
+    "millimeters": "mm",
+    "millimetres": "mm",
+    "cm": "cm",
+    "centimeters": "cm",
+    "m": "m",
+    "meters": "m",
+    "metres": "m",
+}
 
 
 def _pylsl():
     try:
         import pylsl
     except ImportError:
-        raise LiveError("lsl needs the pylsl package: pip install 'mocapkit[lsl]'") \
-            from None
+        raise LiveError("lsl needs the pylsl package: pip install 'mocapkit[lsl]'") from None
     except OSError as exc:  # its liblsl could not be loaded
         raise LiveError(f"pylsl cannot load liblsl ({exc})") from None
     return pylsl
@@ -45,8 +52,14 @@ class LslSource(Source):
         Seconds to look for the stream and to open it.
     """
 
-    def __init__(self, name: str, *, rate: float | None = None, units: str | None = None,
-                 timeout: float = 5.0):
+    def __init__(
+        self,
+        name: str,
+        *,
+        rate: float | None = None,
+        units: str | None = None,
+        timeout: float = 5.0,
+    ):
         self.name, self.rate, self.units, self.timeout = name, rate, units, float(timeout)
         self.url = f"lsl://{name}"
         self._inlet = None
@@ -60,8 +73,10 @@ class LslSource(Source):
             raise LiveError(f"no LSL stream named {self.name!r} within {self.timeout:g} s")
         info = found[0]
         if info.channel_count() % 3 or info.channel_count() == 0:
-            raise LiveError(f"{self.url} has {info.channel_count()} channels: a capture "
-                            "stream has x, y, z of each point (3 per point)")
+            raise LiveError(
+                f"{self.url} has {info.channel_count()} channels: a capture "
+                "stream has x, y, z of each point (3 per point)"
+            )
         rate = self.rate or info.nominal_srate()
         if not rate > 0:
             raise LiveError(f"{self.url} has no regular rate: give one (lsl://NAME?rate=HZ)")
@@ -77,8 +92,9 @@ class LslSource(Source):
     def start(self, sink: FrameQueue) -> None:
         if self._inlet is None:
             self.open()
-        self._thread = threading.Thread(target=self._run, args=(sink,),
-                                        name="mocapkit-lsl", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(sink,), name="mocapkit-lsl", daemon=True
+        )
         self._thread.start()
 
     def _run(self, sink: FrameQueue) -> None:
@@ -132,8 +148,9 @@ class LslOutlet:
 
     def __init__(self, name: str, names: list[str], rate: float, units: str):
         pylsl = _pylsl()
-        info = pylsl.StreamInfo(name, "MoCap", 3 * len(names), rate, pylsl.cf_float32,
-                                f"mocapkit-live-{name}")
+        info = pylsl.StreamInfo(
+            name, "MoCap", 3 * len(names), rate, pylsl.cf_float32, f"mocapkit-live-{name}"
+        )
         channels = info.desc().append_child("channels")
         for marker in names:
             for axis in "XYZ":

@@ -33,8 +33,14 @@ class NatNetSource(Source):
         lost connection.
     """
 
-    def __init__(self, host: str, port: int | None = None, *, rate: float | None = None,
-                 timeout: float = 5.0):
+    def __init__(
+        self,
+        host: str,
+        port: int | None = None,
+        *,
+        rate: float | None = None,
+        timeout: float = 5.0,
+    ):
         self.host, self.port = host, int(port or nn.DEFAULT_PORT)
         self.rate, self.timeout = rate, float(timeout)
         self.url = f"natnet://{host}:{self.port}"
@@ -50,14 +56,16 @@ class NatNetSource(Source):
             self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._cmd.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
             self._cmd.connect((self.host, self.port))
-            self.server = nn.parse_server_info(self._ask(nn.connect_message(),
-                                                         nn.NAT_SERVERINFO, "connect"))
+            self.server = nn.parse_server_info(
+                self._ask(nn.connect_message(), nn.NAT_SERVERINFO, "connect")
+            )
             self._bitstream()
             if self.server["multicast"]:
-                self._data = _multicast_socket(self.server["multicast"],
-                                               self.server["data_port"] or
-                                               nn.DEFAULT_DATA_PORT,
-                                               self._cmd.getsockname()[0])
+                self._data = _multicast_socket(
+                    self.server["multicast"],
+                    self.server["data_port"] or nn.DEFAULT_DATA_PORT,
+                    self._cmd.getsockname()[0],
+                )
             rate = self.rate or self._frame_rate()
         except OSError as exc:
             self.stop()
@@ -77,8 +85,10 @@ class NatNetSource(Source):
         while True:
             left = end - time.monotonic()
             if left <= 0:
-                raise LiveError(f"{self.url} did not answer {what} within "
-                                f"{self.timeout:g} s (is Motive streaming there?)")
+                raise LiveError(
+                    f"{self.url} did not answer {what} within "
+                    f"{self.timeout:g} s (is Motive streaming there?)"
+                )
             self._cmd.settimeout(left)
             try:
                 data = self._cmd.recv(1 << 16)
@@ -86,7 +96,7 @@ class NatNetSource(Source):
                 continue
             kind, size = nn.HEADER.unpack_from(data) if len(data) >= 4 else (-1, 0)
             if kind == answer:
-                return data[4:4 + size]
+                return data[4 : 4 + size]
             if kind == nn.NAT_UNRECOGNIZED_REQUEST:
                 raise LiveError(f"{self.url} does not know the request {what!r}")
 
@@ -100,16 +110,16 @@ class NatNetSource(Source):
         payload = self._ask(nn.request("FrameRate"), nn.NAT_RESPONSE, "FrameRate")
         rate = struct.unpack_from("<f", payload)[0] if len(payload) >= 4 else 0.0
         if not rate > 0:
-            raise LiveError(f"{self.url} gives no frame rate: give one "
-                            "(natnet://HOST?rate=HZ)")
+            raise LiveError(f"{self.url} gives no frame rate: give one (natnet://HOST?rate=HZ)")
         return float(rate)
 
     # -- streaming ----------------------------------------------------------------------
     def start(self, sink: FrameQueue) -> None:
         if self._cmd is None:
             raise LiveError(f"{self.url} is not connected")
-        self._thread = threading.Thread(target=self._run, args=(sink,),
-                                        name="mocapkit-natnet", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(sink,), name="mocapkit-natnet", daemon=True
+        )
         self._thread.start()
 
     def _run(self, sink: FrameQueue) -> None:
@@ -123,8 +133,11 @@ class NatNetSource(Source):
                 self._send(nn.message(nn.NAT_KEEPALIVE))
                 alive = now
             if sink.received and now - last > self.timeout:
-                sink.close("lost", f"no frame from {self.url} for {self.timeout:g} s "
-                                   f"after {sink.received} frames")
+                sink.close(
+                    "lost",
+                    f"no frame from {self.url} for {self.timeout:g} s "
+                    f"after {sink.received} frames",
+                )
                 return
             try:
                 data = sock.recv(1 << 16)
@@ -132,8 +145,11 @@ class NatNetSource(Source):
                 continue
             except OSError as exc:
                 if not self._stop.is_set():
-                    sink.close("lost", f"lost the connection to {self.url} after "
-                                       f"{sink.received} frames ({_why(exc)})")
+                    sink.close(
+                        "lost",
+                        f"lost the connection to {self.url} after "
+                        f"{sink.received} frames ({_why(exc)})",
+                    )
                 return
             received = time.perf_counter()
             if self._message(data, received, sink):
@@ -151,7 +167,7 @@ class NatNetSource(Source):
         if kind != nn.NAT_FRAMEOFDATA:
             return False
         try:
-            number, stamp, pts, ids = nn.decode_frame(data[4:4 + size])
+            number, stamp, pts, ids = nn.decode_frame(data[4 : 4 + size])
         except MocapkitError as exc:
             sink.close("error", f"{self.url} sent a frame that cannot be read ({exc})")
             return True
@@ -182,8 +198,11 @@ def _multicast_socket(group: str, port: int, interface: str) -> socket.socket:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     sock.bind(("", port))
-    sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
-                    socket.inet_aton(group) + socket.inet_aton(interface))
+    sock.setsockopt(
+        socket.IPPROTO_IP,
+        socket.IP_ADD_MEMBERSHIP,
+        socket.inet_aton(group) + socket.inet_aton(interface),
+    )
     return sock
 
 

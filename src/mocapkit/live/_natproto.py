@@ -44,16 +44,18 @@ UNLABELED = 0x10
 HEADER = struct.Struct("<HH")
 SENDER = struct.Struct("<256s4B4B")  # name, application version, NatNet version
 SERVER_INFO = struct.Struct("<256s4B4BQH?4B")  # + clock, data port, multicast, group
-MARKER = np.dtype([("id", "<i4"), ("xyz", "<f4", 3), ("size", "<f4"), ("params", "<i2"),
-                   ("residual", "<f4")])  # one labeled marker, 26 bytes
+MARKER = np.dtype(
+    [("id", "<i4"), ("xyz", "<f4", 3), ("size", "<f4"), ("params", "<i2"), ("residual", "<f4")]
+)  # one labeled marker, 26 bytes
 RIGID_BODY = 38  # bytes of one rigid body: id, position, orientation, error, params
 MAX_PAYLOAD = 65503  # a UDP datagram's payload less the header
 
 
 def message(kind: int, payload: bytes = b"") -> bytes:
     if len(payload) > MAX_PAYLOAD:
-        raise MocapkitError(f"a NatNet message holds {MAX_PAYLOAD} bytes at most, "
-                            f"got {len(payload)}")
+        raise MocapkitError(
+            f"a NatNet message holds {MAX_PAYLOAD} bytes at most, got {len(payload)}"
+        )
     return HEADER.pack(kind, len(payload)) + payload
 
 
@@ -70,25 +72,45 @@ def connect_message(name: str = "mocapkit") -> bytes:
 def server_info(name: str, data_port: int, multicast: str | None = None) -> bytes:
     """``NAT_SERVERINFO`` of a server speaking :data:`VERSION`."""
     group = [int(b) for b in multicast.split(".")] if multicast else [0, 0, 0, 0]
-    return message(NAT_SERVERINFO, SERVER_INFO.pack(
-        name.encode()[:255], *VERSION, *VERSION, 10**9, data_port, multicast is not None,
-        *group))
+    return message(
+        NAT_SERVERINFO,
+        SERVER_INFO.pack(
+            name.encode()[:255],
+            *VERSION,
+            *VERSION,
+            10**9,
+            data_port,
+            multicast is not None,
+            *group,
+        ),
+    )
 
 
 def parse_server_info(payload: bytes) -> dict:
     """The fields of a ``NAT_SERVERINFO`` payload (older servers send no connection
     part: no data port, no multicast)."""
     if len(payload) < SENDER.size:
-        raise MocapkitError(f"a NatNet server info of {len(payload)} bytes (expected "
-                            f"{SERVER_INFO.size})")
+        raise MocapkitError(
+            f"a NatNet server info of {len(payload)} bytes (expected {SERVER_INFO.size})"
+        )
     if len(payload) < SERVER_INFO.size:
         name, *rest = SENDER.unpack_from(payload)
-        return {"name": _cstr(name), "version": tuple(rest[:4]), "natnet": tuple(rest[4:]),
-                "data_port": None, "multicast": None}
+        return {
+            "name": _cstr(name),
+            "version": tuple(rest[:4]),
+            "natnet": tuple(rest[4:]),
+            "data_port": None,
+            "multicast": None,
+        }
     name, *rest = SERVER_INFO.unpack_from(payload)
     group = ".".join(str(b) for b in rest[11:15])
-    return {"name": _cstr(name), "version": tuple(rest[:4]), "natnet": tuple(rest[4:8]),
-            "data_port": rest[9], "multicast": group if rest[10] else None}
+    return {
+        "name": _cstr(name),
+        "version": tuple(rest[:4]),
+        "natnet": tuple(rest[4:8]),
+        "data_port": rest[9],
+        "multicast": group if rest[10] else None,
+    }
 
 
 def readable(natnet: tuple) -> bool:
@@ -96,8 +118,7 @@ def readable(natnet: tuple) -> bool:
     return natnet[0] == 3 or tuple(natnet[:2]) == (4, 0)
 
 
-def frame_payload(number: int, points: np.ndarray, ids: np.ndarray,
-                  timestamp: float) -> bytes:
+def frame_payload(number: int, points: np.ndarray, ids: np.ndarray, timestamp: float) -> bytes:
     """A ``NAT_FRAMEOFDATA`` payload (bitstream 3.1) of unlabeled points (metres): no
     marker set, the points as the legacy other markers and as the labeled-marker
     list's unlabeled point cloud (model 0, marker id ``ids + 1``)."""
@@ -111,9 +132,17 @@ def frame_payload(number: int, points: np.ndarray, ids: np.ndarray,
     plates_devices = struct.pack("<ii", 0, 0)
     stamp = round(timestamp * 1e9)
     tail = struct.pack("<IIdQQQhi", 0, 0, timestamp, stamp, stamp, stamp, 0, 0)
-    return b"".join([struct.pack("<iii", number, 0, n), xyz.tobytes(),
-                     struct.pack("<ii", 0, 0), struct.pack("<i", n), markers.tobytes(),
-                     plates_devices, tail])
+    return b"".join(
+        [
+            struct.pack("<iii", number, 0, n),
+            xyz.tobytes(),
+            struct.pack("<ii", 0, 0),
+            struct.pack("<i", n),
+            markers.tobytes(),
+            plates_devices,
+            tail,
+        ]
+    )
 
 
 class _Reader:
@@ -125,7 +154,7 @@ class _Reader:
     def take(self, n: int) -> memoryview:
         if n < 0 or self.at + n > len(self.data):
             raise MocapkitError(f"a NatNet frame cut short at byte {self.at}")
-        out = self.data[self.at:self.at + n]
+        out = self.data[self.at : self.at + n]
         self.at += n
         return out
 
@@ -136,7 +165,7 @@ class _Reader:
         return n
 
     def cstr(self) -> str:
-        end = bytes(self.data[self.at:]).find(b"\0")
+        end = bytes(self.data[self.at :]).find(b"\0")
         if end < 0:
             raise MocapkitError("a NatNet name without its NUL")
         return _cstr(bytes(self.take(end + 1)))

@@ -39,9 +39,17 @@ class NatNetReplayServer:
     data_port : int
     """
 
-    def __init__(self, data, *, rate: float | None = None, host: str = "127.0.0.1",
-                 port: int = nn.DEFAULT_PORT, loop: bool = False,
-                 multicast: str | None = None, data_port: int = nn.DEFAULT_DATA_PORT):
+    def __init__(
+        self,
+        data,
+        *,
+        rate: float | None = None,
+        host: str = "127.0.0.1",
+        port: int = nn.DEFAULT_PORT,
+        loop: bool = False,
+        multicast: str | None = None,
+        data_port: int = nn.DEFAULT_DATA_PORT,
+    ):
         frames = ReplayServer(data, rate=rate, host=host, port=0)  # (the data only)
         self.rate, self.labels = frames.rate, frames.labels
         self.seq = frames.seq  # mm, as QTM's replay
@@ -49,8 +57,10 @@ class NatNetReplayServer:
         self._ids = frames._ids
         most = int(self.seq.counts.max(initial=0))
         if 200 + 38 * most > nn.MAX_PAYLOAD:
-            raise MocapkitError(f"frames of {most} points do not fit a NatNet datagram "
-                                f"({(nn.MAX_PAYLOAD - 200) // 38} at most)")
+            raise MocapkitError(
+                f"frames of {most} points do not fit a NatNet datagram "
+                f"({(nn.MAX_PAYLOAD - 200) // 38} at most)"
+            )
         self.host, self.port, self.loop = host, int(port), bool(loop)
         self.multicast, self.data_port = multicast, int(data_port)
         self._sock: socket.socket | None = None
@@ -70,17 +80,22 @@ class NatNetReplayServer:
             sock.bind((self.host, self.port))
         except OSError as exc:
             sock.close()
-            raise MocapkitError(f"cannot listen on {self.host}:{self.port} "
-                                f"({exc.strerror or exc})") from None
+            raise MocapkitError(
+                f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc})"
+            ) from None
         if self.multicast:
-            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF,
-                            socket.inet_aton(socket.gethostbyname(self.host)))
+            sock.setsockopt(
+                socket.IPPROTO_IP,
+                socket.IP_MULTICAST_IF,
+                socket.inet_aton(socket.gethostbyname(self.host)),
+            )
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
         sock.settimeout(0.05)
         self._sock, self.port = sock, sock.getsockname()[1]
-        self._thread = threading.Thread(target=self._serve, name="mocapkit-natnet-replay",
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._serve, name="mocapkit-natnet-replay", daemon=True
+        )
         self._thread.start()
         return self
 
@@ -113,15 +128,14 @@ class NatNetReplayServer:
                 continue
             if len(data) >= 4:
                 kind, size = nn.HEADER.unpack_from(data)
-                self._command(kind, data[4:4 + size], addr)
+                self._command(kind, data[4 : 4 + size], addr)
 
     def _command(self, kind: int, payload: bytes, addr) -> None:
         if kind == nn.NAT_CONNECT:
             self.clients += 1
             self._end(addr)
             self._streams[addr] = None
-            self._send(nn.server_info("mocapkit replay", self.data_port, self.multicast),
-                       addr)
+            self._send(nn.server_info("mocapkit replay", self.data_port, self.multicast), addr)
         elif kind == nn.NAT_KEEPALIVE:
             if addr in self._streams and self._streams[addr] is None:
                 self._begin(addr)
@@ -131,8 +145,7 @@ class NatNetReplayServer:
         elif kind == nn.NAT_REQUEST_MODELDEF:
             self._send(nn.message(nn.NAT_MODELDEF, struct.pack("<i", 0)), addr)
         elif kind == nn.NAT_REQUEST:
-            self._send(self._answer(payload.split(b"\0", 1)[0].decode(errors="replace")),
-                       addr)
+            self._send(self._answer(payload.split(b"\0", 1)[0].decode(errors="replace")), addr)
         else:
             self._send(nn.message(nn.NAT_UNRECOGNIZED_REQUEST), addr)
 
@@ -153,8 +166,9 @@ class NatNetReplayServer:
         stop = threading.Event()
         self._streams[addr] = stop
         to = (self.multicast, self.data_port) if self.multicast else addr
-        threading.Thread(target=self._stream, args=(to, stop), daemon=True,
-                         name="mocapkit-natnet-stream").start()
+        threading.Thread(
+            target=self._stream, args=(to, stop), daemon=True, name="mocapkit-natnet-stream"
+        ).start()
 
     def _end(self, addr) -> None:
         stop = self._streams.get(addr)
@@ -171,12 +185,20 @@ class NatNetReplayServer:
                 if delay > 0 and stop.wait(delay):
                     return
                 rows = slice(off[f], off[f + 1])
-                self._send(nn.message(nn.NAT_FRAMEOFDATA, nn.frame_payload(
-                    self.seq.first_frame + n, self._points_m[rows], self._ids[rows],
-                    n * period)), to)
+                self._send(
+                    nn.message(
+                        nn.NAT_FRAMEOFDATA,
+                        nn.frame_payload(
+                            self.seq.first_frame + n,
+                            self._points_m[rows],
+                            self._ids[rows],
+                            n * period,
+                        ),
+                    ),
+                    to,
+                )
                 n += 1
             if not self.loop or self.n_frames == 0:
                 break
         if not stop.is_set():
             self._send(nn.message(nn.NAT_DISCONNECT), to)
-

@@ -17,9 +17,17 @@ from mocapkit.live._queue import LiveError
 SLOW_CLIENT = 4 << 20  # bytes waiting for a client beyond which its messages are skipped
 
 
-def frame_message(number: int, time_s: float, names: list[str], points: np.ndarray,
-                  labels: np.ndarray, ids: np.ndarray, new: np.ndarray,
-                  dropped: int = 0, interim: bool = False) -> str:
+def frame_message(
+    number: int,
+    time_s: float,
+    names: list[str],
+    points: np.ndarray,
+    labels: np.ndarray,
+    ids: np.ndarray,
+    new: np.ndarray,
+    dropped: int = 0,
+    interim: bool = False,
+) -> str:
     """The JSON text of one labeled frame.
 
     ``{"frame": N, "time": S, "dropped": D, "markers": [{"name", "position", "id",
@@ -35,12 +43,18 @@ def frame_message(number: int, time_s: float, names: list[str], points: np.ndarr
     markers, free = [], []
     for k, s in enumerate(lab):
         if s >= 0:
-            markers.append({"name": names[s], "position": pos[k], "id": idl[k],
-                            "new": bool(new[s])})
+            markers.append(
+                {"name": names[s], "position": pos[k], "id": idl[k], "new": bool(new[s])}
+            )
         else:
             free.append({"position": pos[k], "id": idl[k]})
-    msg = {"frame": int(number), "time": float(time_s), "dropped": int(dropped),
-           "markers": markers, "unlabeled": free}
+    msg = {
+        "frame": int(number),
+        "time": float(time_s),
+        "dropped": int(dropped),
+        "markers": markers,
+        "unlabeled": free,
+    }
     if interim:
         msg["interim"] = True
     return json.dumps(msg, allow_nan=False, separators=(",", ":"))
@@ -110,8 +124,9 @@ class Publisher:
             loop.close()
             self._loop = None
             exc = failed[0]
-            raise LiveError(f"cannot publish on {self.url} "
-                            f"({getattr(exc, 'strerror', None) or exc})") from None
+            raise LiveError(
+                f"cannot publish on {self.url} ({getattr(exc, 'strerror', None) or exc})"
+            ) from None
         return self
 
     async def _open(self) -> None:

@@ -44,12 +44,20 @@ class QtmSource(Source):
         Seconds to wait for the connection and each answer.
     """
 
-    def __init__(self, host: str, port: int | None = None, *,
-                 component: str = "3dnolabels", timeout: float = 5.0):
+    def __init__(
+        self,
+        host: str,
+        port: int | None = None,
+        *,
+        component: str = "3dnolabels",
+        timeout: float = 5.0,
+    ):
         component = component.lower()
         if component not in rt.UNLABELED_COMPONENTS:
-            raise LiveError(f"unknown component {component!r}: live labeling streams "
-                            f"{' or '.join(rt.UNLABELED_COMPONENTS)}")
+            raise LiveError(
+                f"unknown component {component!r}: live labeling streams "
+                f"{' or '.join(rt.UNLABELED_COMPONENTS)}"
+            )
         self.host, self.port = host, int(port or rt.DEFAULT_PORT)
         self.component, self._kind = component, rt.COMPONENTS[component]
         self.timeout = float(timeout)
@@ -68,8 +76,9 @@ class QtmSource(Source):
 
         self._component_enum = QRTComponentType(self._kind)
         self._loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self._loop.run_forever,
-                                        name="mocapkit-qtm", daemon=True)
+        self._thread = threading.Thread(
+            target=self._loop.run_forever, name="mocapkit-qtm", daemon=True
+        )
         self._thread.start()
         future = asyncio.run_coroutine_threadsafe(self._connect(), self._loop)
         try:
@@ -86,25 +95,31 @@ class QtmSource(Source):
         log.addHandler(why)
         try:
             self._conn = await asyncio.wait_for(
-                qtm_rt.connect(self.host, self.port, on_event=self._on_event,
-                               on_disconnect=self._on_disconnect, timeout=self.timeout),
-                self.timeout)
+                qtm_rt.connect(
+                    self.host,
+                    self.port,
+                    on_event=self._on_event,
+                    on_disconnect=self._on_disconnect,
+                    timeout=self.timeout,
+                ),
+                self.timeout,
+            )
         except TimeoutError:
-            raise LiveError(f"cannot connect to {self.url}: no answer within "
-                            f"{self.timeout:g} s") from None
+            raise LiveError(
+                f"cannot connect to {self.url}: no answer within {self.timeout:g} s"
+            ) from None
         finally:
             log.removeHandler(why)
         if self._conn is None:
-            raise LiveError(f"cannot connect to {self.url}: "
-                            f"{_connect_reason(why.message)}")
+            raise LiveError(f"cannot connect to {self.url}: {_connect_reason(why.message)}")
         try:
             xml = await self._conn.get_parameters(["general", "3d"])
         except TimeoutError:
-            raise LiveError(f"{self.url} did not send its parameters within "
-                            f"{self.timeout:g} s") from None
+            raise LiveError(
+                f"{self.url} did not send its parameters within {self.timeout:g} s"
+            ) from None
         except qtm_rt.QRTCommandException as exc:
-            raise LiveError(f"{self.url} refused its parameters: {_text(exc.value)}") \
-                from None
+            raise LiveError(f"{self.url} refused its parameters: {_text(exc.value)}") from None
         try:
             rate, labels = rt.parse_parameters(xml)
         except LiveError:
@@ -126,15 +141,17 @@ class QtmSource(Source):
         import qtm_rt
 
         try:
-            await self._conn.stream_frames(frames="allframes", components=[self.component],
-                                           on_packet=self._on_packet)
+            await self._conn.stream_frames(
+                frames="allframes", components=[self.component], on_packet=self._on_packet
+            )
         except TimeoutError:
             # QTM answers streamframes with its first frame; none yet is no error (no
             # measurement running: frames come when one starts)
             pass
         except qtm_rt.QRTCommandException as exc:
-            self._sink.close("error", f"{self.url} refused to stream {self.component}: "
-                                      f"{_text(exc.value)}")
+            self._sink.close(
+                "error", f"{self.url} refused to stream {self.component}: {_text(exc.value)}"
+            )
         except Exception as exc:  # the connection went away while asking
             self._sink.close("error", f"{self.url}: {exc}")
 
@@ -144,12 +161,12 @@ class QtmSource(Source):
         try:
             position = packet.components.get(self._component_enum)
             if position is None:
-                sink.close("error", f"{self.url} sent a frame without the "
-                                    f"{self.component} component")
+                sink.close(
+                    "error", f"{self.url} sent a frame without the {self.component} component"
+                )
                 return
             pts, ids = rt.decode_unlabeled(packet.data, position, self._kind)
-            sink.put(Frame(int(packet.framenumber), packet.timestamp / 1e6, pts, ids,
-                           received))
+            sink.put(Frame(int(packet.framenumber), packet.timestamp / 1e6, pts, ids, received))
         except Exception as exc:  # a malformed packet: never raise into qtm-rt's parser
             sink.close("error", f"{self.url} sent a frame that cannot be read ({exc})")
 
@@ -162,8 +179,10 @@ class QtmSource(Source):
             return
         n = self._sink.received
         why = f" ({exc})" if exc else ""
-        self._sink.close("lost", f"lost the connection to {self.url} after {n} "
-                                 f"frame{'s' if n != 1 else ''}{why}")
+        self._sink.close(
+            "lost",
+            f"lost the connection to {self.url} after {n} frame{'s' if n != 1 else ''}{why}",
+        )
 
     # -- stopping -----------------------------------------------------------------------
     def stop(self) -> None:

@@ -78,8 +78,7 @@ class FrameQueue:
         Called with each frame put, in the putting thread, before it is queued.
     """
 
-    def __init__(self, maxlen: int = DEFAULT_QUEUE, keep_dropped: bool = False,
-                 on_put=None):
+    def __init__(self, maxlen: int = DEFAULT_QUEUE, keep_dropped: bool = False, on_put=None):
         if maxlen < 1:
             raise MocapkitError(f"queue length must be at least 1, got {maxlen}")
         self._items: deque[Frame] = deque()
@@ -154,8 +153,13 @@ class LatencyStats:
         without frames), and ``frames``."""
         v = np.frombuffer(self._values, dtype=np.float64) * 1000.0
         if v.size == 0:
-            return {"frames": 0, "p50": None, "p95": None, "p99": None, "max": None,
-                    "mean": None}
+            return {"frames": 0, "p50": None, "p95": None, "p99": None, "max": None, "mean": None}
         p50, p95, p99 = np.percentile(v, [50, 95, 99])
-        return {"frames": int(v.size), "p50": float(p50), "p95": float(p95),
-                "p99": float(p99), "max": float(v.max()), "mean": float(v.mean())}
+        return {
+            "frames": int(v.size),
+            "p50": float(p50),
+            "p95": float(p95),
+            "p99": float(p99),
+            "max": float(v.max()),
+            "mean": float(v.mean()),
+        }

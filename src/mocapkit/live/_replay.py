@@ -48,8 +48,15 @@ class ReplayServer:
         Serve the capture over and over.
     """
 
-    def __init__(self, data: Trial | PointCloudSequence, *, rate: float | None = None,
-                 host: str = "127.0.0.1", port: int = rt.DEFAULT_PORT, loop: bool = False):
+    def __init__(
+        self,
+        data: Trial | PointCloudSequence,
+        *,
+        rate: float | None = None,
+        host: str = "127.0.0.1",
+        port: int = rt.DEFAULT_PORT,
+        loop: bool = False,
+    ):
         if isinstance(data, Trial):
             data = measured(data)
             seq = PointCloudSequence.from_trial(data)
@@ -66,8 +73,9 @@ class ReplayServer:
             raise MocapkitError(f"replay rate must be positive, got {self.rate}")
         mm = 1000.0 / unit_scale(seq.units)
         self._labeled = self._labeled * mm
-        self.seq = PointCloudSequence(seq.points * mm, seq.offsets, rate=self.rate,
-                                      units="mm", first_frame=seq.first_frame)
+        self.seq = PointCloudSequence(
+            seq.points * mm, seq.offsets, rate=self.rate, units="mm", first_frame=seq.first_frame
+        )
         channel = seq.source.get("channel")
         within = np.arange(len(seq.points)) - np.repeat(seq.offsets[:-1], seq.counts)
         self._ids = np.asarray(channel if channel is not None else within, dtype=np.int64)
@@ -88,8 +96,9 @@ class ReplayServer:
         try:
             self._server = await asyncio.start_server(self._client, self.host, self.port)
         except OSError as exc:
-            raise MocapkitError(f"cannot listen on {self.host}:{self.port} "
-                                f"({exc.strerror or exc})") from None
+            raise MocapkitError(
+                f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc})"
+            ) from None
         self.port = self._server.sockets[0].getsockname()[1]
 
     async def serve_forever(self) -> None:
@@ -151,8 +160,7 @@ class ReplayServer:
             await self._server.wait_closed()
 
     # -- one client ---------------------------------------------------------------------
-    async def _client(self, reader: asyncio.StreamReader,
-                      writer: asyncio.StreamWriter) -> None:
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self.clients += 1
         task = asyncio.current_task()
         self._tasks.add(task)
@@ -178,8 +186,9 @@ class ReplayServer:
             with contextlib.suppress(ConnectionError, asyncio.CancelledError):
                 await writer.wait_closed()
 
-    def _command(self, text: str, writer: asyncio.StreamWriter,
-                 streaming: asyncio.Task | None) -> asyncio.Task | None:
+    def _command(
+        self, text: str, writer: asyncio.StreamWriter, streaming: asyncio.Task | None
+    ) -> asyncio.Task | None:
         """Answer one command; returns the client's streaming task (new, or as it was)."""
         words = text.split()
         verb = words[0].lower() if words else ""
@@ -197,9 +206,13 @@ class ReplayServer:
             return asyncio.get_running_loop().create_task(self._stream(writer, stream))
         if verb == "getstate":
             # QTM answers with its last state change
-            state = rt.EVENT_CONNECTED if streaming is None else \
-                rt.EVENT_RT_FROM_FILE_STOPPED if streaming.done() else \
-                rt.EVENT_RT_FROM_FILE_STARTED
+            state = (
+                rt.EVENT_CONNECTED
+                if streaming is None
+                else rt.EVENT_RT_FROM_FILE_STOPPED
+                if streaming.done()
+                else rt.EVENT_RT_FROM_FILE_STARTED
+            )
             writer.write(rt.event_packet(state))
             return streaming
         if verb == "getcurrentframe":
@@ -228,16 +241,31 @@ class ReplayServer:
         if verb == "getparameters":
             known = {"all", "general", "3d"}
             if not args or not all(a.lower() in known for a in args):
-                return rt.text_packet(rt.ERROR, "mocapkit replay has only the general and "
-                                                "3d parameters")
-            return rt.text_packet(rt.XML, rt.parameters_xml(args, self.rate, self.labels,
-                                                            self.n_frames))
+                return rt.text_packet(
+                    rt.ERROR, "mocapkit replay has only the general and 3d parameters"
+                )
+            return rt.text_packet(
+                rt.XML, rt.parameters_xml(args, self.rate, self.labels, self.n_frames)
+            )
         if verb == "takecontrol":
             return rt.text_packet(rt.COMMAND, "You are now master")
         if verb == "releasecontrol":
             return rt.text_packet(rt.COMMAND, "You are now a regular client")
-        if verb in ("new", "close", "start", "stop", "load", "save", "trig", "setqtmevent",
-                    "calibrate", "setparameters", "getcapturec3d", "getcaptureqtm", "led"):
+        if verb in (
+            "new",
+            "close",
+            "start",
+            "stop",
+            "load",
+            "save",
+            "trig",
+            "setqtmevent",
+            "calibrate",
+            "setparameters",
+            "getcapturec3d",
+            "getcaptureqtm",
+            "led",
+        ):
             return rt.text_packet(rt.ERROR, f"{verb} is not supported by mocapkit replay")
         return rt.text_packet(rt.ERROR, "Parse error")
 
@@ -267,8 +295,9 @@ class ReplayServer:
     def _frame_packet(self, f: int, n: int, components: list[int]) -> bytes:
         """Data packet of capture frame ``f`` sent as the ``n``-th frame of the stream."""
         parts = []
-        rows = slice(self.seq.offsets[f], self.seq.offsets[f + 1]) if self.n_frames else \
-            slice(0, 0)
+        rows = (
+            slice(self.seq.offsets[f], self.seq.offsets[f + 1]) if self.n_frames else slice(0, 0)
+        )
         for kind in components:
             if kind in (rt.C3D, rt.C3D_RES):
                 pts = self._labeled[f] if self.n_frames else np.empty((0, 3))
@@ -306,8 +335,10 @@ def _parse_components(words: list[str]) -> list[int]:
     for w in words:
         kind = rt.COMPONENTS.get(w.lower())
         if kind is None:
-            raise MocapkitError(f"Unknown component {w}: mocapkit replay sends "
-                                "3D, 3DRes, 3DNoLabels and 3DNoLabelsRes")
+            raise MocapkitError(
+                f"Unknown component {w}: mocapkit replay sends "
+                "3D, 3DRes, 3DNoLabels and 3DNoLabelsRes"
+            )
         out.append(kind)
     return out
 

@@ -32,8 +32,12 @@ EVENT_RT_FROM_FILE_STOPPED = 9
 EVENT_QTM_SHUTTING_DOWN = 12
 # components
 C3D, C3D_NO_LABELS, C3D_RES, C3D_NO_LABELS_RES = 1, 2, 9, 10
-COMPONENTS = {"3d": C3D, "3dres": C3D_RES, "3dnolabels": C3D_NO_LABELS,
-              "3dnolabelsres": C3D_NO_LABELS_RES}
+COMPONENTS = {
+    "3d": C3D,
+    "3dres": C3D_RES,
+    "3dnolabels": C3D_NO_LABELS,
+    "3dnolabelsres": C3D_NO_LABELS_RES,
+}
 UNLABELED_COMPONENTS = ("3dnolabels", "3dnolabelsres")
 
 HEADER = struct.Struct("<II")
@@ -62,8 +66,12 @@ def event_packet(event: int) -> bytes:
     return packet(EVENT, bytes([event]))
 
 
-def component_3d(kind: int, points: np.ndarray, ids: np.ndarray | None = None,
-                 residuals: np.ndarray | None = None) -> bytes:
+def component_3d(
+    kind: int,
+    points: np.ndarray,
+    ids: np.ndarray | None = None,
+    residuals: np.ndarray | None = None,
+) -> bytes:
     """One 3D component (``kind`` of :data:`COMPONENTS`) of ``points`` (N, 3) in mm: NaN
     rows are sent as NaN (QTM's missing labeled marker)."""
     rows = np.zeros(len(points), dtype=POINT_DTYPES[kind])
@@ -77,8 +85,7 @@ def component_3d(kind: int, points: np.ndarray, ids: np.ndarray | None = None,
 
 
 def data_packet(timestamp_us: int, frame_number: int, components: list[bytes]) -> bytes:
-    body = DATA_HEADER.pack(timestamp_us, frame_number, len(components)) + \
-        b"".join(components)
+    body = DATA_HEADER.pack(timestamp_us, frame_number, len(components)) + b"".join(components)
     return packet(DATA, body)
 
 
@@ -90,8 +97,7 @@ def decode_unlabeled(data: bytes, position: int, kind: int) -> tuple[np.ndarray,
     dtype = POINT_DTYPES[kind]
     start = position + COMPONENT_3D.size
     if start + count * dtype.itemsize > len(data):
-        raise MocapkitError(f"a 3D component announces {count} points but its packet is "
-                            "shorter")
+        raise MocapkitError(f"a 3D component announces {count} points but its packet is shorter")
     rows = np.frombuffer(data, dtype=dtype, count=count, offset=start)
     pts = rows["p"].astype(np.float64)
     ids = rows["id"].astype(np.int64)
@@ -101,24 +107,31 @@ def decode_unlabeled(data: bytes, position: int, kind: int) -> tuple[np.ndarray,
     return pts, ids
 
 
-def parameters_xml(parts: list[str], rate: float, labels: list[str],
-                   frames: int) -> str:
+def parameters_xml(parts: list[str], rate: float, labels: list[str], frames: int) -> str:
     """The ``getparameters`` answer for ``parts`` (``general``, ``3d``; ``all`` is
     both), as QTM writes it: General carries the frequency, The_3D the labels."""
     want = {p.lower() for p in parts} or {"all"}
     out = [f"<QTM_Parameters_Ver_{PROTOCOL_VERSION}>"]
     if want & {"all", "general"}:
-        out += ["<General>", f"<Frequency>{_number(rate)}</Frequency>",
-                f"<Capture_Time>{frames / rate:.3f}</Capture_Time>",
-                "<Start_On_External_Trigger>False</Start_On_External_Trigger>",
-                "</General>"]
+        out += [
+            "<General>",
+            f"<Frequency>{_number(rate)}</Frequency>",
+            f"<Capture_Time>{frames / rate:.3f}</Capture_Time>",
+            "<Start_On_External_Trigger>False</Start_On_External_Trigger>",
+            "</General>",
+        ]
     if want & {"all", "3d"}:
-        out += ["<The_3D>", "<AxisUpwards>+Z</AxisUpwards>",
-                "<CalibrationTime>mocapkit replay</CalibrationTime>",
-                f"<Labels>{len(labels)}</Labels>"]
+        out += [
+            "<The_3D>",
+            "<AxisUpwards>+Z</AxisUpwards>",
+            "<CalibrationTime>mocapkit replay</CalibrationTime>",
+            f"<Labels>{len(labels)}</Labels>",
+        ]
         for name in labels:
-            out += [f"<Label><Name>{escape(name)}</Name><RGBColor>16711680</RGBColor>"
-                    "<Trajectory_Type>Measured</Trajectory_Type></Label>"]
+            out += [
+                f"<Label><Name>{escape(name)}</Name><RGBColor>16711680</RGBColor>"
+                "<Trajectory_Type>Measured</Trajectory_Type></Label>"
+            ]
         out += ["</The_3D>"]
     out.append(f"</QTM_Parameters_Ver_{PROTOCOL_VERSION}>")
     return "".join(out)
@@ -141,7 +154,6 @@ def parse_parameters(xml: str | bytes) -> tuple[float | None, list[str]]:
     try:
         rate = float(freq) if freq is not None else None
     except ValueError:
-        raise MocapkitError(f"the frame rate {freq!r} of the parameters is not a "
-                            "number") from None
+        raise MocapkitError(f"the frame rate {freq!r} of the parameters is not a number") from None
     labels = [e.findtext("Name") or "" for e in root.findall("The_3D/Label")]
     return rate, labels

@@ -115,15 +115,25 @@ class LiveResult:
         pts = [r.frame.points for r in recs]
         ids = np.concatenate([r.frame.ids for r in recs]) if recs else np.empty(0, int)
         counts = [len(p) for p in pts]
-        seq = PointCloudSequence(np.concatenate(pts) if pts else np.empty((0, 3)),
-                                 np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-                                 rate=self.info.rate, units=self.info.units,
-                                 first_frame=recs[0].frame.number if recs else 1,
-                                 source=_channels(ids, counts))
+        seq = PointCloudSequence(
+            np.concatenate(pts) if pts else np.empty((0, 3)),
+            np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+            rate=self.info.rate,
+            units=self.info.units,
+            first_frame=recs[0].frame.number if recs else 1,
+            source=_channels(ids, counts),
+        )
         labels = np.concatenate([r.labels for r in recs]) if recs else np.empty(0, int)
-        return LabelResult(self.names, self.instances, seq, labels.astype(np.int64),
-                           [r.flags for r in recs], seconds=self.seconds,
-                           stats=dict(self.stats), templates=self.templates)
+        return LabelResult(
+            self.names,
+            self.instances,
+            seq,
+            labels.astype(np.int64),
+            [r.flags for r in recs],
+            seconds=self.seconds,
+            stats=dict(self.stats),
+            templates=self.templates,
+        )
 
     def _in_order(self) -> list[_Record]:
         """Records in arrival order, empty frames standing in for missing numbers."""
@@ -136,8 +146,13 @@ class LiveResult:
                 last = out[-1].frame
                 gap = r.frame.number - last.number - 1
                 for k in range(gap if 0 < gap <= longest else 0):
-                    f = Frame(last.number + k + 1, last.time + (k + 1) / self.info.rate,
-                              empty, np.empty(0, np.int64), last.received)
+                    f = Frame(
+                        last.number + k + 1,
+                        last.time + (k + 1) / self.info.rate,
+                        empty,
+                        np.empty(0, np.int64),
+                        last.received,
+                    )
                     out.append(_Record(f, np.empty(0, np.int64), ["missing"]))
             out.append(r)
         return out
@@ -145,18 +160,26 @@ class LiveResult:
     def to_trial(self) -> Trial:
         """Labeled trajectories, then every unlabeled point by its source trajectory id."""
         out = self.label_result().to_trial()
-        out.add_log("live", source=self.info.description, rate=self.info.rate,
-                    templates=[t.name for t in self.templates],
-                    frames_received=self.frames_received,
-                    frames_dropped=self.frames_dropped, end=self.reason)
+        out.add_log(
+            "live",
+            source=self.info.description,
+            rate=self.info.rate,
+            templates=[t.name for t in self.templates],
+            frames_received=self.frames_received,
+            frames_dropped=self.frames_dropped,
+            end=self.reason,
+        )
         return out
 
     def report(self) -> dict:
         """JSON-ready summary: frames, drops, latency (ms), labeling, the labeler's
         statistics."""
         return {
-            "source": self.info.description, "rate": self.info.rate,
-            "units": self.info.units, "end": self.reason, "error": self.error,
+            "source": self.info.description,
+            "rate": self.info.rate,
+            "units": self.info.units,
+            "end": self.reason,
+            "error": self.error,
             "frames_received": self.frames_received,
             "frames_dropped": self.frames_dropped,
             "frames_labeled": self.frames_labeled,
@@ -165,12 +188,18 @@ class LiveResult:
             "exact_latency_ms": self.exact_latency.summary(),
             "labeling_ms": self.labeling.summary(),
             "frames_interim": self.frames_interim,
-            "interim": {"labels": self.interim_labels, "agreed": self.interim_agreed,
-                        "other_label": self.interim_other,
-                        "labeler_labels": self.interim_exact},
-            "points": self.points, "labeled_points": self.labeled_points,
-            "rf": self.rf, "seconds": self.seconds,
-            "published": self.published, "publish_skipped": self.publish_skipped,
+            "interim": {
+                "labels": self.interim_labels,
+                "agreed": self.interim_agreed,
+                "other_label": self.interim_other,
+                "labeler_labels": self.interim_exact,
+            },
+            "points": self.points,
+            "labeled_points": self.labeled_points,
+            "rf": self.rf,
+            "seconds": self.seconds,
+            "published": self.published,
+            "publish_skipped": self.publish_skipped,
             "labeler": dict(self.stats),
         }
 
@@ -191,8 +220,9 @@ def _channels(ids: np.ndarray, counts: list[int]) -> dict:
 class _Loop:
     """The labeling loop's state (one frame at a time)."""
 
-    def __init__(self, labeler: Labeler, result: LiveResult, record: bool,
-                 publisher: Publisher | None):
+    def __init__(
+        self, labeler: Labeler, result: LiveResult, record: bool, publisher: Publisher | None
+    ):
         self.labeler, self.result, self.publisher = labeler, result, publisher
         self.record = record
         self.interim: Interim | None = None
@@ -235,9 +265,18 @@ class _Loop:
         if self.outlet is not None and first:
             self.outlet.push(frame.points, labels)
         if self.publisher is not None and first:
-            self.publisher.publish(frame_message(
-                frame.number, frame.time, self.labeler.names, frame.points, labels,
-                frame.ids, now & ~self.prev, dropped))
+            self.publisher.publish(
+                frame_message(
+                    frame.number,
+                    frame.time,
+                    self.labeler.names,
+                    frame.points,
+                    labels,
+                    frame.ids,
+                    now & ~self.prev,
+                    dropped,
+                )
+            )
         self.prev = now
 
     def _compare(self, interim: np.ndarray, labels: np.ndarray) -> None:
@@ -246,8 +285,7 @@ class _Loop:
         given = interim >= 0
         res.interim_labels += int(np.count_nonzero(given))
         res.interim_agreed += int(np.count_nonzero(given & (interim == labels)))
-        res.interim_other += int(np.count_nonzero(given & (labels >= 0) &
-                                                  (interim != labels)))
+        res.interim_other += int(np.count_nonzero(given & (labels >= 0) & (interim != labels)))
         res.interim_exact += int(np.count_nonzero(labels >= 0))
 
     def deliver(self, frame: Frame, labels: np.ndarray) -> None:
@@ -255,17 +293,34 @@ class _Loop:
         if self.outlet is not None:
             self.outlet.push(frame.points, labels)
         if self.publisher is not None:
-            self.publisher.publish(frame_message(
-                frame.number, frame.time, self.labeler.names, frame.points, labels,
-                frame.ids, np.zeros(self.n_slots, dtype=bool), self.dropped,
-                interim=True))
+            self.publisher.publish(
+                frame_message(
+                    frame.number,
+                    frame.time,
+                    self.labeler.names,
+                    frame.points,
+                    labels,
+                    frame.ids,
+                    np.zeros(self.n_slots, dtype=bool),
+                    self.dropped,
+                    interim=True,
+                )
+            )
 
 
-def run_live(source: Source, templates: Sequence[Template], instances=1, *,
-             max_frames: int | None = None, publisher: Publisher | None = None,
-             queue_size: int | None = None, record: bool = True,
-             interim: float | None = DEFAULT_INTERIM, lsl: str | None = None,
-             **options) -> LiveResult:
+def run_live(
+    source: Source,
+    templates: Sequence[Template],
+    instances=1,
+    *,
+    max_frames: int | None = None,
+    publisher: Publisher | None = None,
+    queue_size: int | None = None,
+    record: bool = True,
+    interim: float | None = DEFAULT_INTERIM,
+    lsl: str | None = None,
+    **options,
+) -> LiveResult:
     """Label a live stream frame by frame until it ends.
 
     The source is opened here; its frames wait in a :class:`FrameQueue` of
@@ -309,14 +364,18 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     info = source.open()
     try:
         templates = [scaled_template(t, info.units) for t in templates]
-        labeler = Labeler(templates, instances, rate=info.rate, units=info.units,
-                          **options)
+        labeler = Labeler(templates, instances, rate=info.rate, units=info.units, **options)
     except BaseException:
         source.stop()
         raise
     _warm_up(templates, instances, info, options)
-    result = LiveResult(info, list(labeler.names), [i.slots for i in labeler.instances],
-                        templates, records=[] if record else None)
+    result = LiveResult(
+        info,
+        list(labeler.names),
+        [i.slots for i in labeler.instances],
+        templates,
+        records=[] if record else None,
+    )
     if queue_size is None:
         queue_size = max(8, round(DEFAULT_QUEUE_SECONDS * info.rate))
     loop = _Loop(labeler, result, record, publisher)
@@ -331,8 +390,9 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
     if interim:
         loop.interim = Interim(interim, loop.deliver, result.latency)
     try:
-        queue = FrameQueue(queue_size, keep_dropped=record,
-                           on_put=loop.interim.add if loop.interim else None)
+        queue = FrameQueue(
+            queue_size, keep_dropped=record, on_put=loop.interim.add if loop.interim else None
+        )
     except BaseException:
         source.stop()
         raise
@@ -357,16 +417,17 @@ def run_live(source: Source, templates: Sequence[Template], instances=1, *,
         result.reason, result.error = queue.reason or "end_of_stream", queue.error
     result.frames_received, result.frames_dropped = queue.received, queue.dropped
     if record:
-        result.records += [_Record(f, np.full(len(f.points), -1, dtype=np.int64),
-                                   ["dropped"]) for f in queue.dropped_frames]
+        result.records += [
+            _Record(f, np.full(len(f.points), -1, dtype=np.int64), ["dropped"])
+            for f in queue.dropped_frames
+        ]
     result.stats = dict(labeler.stats)
     if publisher is not None:
         result.published, result.publish_skipped = publisher.sent, publisher.skipped
     return result
 
 
-def _warm_up(templates: list[Template], instances, info: SourceInfo,
-             options: dict) -> None:
+def _warm_up(templates: list[Template], instances, info: SourceInfo, options: dict) -> None:
     """Label one made-up frame with a throwaway labeler before the stream starts: the
     first identification loads and compiles what it needs (a quarter second), which
     would otherwise delay the first live frames."""
@@ -380,8 +441,9 @@ def _warm_up(templates: list[Template], instances, info: SourceInfo,
         n = sum(t.n_markers for t in templates)
         frames.append(rng.uniform(0.0, size, size=(n, 3)))
     try:
-        Labeler(templates, instances, rate=info.rate, units=info.units,
-                **options).push(np.concatenate(frames))
+        Labeler(templates, instances, rate=info.rate, units=info.units, **options).push(
+            np.concatenate(frames)
+        )
     except MocapkitError:
         pass
 

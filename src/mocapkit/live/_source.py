@@ -97,11 +97,12 @@ class FileSource(Source):
 
             path = Path(data)
             if path.suffix.lower() in (".txt", ".csv") and self.rate is None:
-                raise LiveError("a point-cloud text file has no frame rate: give one "
-                                "(file://PATH?rate=HZ)", path)
+                raise LiveError(
+                    "a point-cloud text file has no frame rate: give one (file://PATH?rate=HZ)",
+                    path,
+                )
             data = read(path, rate=self.rate or 100.0)
-        seq = data if isinstance(data, PointCloudSequence) else \
-            PointCloudSequence.from_trial(data)
+        seq = data if isinstance(data, PointCloudSequence) else PointCloudSequence.from_trial(data)
         rate = float(self.rate or seq.rate)
         within = np.arange(len(seq.points)) - np.repeat(seq.offsets[:-1], seq.counts)
         channel = seq.source.get("channel")
@@ -112,8 +113,9 @@ class FileSource(Source):
     def start(self, sink: FrameQueue) -> None:
         if self._seq is None:
             self.open()
-        self._thread = threading.Thread(target=self._run, args=(sink,),
-                                        name="mocapkit-file-source", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(sink,), name="mocapkit-file-source", daemon=True
+        )
         self._thread.start()
 
     def _run(self, sink: FrameQueue) -> None:
@@ -130,8 +132,7 @@ class FileSource(Source):
                 while len(sink) and not self._stop.is_set():
                     time.sleep(0.0002)  # as fast as the labeler takes them
             rows = slice(seq.offsets[f], seq.offsets[f + 1])
-            sink.put(Frame(seq.first_frame + f, f * period, seq.points[rows],
-                           self._ids[rows]))
+            sink.put(Frame(seq.first_frame + f, f * period, seq.points[rows], self._ids[rows]))
         sink.close("end_of_stream")
 
     def stop(self) -> None:
@@ -151,15 +152,19 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
     path is taken as ``file://``.
     """
     parts = urlsplit(url)
-    query = dict(q.split("=", 1) if "=" in q else (q, "") for q in parts.query.split("&")
-                 if q)
+    query = dict(q.split("=", 1) if "=" in q else (q, "") for q in parts.query.split("&") if q)
     scheme = parts.scheme.lower()
     if scheme == "qtm":
         from mocapkit.live._qtm import QtmSource
 
         host, port = _host_port(parts, url, "qtm://HOST[:PORT]")
-        return QtmSource(host, port, component=query.pop("component", "3dnolabels"),
-                         timeout=timeout, **_no_more(query, url))
+        return QtmSource(
+            host,
+            port,
+            component=query.pop("component", "3dnolabels"),
+            timeout=timeout,
+            **_no_more(query, url),
+        )
     if scheme == "file" or (scheme == "" and parts.path):
         path = unquote(parts.netloc + parts.path) if scheme else url
         try:
@@ -194,8 +199,10 @@ def open_source(url: str, *, timeout: float = 5.0) -> Source:
         units = query.pop("units", None)
         _no_more(query, url)
         return LslSource(name, rate=rate, units=units, timeout=timeout)
-    raise LiveError(f"unknown source {url!r}: use qtm://HOST[:PORT], "
-                    "natnet://HOST[:PORT], lsl://NAME or file://PATH")
+    raise LiveError(
+        f"unknown source {url!r}: use qtm://HOST[:PORT], "
+        "natnet://HOST[:PORT], lsl://NAME or file://PATH"
+    )
 
 
 def _host_port(parts, url: str, form: str) -> tuple[str, int | None]:

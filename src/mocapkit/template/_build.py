@@ -57,7 +57,7 @@ def _spread(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     spread = np.full((m, m), np.inf)
     median = np.full((m, m), np.nan)
     for start in range(0, len(i), 4096):  # bounded memory for large marker sets
-        pairs = np.stack([i[start:start + 4096], j[start:start + 4096]], axis=1)
+        pairs = np.stack([i[start : start + 4096], j[start : start + 4096]], axis=1)
         d = pair_lengths(x, pairs)
         lo, hi, n = robust_range(d, SPREAD)
         mid, _, _ = robust_range(d, 0.5)
@@ -71,7 +71,7 @@ def _spread(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def motion_extent(x: np.ndarray) -> np.ndarray:
     """(M,) how far each marker of ``x`` : (F, M, 3) moves: the length of the diagonal of
     the box holding the central 95 % of its positions on each axis (NaN if seen < twice)."""
-    x = x[::max(1, len(x) // STATIC_FRAMES)]
+    x = x[:: max(1, len(x) // STATIC_FRAMES)]
     out = np.full(x.shape[1], np.nan)
     seen = np.sum(~np.isnan(x[..., 0]), axis=0) >= 2
     if seen.any():
@@ -99,8 +99,10 @@ def _library_groups(names: list[str]) -> tuple[list[list[str]], dict]:
     if ms is None:
         return [], {}
     groups = [(seg, g) for seg, g in ms.groups(names) if len(g) >= 2]
-    return [g for _, g in groups], {"group_names": [seg for seg, _ in groups],
-                                    "marker_set": ms.name}
+    return [g for _, g in groups], {
+        "group_names": [seg for seg, _ in groups],
+        "marker_set": ms.name,
+    }
 
 
 def _given_pairs(names: list[str], links: Template) -> np.ndarray:
@@ -136,8 +138,13 @@ def _load_links(links) -> list[Template] | None:
         return links
     # plain (a, b) pairs: one template without lengths
     names = list(dict.fromkeys(n for pair in links for n in pair))
-    return [Template("links", [Marker(n) for n in names],
-                     extra={"vsk": {"unmeasured": [list(p) for p in links]}})]
+    return [
+        Template(
+            "links",
+            [Marker(n) for n in names],
+            extra={"vsk": {"unmeasured": [list(p) for p in links]}},
+        )
+    ]
 
 
 def _reference(x: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -153,11 +160,21 @@ def _reference(x: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     return x[best[0]].copy()
 
 
-def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
-              pairs: np.ndarray | None = None, stretch: float | None = None,
-              percentile: float = 0.05, target: float = 0.999, min_tolerance: float = 1.0,
-              degree: int = 3, source: Template | None = None,
-              static: bool = False) -> Template:
+def build_one(
+    x: np.ndarray,
+    names: list[str],
+    name: str,
+    *,
+    units: str = "mm",
+    pairs: np.ndarray | None = None,
+    stretch: float | None = None,
+    percentile: float = 0.05,
+    target: float = 0.999,
+    min_tolerance: float = 1.0,
+    degree: int = 3,
+    source: Template | None = None,
+    static: bool = False,
+) -> Template:
     """Learn one template from ``x`` : (F, M, 3) positions of its markers.
 
     ``stretch`` and ``min_tolerance`` are in mm; every length is in ``units``. ``static``:
@@ -166,11 +183,11 @@ def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
     """
     f, m, _ = x.shape
     if m < 2:
-        raise MocapkitError(f"template {name!r}: a template needs at least 2 markers, "
-                            f"got {m}")
+        raise MocapkitError(f"template {name!r}: a template needs at least 2 markers, got {m}")
     if m > MAX_MARKERS:
-        raise MocapkitError(f"template {name!r}: {m} markers is more than a template may "
-                            f"have ({MAX_MARKERS})")
+        raise MocapkitError(
+            f"template {name!r}: {m} markers is more than a template may have ({MAX_MARKERS})"
+        )
     if stretch is not None and not (np.isfinite(stretch) and stretch >= 0):
         raise MocapkitError(f"stretch must be a finite number of mm >= 0, got {stretch}")
     if not 0 <= percentile < 50:
@@ -186,20 +203,25 @@ def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
     never = np.flatnonzero(seen == 0)
     if len(never):
         a, b = pairs[never[0]]
-        raise MocapkitError(f"template {name!r}: markers {names[a]!r} and {names[b]!r} are "
-                            "never seen together, so their link has no length")
+        raise MocapkitError(
+            f"template {name!r}: markers {names[a]!r} and {names[b]!r} are "
+            "never seen together, so their link has no length"
+        )
     full = ~np.isnan(x).any(axis=(1, 2))
     lo, hi, _ = fit_ranges(d, full, target, percentile / 100)
     tol = (min_tolerance if stretch is None else float(stretch)) * per_mm
-    links = [Link(names[a], names[b], float(l), float(h)) for (a, b), l, h in
-             zip(pairs, lo, hi, strict=True)]
+    links = [
+        Link(names[a], names[b], float(l), float(h))
+        for (a, b), l, h in zip(pairs, lo, hi, strict=True)
+    ]
     rigid = np.maximum(RIGID_MM * per_mm, 0.02 * np.nan_to_num(median, nan=0.0))
     chains = bone_chains(pairs, spread[pairs[:, 0], pairs[:, 1]], m)
     groups = rigid_groups(spread, rigid)
     if source is not None and (source.chains or source.rigid_groups):  # keep the file's
         known = set(names)
-        chains = [[c for c in ch if c in known] for ch in source.chains] or \
-            [[names[k] for k in ch] for ch in chains]
+        chains = [[c for c in ch if c in known] for ch in source.chains] or [
+            [names[k] for k in ch] for ch in chains
+        ]
         chains = [ch for ch in chains if len(ch) >= 2]
         groups_named = [[g for g in gr if g in known] for gr in source.rigid_groups]
         groups_named = [g for g in groups_named if len(g) >= 2]
@@ -210,21 +232,38 @@ def build_one(x: np.ndarray, names: list[str], name: str, *, units: str = "mm",
     if source is not None and source.rigid_groups:
         names_of = source.extra.get("group_names", [])
         if len(names_of) == len(source.rigid_groups):
-            kept = [(n, [g for g in gr if g in set(names)])
-                    for n, gr in zip(names_of, source.rigid_groups, strict=True)]
+            kept = [
+                (n, [g for g in gr if g in set(names)])
+                for n, gr in zip(names_of, source.rigid_groups, strict=True)
+            ]
             extra["group_names"] = [n for n, g in kept if len(g) >= 2]
     elif static:
         groups_named, extra = _library_groups(names)
     required = {mk.name: mk.required for mk in source.markers} if source else {}
-    return Template(name, [Marker(s, required.get(s, True)) for s in names], links,
-                    tolerance=tol, tolerance_mode=ABSOLUTE, chains=chains,
-                    rigid_groups=groups_named, reference=_reference(x, d, lo, hi),
-                    units=units, extra=extra)
+    return Template(
+        name,
+        [Marker(s, required.get(s, True)) for s in names],
+        links,
+        tolerance=tol,
+        tolerance_mode=ABSOLUTE,
+        chains=chains,
+        rigid_groups=groups_named,
+        reference=_reference(x, d, lo, hi),
+        units=units,
+        extra=extra,
+    )
 
 
-def build_template(trial: Trial, links=None, stretch: float | None = None, *,
-                   percentile: float = 0.05, target: float = 0.999,
-                   min_tolerance: float = 1.0, degree: int = 3) -> list[Template]:
+def build_template(
+    trial: Trial,
+    links=None,
+    stretch: float | None = None,
+    *,
+    percentile: float = 0.05,
+    target: float = 0.999,
+    min_tolerance: float = 1.0,
+    degree: int = 3,
+) -> list[Template]:
     """Learn templates from a labeled trial, one per subject prefix.
 
     Parameters
@@ -260,8 +299,9 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
     templates = _load_links(links)
     cols = raw_marker_columns(trial)
     if not cols:
-        raise MocapkitError("the trial has no labeled markers to learn a template from",
-                            trial.source.get("path"))
+        raise MocapkitError(
+            "the trial has no labeled markers to learn a template from", trial.source.get("path")
+        )
     subjects: dict[str, list[int]] = {}
     for k in cols:
         subjects.setdefault(split_subject(trial.labels[k])[0], []).append(k)
@@ -271,9 +311,11 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
         names = [split_subject(trial.labels[k])[1] for k in ks]
         twice = next((n for n, c in Counter(names).items() if c > 1), None)
         if twice is not None:  # a template needs one trajectory per marker
-            raise MocapkitError(f"marker {(subject + ':') if subject else ''}{twice} is "
-                                "labeled in more than one trajectory; relabel the trial",
-                                trial.source.get("path"))
+            raise MocapkitError(
+                f"marker {(subject + ':') if subject else ''}{twice} is "
+                "labeled in more than one trajectory; relabel the trial",
+                trial.source.get("path"),
+            )
         source, pairs, absent = None, None, []
         if templates is not None:
             source = _match(subject, names, templates)
@@ -289,23 +331,46 @@ def build_template(trial: Trial, links=None, stretch: float | None = None, *,
             continue
         x = observed_positions(trial, ks)
         static = is_static(x, trial.units)
-        t = build_one(x, names, subject or stem, units=trial.units,
-                      pairs=pairs, stretch=stretch, percentile=percentile, target=target,
-                      min_tolerance=min_tolerance, degree=degree, source=source,
-                      static=static)
+        t = build_one(
+            x,
+            names,
+            subject or stem,
+            units=trial.units,
+            pairs=pairs,
+            stretch=stretch,
+            percentile=percentile,
+            target=target,
+            min_tolerance=min_tolerance,
+            degree=degree,
+            source=source,
+            static=static,
+        )
         t.extra["built"] = log_entry(
-            "template build", trial=str(trial.source.get("path", "")), frames=trial.n_frames,
+            "template build",
+            trial=str(trial.source.get("path", "")),
+            frames=trial.n_frames,
             links="auto" if pairs is None or not len(pairs) else "given",
-            percentile=percentile, target=target,
+            percentile=percentile,
+            target=target,
             stretch_mm=-1.0 if stretch is None else float(stretch),
-            not_in_trial=absent, static=static,
-            segments=("file" if source is not None and source.rigid_groups else
-                      "library" if static and t.rigid_groups else
-                      "none" if static else "learned"))
+            not_in_trial=absent,
+            static=static,
+            segments=(
+                "file"
+                if source is not None and source.rigid_groups
+                else "library"
+                if static and t.rigid_groups
+                else "none"
+                if static
+                else "learned"
+            ),
+        )
         out.append(t)
     if not out:
-        raise MocapkitError("no subject of the trial matches the link file's markers"
-                            if templates is not None else
-                            "no subject of the trial has 2 or more labeled markers",
-                            trial.source.get("path"))
+        raise MocapkitError(
+            "no subject of the trial matches the link file's markers"
+            if templates is not None
+            else "no subject of the trial has 2 or more labeled markers",
+            trial.source.get("path"),
+        )
     return out

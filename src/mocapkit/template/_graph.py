@@ -138,8 +138,9 @@ def bone_chains(pairs: np.ndarray, weight: np.ndarray, m: int) -> list[list[int]
         size = dict.fromkeys(order, 1)
         for node in reversed(order[1:]):
             size[parent[node]] += size[node]
-        kids = {n: sorted((c for c in order if parent[c] == n), key=lambda c: -size[c])
-                for n in order}
+        kids = {
+            n: sorted((c for c in order if parent[c] == n), key=lambda c: -size[c]) for n in order
+        }
         starts = [(root, root)]
         while starts:
             anchor, node = starts.pop(0)

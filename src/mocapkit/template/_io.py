@@ -43,12 +43,16 @@ def _check_seed_numbering(template: Template, path: Path) -> None:
     if unlinked <= max(8, len(linked)):
         return
     last = template.markers[-1].name
-    line = next((l.line for l in template.links if last in (l.a, l.b) and
-                 getattr(l, "line", None)), None)
+    line = next(
+        (l.line for l in template.links if last in (l.a, l.b) and getattr(l, "line", None)), None
+    )
     where = f"line {line}: " if line else ""
-    raise InputFileError(f"{where}marker number {template.n_markers} of template "
-                         f"{template.name!r} leaves {unlinked} of its {template.n_markers} "
-                         "markers in no link; is it a typo?", path)
+    raise InputFileError(
+        f"{where}marker number {template.n_markers} of template "
+        f"{template.name!r} leaves {unlinked} of its {template.n_markers} "
+        "markers in no link; is it a typo?",
+        path,
+    )
 
 
 def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Template]:
@@ -83,15 +87,17 @@ def read_template(path: str | os.PathLike, *, validate: bool = True) -> list[Tem
         templates = read_vsk(path)
     elif suffix == ".xml" or (suffix == ".txt" and _looks_like_xml(path)):
         tag = root_tag(path)
-        templates = read_qtm_labels(path) if tag.startswith("QTM_Label_List") else \
-            read_opensim(path)
+        templates = (
+            read_qtm_labels(path) if tag.startswith("QTM_Label_List") else read_opensim(path)
+        )
     elif suffix == ".txt":
         templates = read_seed_links(path)
         for t in templates:
             _check_seed_numbering(t, path)
     else:
-        raise InputFileError(f"unknown template type {path.suffix!r} (use "
-                             f"{', '.join(SUFFIXES)})", path)
+        raise InputFileError(
+            f"unknown template type {path.suffix!r} (use {', '.join(SUFFIXES)})", path
+        )
     if validate:
         for t in templates:
             check_template(t, path)
@@ -110,17 +116,25 @@ def write_template(templates: Template | list[Template], path: str | os.PathLike
     templates = [templates] if isinstance(templates, Template) else list(templates)
     if not templates:
         raise MocapkitError("no templates to write", path)
-    writer = {".toml": write_toml, ".mars": write_mars, ".vsk": write_vsk,
-              ".xml": write_opensim, ".txt": write_seed_links}.get(path.suffix.lower())
+    writer = {
+        ".toml": write_toml,
+        ".mars": write_mars,
+        ".vsk": write_vsk,
+        ".xml": write_opensim,
+        ".txt": write_seed_links,
+    }.get(path.suffix.lower())
     if writer is None:
-        raise MocapkitError(f"unknown template type {path.suffix!r} (use "
-                            f"{', '.join(SUFFIXES)})", path)
+        raise MocapkitError(
+            f"unknown template type {path.suffix!r} (use {', '.join(SUFFIXES)})", path
+        )
     for t in templates:
         check_template(t, path)
-    if any(Path(t.origin).resolve() == path.resolve() for t in templates
-           if t.origin and Path(t.origin).exists() and path.exists()):
-        raise MocapkitError("refusing to overwrite the input file; choose another output",
-                            path)
+    if any(
+        Path(t.origin).resolve() == path.resolve()
+        for t in templates
+        if t.origin and Path(t.origin).exists() and path.exists()
+    ):
+        raise MocapkitError("refusing to overwrite the input file; choose another output", path)
     with atomic_path(path) as tmp:
         writer(templates, tmp)
 

@@ -12,8 +12,10 @@ from mocapkit.template.model import Template
 from mocapkit.trial import Trial, split_subject
 from mocapkit.units import mm_per_unit
 
-_JOINT_CENTRE = re.compile(r"(JC|JointCent(re|er)|CentreOfMass|CenterOfMass)"
-                           r"(Floor)?$")
+_JOINT_CENTRE = re.compile(
+    r"(JC|JointCent(re|er)|CentreOfMass|CenterOfMass)"
+    r"(Floor)?$"
+)
 
 
 def mm_to_units(units: str) -> float:
@@ -38,8 +40,11 @@ def virtual_points(labels: list[str]) -> set[str]:
         name = split_subject(label)[1]
         for axes in _AXES:
             end = next((a for a in axes if name.endswith(a)), None)
-            if end and len(name) > len(end) and \
-                    all(name[:-len(end)] + a in stripped for a in axes):
+            if (
+                end
+                and len(name) > len(end)
+                and all(name[: -len(end)] + a in stripped for a in axes)
+            ):
                 out.add(label)
         if _JOINT_CENTRE.search(name):
             out.add(label)
@@ -81,9 +86,14 @@ def raw_marker_columns(trial: Trial) -> list[int]:
     skip = set(trial.source.get("model_outputs", [])) | virtual_points(trial.labels)
     x = observed_positions(trial, slice(None))
     seen = ~np.isnan(x[..., 0]).all(axis=0)
-    cand = [k for k, label in enumerate(trial.labels)
-            if seen[k] and not trial.unlabeled[k] and label not in skip
-            and split_subject(label)[1] not in skip]
+    cand = [
+        k
+        for k, label in enumerate(trial.labels)
+        if seen[k]
+        and not trial.unlabeled[k]
+        and label not in skip
+        and split_subject(label)[1] not in skip
+    ]
     computed = _computed(x[:, cand]) if cand else np.zeros(0, dtype=bool)
     return [k for k, c in zip(cand, computed, strict=True) if not c]
 
@@ -100,9 +110,14 @@ def template_columns(template: Template, trial: Trial) -> np.ndarray:
         if k is None:
             hits = stripped.get(name, [])
             if len(hits) != 1:
-                raise MocapkitError(f"template {template.name!r}: marker {name!r} is "
-                                    + ("not in the trial" if not hits else
-                                       "ambiguous in the trial (several subjects)"))
+                raise MocapkitError(
+                    f"template {template.name!r}: marker {name!r} is "
+                    + (
+                        "not in the trial"
+                        if not hits
+                        else "ambiguous in the trial (several subjects)"
+                    )
+                )
             k = hits[0]
         cols.append(k)
     return np.array(cols, dtype=np.int64)
@@ -117,8 +132,9 @@ def pair_lengths(positions: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("fkc,fkc->fk", diff, diff))
 
 
-def robust_range(lengths: np.ndarray,
-                 fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def robust_range(
+    lengths: np.ndarray, fraction: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower and upper order statistics that leave ``fraction`` of each column's observed
     samples out on each side, and the number of observed samples.
 
@@ -157,5 +173,9 @@ def acceptance(template: Template, trial: Trial) -> dict:
         k = int(out.sum(axis=0).argmax())
         worst = f"{template.links[k].a}-{template.links[k].b}"
     frames = int(full.sum())
-    return {"frames": frames, "accepted": accepted,
-            "rate": accepted / frames if frames else None, "worst_link": worst}
+    return {
+        "frames": frames,
+        "accepted": accepted,
+        "rate": accepted / frames if frames else None,
+        "worst_link": worst,
+    }

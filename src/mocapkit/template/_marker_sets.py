@@ -59,8 +59,7 @@ class MarkerSet:
     title: str
     segments: list[Segment]
     source: str = ""
-    _lookup: dict[str, str] = field(default_factory=dict, init=False, repr=False,
-                                    compare=False)
+    _lookup: dict[str, str] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for seg in self.segments:
@@ -93,16 +92,24 @@ def _expand(table: dict, where: str) -> list[Segment]:
     try:
         name, markers = str(table["name"]), [str(m) for m in table["markers"]]
     except (KeyError, TypeError):
-        raise MocapkitError(f"marker set {where}: a [[segment]] needs a name and "
-                            "markers") from None
+        raise MocapkitError(
+            f"marker set {where}: a [[segment]] needs a name and markers"
+        ) from None
     parent = table.get("parent")
     sides = SIDES if "{side}" in name or "{S}" in " ".join(markers) else (("", ""),)
     out = []
     for s, side in sides:
+
         def fill(text: str, s=s, side=side) -> str:
             return text.replace("{S}", s).replace("{side}", side)
-        out.append(Segment(fill(name), [tuple(fill(n) for n in m.split("|")) for m in markers],
-                           fill(parent) if parent else None))
+
+        out.append(
+            Segment(
+                fill(name),
+                [tuple(fill(n) for n in m.split("|")) for m in markers],
+                fill(parent) if parent else None,
+            )
+        )
     return out
 
 
@@ -115,16 +122,16 @@ def parse_marker_set(text: str, where: str = "marker set") -> MarkerSet:
     segments = [s for table in doc.get("segment", []) for s in _expand(table, where)]
     if not segments or "name" not in doc:
         raise MocapkitError(f"{where}: a marker set needs a name and [[segment]] tables")
-    return MarkerSet(str(doc["name"]), str(doc.get("title", doc["name"])), segments,
-                     str(doc.get("source", "")))
+    return MarkerSet(
+        str(doc["name"]), str(doc.get("title", doc["name"])), segments, str(doc.get("source", ""))
+    )
 
 
 @cache
 def marker_sets() -> tuple[MarkerSet, ...]:
     """Every marker set of the shipped library, by name."""
     folder = resources.files("mocapkit.template").joinpath("marker_sets")
-    files = sorted((f for f in folder.iterdir() if f.name.endswith(".toml")),
-                   key=lambda f: f.name)
+    files = sorted((f for f in folder.iterdir() if f.name.endswith(".toml")), key=lambda f: f.name)
     return tuple(parse_marker_set(f.read_text(encoding="utf-8"), f.name) for f in files)
 
 
@@ -133,8 +140,10 @@ def get_marker_set(name: str) -> MarkerSet:
     for ms in marker_sets():
         if ms.name == name:
             return ms
-    raise MocapkitError(f"no marker set {name!r} in the library (have "
-                        f"{', '.join(ms.name for ms in marker_sets())})")
+    raise MocapkitError(
+        f"no marker set {name!r} in the library (have "
+        f"{', '.join(ms.name for ms in marker_sets())})"
+    )
 
 
 def match_marker_set(names: list[str]) -> tuple[MarkerSet | None, float]:
@@ -169,8 +178,7 @@ def match_marker_set(names: list[str]) -> tuple[MarkerSet | None, float]:
     return best, share
 
 
-def apply_marker_set(template: Template, marker_set: MarkerSet | str | None = None
-                     ) -> Template:
+def apply_marker_set(template: Template, marker_set: MarkerSet | str | None = None) -> Template:
     """A copy of ``template`` whose rigid groups are a library set's segments.
 
     Parameters
@@ -195,6 +203,9 @@ def apply_marker_set(template: Template, marker_set: MarkerSet | str | None = No
         return out
     groups = [(seg, g) for seg, g in marker_set.groups(template.marker_names) if len(g) >= 2]
     out.rigid_groups = [g for _, g in groups]
-    out.extra = {**out.extra, "group_names": [seg for seg, _ in groups],
-                 "marker_set": marker_set.name}
+    out.extra = {
+        **out.extra,
+        "group_names": [seg for seg, _ in groups],
+        "marker_set": marker_set.name,
+    }
     return out

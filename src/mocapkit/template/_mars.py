@@ -24,8 +24,9 @@ from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.template.model import RELATIVE, Link, Marker, Template
 
 MARKERS_COMMENT = "Comment= Marker#, Name, Color, PhysicalColor, Size, Optional"
-LINKS_COMMENT = ("Comment= Name, LinkColor, LinkType, Marker1# Marker2#, MinLength, MaxLength, "
-                 "ExtraStretch")
+LINKS_COMMENT = (
+    "Comment= Name, LinkColor, LinkType, Marker1# Marker2#, MinLength, MaxLength, ExtraStretch"
+)
 DEFAULT_STRETCH = 0.15  # Cortex's default ExtraStretch
 CORTEX_EMPTY = 9.99e6  # Cortex writes 9999999 for a coordinate it does not know
 TIGHT_MM, TIGHT_SHARE = 5.0, 0.03  # a link whose range is this narrow joins rigid markers
@@ -42,8 +43,7 @@ def _sections(lines: list[str], path: Path) -> list[tuple[str, int, list[tuple[i
         elif out:
             out[-1][2].append((k, text))
         elif stripped:
-            raise InputFileError(f"line {k}: text before the first [Section]: {stripped!r}",
-                                 path)
+            raise InputFileError(f"line {k}: text before the first [Section]: {stripped!r}", path)
     return out
 
 
@@ -58,13 +58,17 @@ def _rows(body: list[tuple[int, str]], section: str, path: Path):
             try:
                 number_of = (k, int(s.split("=", 1)[1]))
             except ValueError:
-                raise InputFileError(f"line {k}: [{section}] NumberOf must be an integer, "
-                                     f"got {s!r}", path) from None
+                raise InputFileError(
+                    f"line {k}: [{section}] NumberOf must be an integer, got {s!r}", path
+                ) from None
             continue
         rows.append((k, [c.strip() for c in s.split(",")]))
     if number_of is not None and number_of[1] != len(rows):
-        raise InputFileError(f"line {number_of[0]}: [{section}] says NumberOf="
-                             f"{number_of[1]} but has {len(rows)} rows", path)
+        raise InputFileError(
+            f"line {number_of[0]}: [{section}] says NumberOf="
+            f"{number_of[1]} but has {len(rows)} rows",
+            path,
+        )
     return rows
 
 
@@ -89,16 +93,20 @@ def _loose_rows(body: list[tuple[int, str]], section: str, path: Path):
                 try:
                     number_of = (k, int(value))
                 except ValueError:
-                    raise InputFileError(f"line {k}: [{section}] NumberOf must be an "
-                                         f"integer, got {s!r}", path) from None
+                    raise InputFileError(
+                        f"line {k}: [{section}] NumberOf must be an integer, got {s!r}", path
+                    ) from None
             continue
         rows.append((k, [c.strip() for c in s.split(",")] if "," in s else s.split()))
     if number_of is not None and number_of[1] != len(rows):
         if number_of[1] and len(rows) == 2 * number_of[1]:
             rows = [(rows[i][0], rows[i][1] + rows[i + 1][1]) for i in range(0, len(rows), 2)]
         else:
-            raise InputFileError(f"line {number_of[0]}: [{section}] says NumberOf="
-                                 f"{number_of[1]} but has {len(rows)} rows", path)
+            raise InputFileError(
+                f"line {number_of[0]}: [{section}] says NumberOf="
+                f"{number_of[1]} but has {len(rows)} rows",
+                path,
+            )
     return rows
 
 
@@ -117,12 +125,15 @@ def _model_pose(body, number: dict[int, str], names: list[str], path: Path):
             except ValueError:
                 who = who if who in index else None
         else:
-            raise InputFileError(f"line {k}: a [ModelPose] row is 'Marker#, X, Y, Z', got "
-                                 f"{', '.join(cells)!r}", path)
+            raise InputFileError(
+                f"line {k}: a [ModelPose] row is 'Marker#, X, Y, Z', got {', '.join(cells)!r}",
+                path,
+            )
         if who is None:
             continue  # a virtual marker, or a number [Markers] does not define
-        pos = np.array([_float(c, "a [ModelPose] coordinate", k, path) if c else np.nan
-                        for c in xyz])
+        pos = np.array(
+            [_float(c, "a [ModelPose] coordinate", k, path) if c else np.nan for c in xyz]
+        )
         ref[index[who]] = np.where(np.abs(pos) >= CORTEX_EMPTY, np.nan, pos)
     return ref if np.isfinite(ref).any() else None
 
@@ -151,9 +162,12 @@ def _segments(body, number: dict[int, str], links: list[Link], path: Path):
     order: list[str] = []
     for k, cells in _loose_rows(body, "Segments", path):
         if len(cells) < 3:
-            raise InputFileError(f"line {k}: a [Segments] row is 'Segment#, Name, Parent, "
-                                 f"OriginMarker#, LongAxisMarker#, PlaneAxisMarker#, ...', "
-                                 f"got {', '.join(cells)!r}", path)
+            raise InputFileError(
+                f"line {k}: a [Segments] row is 'Segment#, Name, Parent, "
+                f"OriginMarker#, LongAxisMarker#, PlaneAxisMarker#, ...', "
+                f"got {', '.join(cells)!r}",
+                path,
+            )
         name = cells[1]
         order.append(name)
         for cell in cells[3:6]:
@@ -162,23 +176,33 @@ def _segments(body, number: dict[int, str], links: list[Link], path: Path):
             try:
                 who = number.get(int(float(cell)))
             except ValueError:
-                raise InputFileError(f"line {k}: segment {name!r}: marker numbers must be "
-                                     f"integers, got {cell!r}", path) from None
+                raise InputFileError(
+                    f"line {k}: segment {name!r}: marker numbers must be integers, got {cell!r}",
+                    path,
+                ) from None
             if who is not None and name not in claims.setdefault(who, []):
                 claims[who].append(name)
     spans = {l.pair: (l.max - l.min) / l.max if l.max > 0 else math.inf for l in links}
     members: dict[str, list[str]] = {seg: [] for seg in order}
     for who, segs in claims.items():
-        best = min(segs, key=lambda seg: _tightness(
-            who, [m for m, s in claims.items() if seg in s and m != who], spans))
+        best = min(
+            segs,
+            key=lambda seg: _tightness(
+                who, [m for m, s in claims.items() if seg in s and m != who], spans
+            ),
+        )
         members[best].append(who)
     tight = {l.pair for l in links if _is_tight(l)}
     for who in dict.fromkeys([l.a for l in links] + [l.b for l in links]):
         if who in claims:
             continue
-        fits = [(sum(frozenset((who, m)) in tight for m in g), seg) for seg, g in members.items()
-                if not any(frozenset((who, m)) in spans and frozenset((who, m)) not in tight
-                           for m in g)]
+        fits = [
+            (sum(frozenset((who, m)) in tight for m in g), seg)
+            for seg, g in members.items()
+            if not any(
+                frozenset((who, m)) in spans and frozenset((who, m)) not in tight for m in g
+            )
+        ]
         fits = [f for f in fits if f[0] >= 2]
         if fits:
             members[max(fits, key=lambda f: f[0])[1]].append(who)
@@ -200,13 +224,15 @@ def read_mars(path: Path) -> list[Template]:
     markers, number, marker_rows = [], {}, []
     for k, cells in _rows(by_name["Markers"][1], "Markers", path):
         if len(cells) < 2 or not cells[1]:
-            raise InputFileError(f"line {k}: expected 'Marker#, Name, ...', got "
-                                 f"{', '.join(cells)!r}", path)
+            raise InputFileError(
+                f"line {k}: expected 'Marker#, Name, ...', got {', '.join(cells)!r}", path
+            )
         try:
             num = int(cells[0])
         except ValueError:
-            raise InputFileError(f"line {k}: marker number must be an integer, got "
-                                 f"{cells[0]!r}", path) from None
+            raise InputFileError(
+                f"line {k}: marker number must be an integer, got {cells[0]!r}", path
+            ) from None
         if num in number:
             raise InputFileError(f"line {k}: marker number {num} is used twice", path)
         optional = len(cells) > 5 and cells[5] not in ("", "0")
@@ -216,38 +242,50 @@ def read_mars(path: Path) -> list[Template]:
     links, link_rows, stretches = [], [], []
     for k, cells in _rows(by_name.get("Linkages", (0, []))[1], "Linkages", path):
         if len(cells) not in (7, 8):
-            raise InputFileError(f"line {k}: a link row has 7 fields (Cortex 2.6) or 8 "
-                                 f"(Cortex 5), got {len(cells)}", path)
+            raise InputFileError(
+                f"line {k}: a link row has 7 fields (Cortex 2.6) or 8 "
+                f"(Cortex 5), got {len(cells)}",
+                path,
+            )
         ends = cells[3].split()
         try:
             i, j = (int(e) for e in ends)
         except ValueError:
-            raise InputFileError(f"line {k}: expected two marker numbers 'i j', got "
-                                 f"{cells[3]!r}", path) from None
+            raise InputFileError(
+                f"line {k}: expected two marker numbers 'i j', got {cells[3]!r}", path
+            ) from None
         for e in (i, j):
             if e not in number:
-                raise InputFileError(f"line {k}: link names marker number {e}, which "
-                                     "[Markers] does not define", path)
+                raise InputFileError(
+                    f"line {k}: link names marker number {e}, which [Markers] does not define",
+                    path,
+                )
         lo = _float(cells[4], "MinLength", k, path)
         hi = _float(cells[5], "MaxLength", k, path)
         stretch = _float(cells[6], "ExtraStretch", k, path)
         links.append(Link(number[i], number[j], lo, hi, stretch, line=k))
         stretches.append(stretch)
-        link_rows.append([number[i], number[j], cells[0], cells[1], cells[2],
-                          *cells[7:]])
+        link_rows.append([number[i], number[j], cells[0], cells[1], cells[2], *cells[7:]])
     # the most common ExtraStretch is the template's; others stay per link
     tolerance = Counter(stretches).most_common(1)[0][0] if stretches else DEFAULT_STRETCH
     for l in links:
         if l.tolerance == tolerance:
             l.tolerance = None
     names = [m.name for m in markers]
-    segments = _segments(by_name["Segments"][1], number, links, path) \
-        if "Segments" in by_name else []
+    segments = (
+        _segments(by_name["Segments"][1], number, links, path) if "Segments" in by_name else []
+    )
     groups = [(seg, g) for seg, g in segments if len(g) >= 2]
-    reference = _model_pose(by_name["ModelPose"][1], number, names, path) \
-        if "ModelPose" in by_name else None
-    kept = [{"name": name, "lines": [text for _, text in body]}
-            for name, _, body in sections if name not in ("Markers", "Linkages")]
+    reference = (
+        _model_pose(by_name["ModelPose"][1], number, names, path)
+        if "ModelPose" in by_name
+        else None
+    )
+    kept = [
+        {"name": name, "lines": [text for _, text in body]}
+        for name, _, body in sections
+        if name not in ("Markers", "Linkages")
+    ]
     order = [name for name, _, _ in sections]
     name = path.stem
     general = by_name.get("General Information")
@@ -255,13 +293,31 @@ def read_mars(path: Path) -> list[Template]:
         for _, text in general[1]:
             if text.strip().startswith("ProjectName=") and text.split("=", 1)[1].strip():
                 name = text.split("=", 1)[1].strip()
-    extra = {"mars": {"sections": kept, "order": order, "markers": marker_rows,
-                      "links": link_rows, "newline": newline}}
+    extra = {
+        "mars": {
+            "sections": kept,
+            "order": order,
+            "markers": marker_rows,
+            "links": link_rows,
+            "newline": newline,
+        }
+    }
     if groups:
         extra["group_names"] = [seg for seg, _ in groups]
-    return [Template(name, markers, links, tolerance=tolerance, tolerance_mode=RELATIVE,
-                     rigid_groups=[g for _, g in groups], reference=reference, units="mm",
-                     extra=extra, origin=str(path))]
+    return [
+        Template(
+            name,
+            markers,
+            links,
+            tolerance=tolerance,
+            tolerance_mode=RELATIVE,
+            rigid_groups=[g for _, g in groups],
+            reference=reference,
+            units="mm",
+            extra=extra,
+            origin=str(path),
+        )
+    ]
 
 
 def _relative_stretch(t: Template) -> list[float]:
@@ -270,17 +326,24 @@ def _relative_stretch(t: Template) -> list[float]:
     if t.tolerance_mode == RELATIVE:
         return [float(x) for x in tols]
     # rounded up to the 6 decimals written, so the range never shrinks
-    return [math.ceil(tol / l.min * 1e6) / 1e6 if l.min > 0 else 0.0
-            for tol, l in zip(tols, t.links, strict=True)]
+    return [
+        math.ceil(tol / l.min * 1e6) / 1e6 if l.min > 0 else 0.0
+        for tol, l in zip(tols, t.links, strict=True)
+    ]
 
 
-def _pose_lines(t: Template, lines: list[str] | None, number: dict[str, int],
-                path: Path) -> list[str]:
+def _pose_lines(
+    t: Template, lines: list[str] | None, number: dict[str, int], path: Path
+) -> list[str]:
     """``[ModelPose]`` lines of the reference pose: the file's own when they say the same."""
     if lines is not None:
         try:
-            old = _model_pose(list(enumerate(lines, start=1)),
-                              {k: n for n, k in number.items()}, t.marker_names, path)
+            old = _model_pose(
+                list(enumerate(lines, start=1)),
+                {k: n for n, k in number.items()},
+                t.marker_names,
+                path,
+            )
         except InputFileError:
             old = None
         if old is not None and np.allclose(old, t.reference, rtol=0, atol=1e-6, equal_nan=True):
@@ -294,8 +357,11 @@ def _pose_lines(t: Template, lines: list[str] | None, number: dict[str, int],
 
 def write_mars(templates: list[Template], path: Path) -> None:
     if len(templates) != 1:
-        raise MocapkitError(f"a .mars file holds one marker set, got {len(templates)} "
-                            "templates (write .toml, or one .mars per template)", path)
+        raise MocapkitError(
+            f"a .mars file holds one marker set, got {len(templates)} "
+            "templates (write .toml, or one .mars per template)",
+            path,
+        )
     t = templates[0]
     mars = t.extra.get("mars", {})
     marker_extra = {row[0]: row[1:] for row in mars.get("markers", [])}
@@ -305,13 +371,23 @@ def write_mars(templates: list[Template], path: Path) -> None:
     for m in t.markers:
         color, phys, size = (marker_extra.get(m.name, []) + [""] * 3)[:3]
         color = color or str((number[m.name] - 1) % 16)
-        marker_lines.append(f"{number[m.name]}, {m.name}, {color}, {phys or '0'}, "
-                            f"{size or '0.000000'}, {0 if m.required else 1}")
+        marker_lines.append(
+            f"{number[m.name]}, {m.name}, {color}, {phys or '0'}, "
+            f"{size or '0.000000'}, {0 if m.required else 1}"
+        )
     link_lines = [LINKS_COMMENT, f"NumberOf={len(t.links)}"]
     for l, stretch in zip(t.links, _relative_stretch(t), strict=True):
-        name, color, kind, *rest = (link_extra.get(l.pair) or ["Link", "0", "0"])
-        cells = [name, color, kind, f"{number[l.a]} {number[l.b]}", f"{l.min:.6f}",
-                 f"{l.max:.6f}", f"{stretch:.6f}", *rest]
+        name, color, kind, *rest = link_extra.get(l.pair) or ["Link", "0", "0"]
+        cells = [
+            name,
+            color,
+            kind,
+            f"{number[l.a]} {number[l.b]}",
+            f"{l.min:.6f}",
+            f"{l.max:.6f}",
+            f"{stretch:.6f}",
+            *rest,
+        ]
         link_lines.append(", ".join(cells))
     kept = {s["name"]: s["lines"] for s in mars.get("sections", [])}
     order = mars.get("order") or ["General Information", "Markers", "Linkages"]

@@ -23,8 +23,9 @@ def _body(marker: ET.Element) -> str | None:
     return None
 
 
-def _model_reference(path: Path, names: list[str], body_of: dict[str, str],
-                     location: dict[str, np.ndarray]) -> tuple[np.ndarray | None, str | None]:
+def _model_reference(
+    path: Path, names: list[str], body_of: dict[str, str], location: dict[str, np.ndarray]
+) -> tuple[np.ndarray | None, str | None]:
     """(M, 3) marker positions in mm at the default pose of an OpenSim model (``.osim``)
     beside the MarkerSet that holds all its bodies, and the model's file name; ``(None,
     None)`` when there is none."""
@@ -64,8 +65,9 @@ def read_opensim(path: Path) -> list[Template]:
             try:
                 location[name] = np.array([float(v) for v in loc.text.split()])
             except ValueError:
-                raise InputFileError(f"marker {name!r}: location must be 3 numbers, got "
-                                     f"{loc.text.strip()!r}", path) from None
+                raise InputFileError(
+                    f"marker {name!r}: location must be 3 numbers, got {loc.text.strip()!r}", path
+                ) from None
     if not markers:
         raise InputFileError("no <Marker> elements: not an OpenSim MarkerSet file", path)
     bodies: dict[str, list[str]] = {}
@@ -76,17 +78,23 @@ def read_opensim(path: Path) -> list[Template]:
     name = (marker_set.attrib.get("name") if marker_set is not None else None) or path.stem
     reference, model = _model_reference(path, [m.name for m in markers], body_of, location)
     opensim = {"bodies": body_of} | ({"model": model} if model else {})
-    return [Template(name, markers, rigid_groups=[g for _, g in groups], reference=reference,
-                     extra={"opensim": opensim, "group_names": [b for b, _ in groups]},
-                     origin=str(path))]
+    return [
+        Template(
+            name,
+            markers,
+            rigid_groups=[g for _, g in groups],
+            reference=reference,
+            extra={"opensim": opensim, "group_names": [b for b, _ in groups]},
+            origin=str(path),
+        )
+    ]
 
 
 def write_opensim(templates: list[Template], path: Path) -> None:
     """Markers fixed to one body per rigid group; locations (metres) from the reference pose
     relative to the group's centroid when there is one."""
     if len(templates) != 1:
-        raise MocapkitError(f"a MarkerSet file holds one marker set, got {len(templates)}",
-                            path)
+        raise MocapkitError(f"a MarkerSet file holds one marker set, got {len(templates)}", path)
     t = templates[0]
     body_of = dict(t.extra.get("opensim", {}).get("bodies", {}))
     names = t.extra.get("group_names", [])
@@ -108,8 +116,7 @@ def write_opensim(templates: list[Template], path: Path) -> None:
         body = body_of.get(m.name, "ground")
         ET.SubElement(elem, "socket_parent_frame").text = f"/bodyset/{body}"
         loc = location.get(m.name, np.zeros(3))
-        ET.SubElement(elem, "location").text = " ".join(
-            f"{v:.6g}" for v in np.nan_to_num(loc))
+        ET.SubElement(elem, "location").text = " ".join(f"{v:.6g}" for v in np.nan_to_num(loc))
         ET.SubElement(elem, "fixed").text = "false"
     write_xml(root, path)
 

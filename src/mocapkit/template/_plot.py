@@ -32,8 +32,10 @@ def plot_template(template: Template, ax=None, *, labels: bool = True, cmap: str
     from matplotlib.colors import Normalize
 
     if template.reference is None:
-        raise MocapkitError(f"template {template.name!r} has no reference pose to draw; "
-                            "learn one with mocapkit template build")
+        raise MocapkitError(
+            f"template {template.name!r} has no reference pose to draw; "
+            "learn one with mocapkit template build"
+        )
     if ax is None:
         fig = plt.figure(figsize=(6, 6))
         ax = fig.add_subplot(projection="3d")
@@ -75,8 +77,11 @@ def image_format(path) -> str:
     fmt = path.suffix[1:].lower() or "png"
     known = FigureCanvasBase.get_supported_filetypes()
     if fmt not in known:
-        raise MocapkitError(f"cannot write a {path.suffix!r} image (use "
-                            f"{', '.join('.' + k for k in sorted(known))})", path)
+        raise MocapkitError(
+            f"cannot write a {path.suffix!r} image (use "
+            f"{', '.join('.' + k for k in sorted(known))})",
+            path,
+        )
     check_output_path(path)
     return fmt
 

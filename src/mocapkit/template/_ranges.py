@@ -55,8 +55,9 @@ def frames_to_let_go(d: np.ndarray, budget: int) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-def fit_ranges(d: np.ndarray, full: np.ndarray, target: float,
-               fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fit_ranges(
+    d: np.ndarray, full: np.ndarray, target: float, fraction: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(K,) min and max of each link, and the fully visible frames let go.
 
     d : (F, K) lengths (NaN where an end is missing); full : (F,) bool, the fully visible

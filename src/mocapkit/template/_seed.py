@@ -38,7 +38,7 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
     try:
         text = path.read_text()
     except UnicodeDecodeError as exc:
-        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
         raise InputFileError(f"line {line}: not UTF-8 text ({exc.reason})", path) from None
     rows: dict[str, list[tuple[int, int, float, float, int]]] = {}
     for k, line in enumerate(text.splitlines(), start=1):
@@ -53,13 +53,17 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
         try:
             i, j, lo, hi = int(cells[1]), int(cells[2]), float(cells[3]), float(cells[4])
         except ValueError:
-            raise InputFileError(f"line {k}: marker numbers and lengths must be numbers",
-                                 path) from None
+            raise InputFileError(
+                f"line {k}: marker numbers and lengths must be numbers", path
+            ) from None
         if min(i, j) < 1:
             raise InputFileError(f"line {k}: markers are numbered from 1, got {i} {j}", path)
         if max(i, j) > MAX_MARKERS:
-            raise InputFileError(f"line {k}: marker number {max(i, j)} is absurd (a template "
-                                 f"has at most {MAX_MARKERS} markers)", path)
+            raise InputFileError(
+                f"line {k}: marker number {max(i, j)} is absurd (a template "
+                f"has at most {MAX_MARKERS} markers)",
+                path,
+            )
         rows.setdefault(cells[0], []).append((i, j, lo, hi, k))
     if not rows:
         raise InputFileError("no links in the file", path)
@@ -67,13 +71,20 @@ def read_seed_links(path: str | Path, tolerance: float = 3.0) -> list[Template]:
     for name, links in rows.items():
         n = max(max(i, j) for i, j, _, _, _ in links)
         markers = [Marker(f"{name}_{k}") for k in range(1, n + 1)]
-        board = [Link(f"{name}_{i}", f"{name}_{j}", lo, hi, line=k)
-                 for i, j, lo, hi, k in links]
+        board = [Link(f"{name}_{i}", f"{name}_{j}", lo, hi, line=k) for i, j, lo, hi, k in links]
         rigid = _rigid(n, board)
-        templates.append(Template(
-            name, markers, board, tolerance=tolerance, tolerance_mode=ABSOLUTE,
-            rigid_groups=[[m.name for m in markers]] if rigid else [],
-            extra={"group_names": [name]} if rigid else {}, origin=str(path)))
+        templates.append(
+            Template(
+                name,
+                markers,
+                board,
+                tolerance=tolerance,
+                tolerance_mode=ABSOLUTE,
+                rigid_groups=[[m.name for m in markers]] if rigid else [],
+                extra={"group_names": [name]} if rigid else {},
+                origin=str(path),
+            )
+        )
     return templates
 
 
@@ -85,10 +96,15 @@ def write_seed_links(templates: list[Template], path: str | Path) -> None:
     """
     for t in templates:
         if not t.name or len(t.name.split()) != 1 or t.name.startswith("#"):
-            raise InputFileError(f"template name {t.name!r} cannot be a column of a seed "
-                                 "link table (no spaces, no leading #)", path)
-    out = ["# mocapkit template export: name  marker_i  marker_j  min  max",
-           "# markers numbered from 1 in this order:"]
+            raise InputFileError(
+                f"template name {t.name!r} cannot be a column of a seed "
+                "link table (no spaces, no leading #)",
+                path,
+            )
+    out = [
+        "# mocapkit template export: name  marker_i  marker_j  min  max",
+        "# markers numbered from 1 in this order:",
+    ]
     for t in templates:
         out.append(f"#   {t.name}: " + " ".join(t.marker_names))
     for t in templates:

@@ -76,16 +76,19 @@ class Symmetry:
         return out
 
     def describe(self) -> str:
-        swaps = ", ".join(" <-> ".join(c) if len(c) == 2 else " -> ".join(c + c[:1])
-                          for c in self.cycles())
+        swaps = ", ".join(
+            " <-> ".join(c) if len(c) == 2 else " -> ".join(c + c[:1]) for c in self.cycles()
+        )
         text = f"{swaps} (link lengths differ by at most {self.mismatch:.3g}); break it with "
         if self.break_link:
             a, b = self.break_link
             pa, pb = self.mapping.get(a, a), self.mapping.get(b, b)
             text += f"a link {a}-{b}"
             if self.break_lengths:
-                text += (f" ({self.break_lengths[0]:.1f}, against {pa}-{pb} "
-                         f"{self.break_lengths[1]:.1f})")
+                text += (
+                    f" ({self.break_lengths[0]:.1f}, against {pa}-{pb} "
+                    f"{self.break_lengths[1]:.1f})"
+                )
             else:
                 text += f" (its length must differ from {pa}-{pb} by more than the tolerance)"
             text += " or "
@@ -97,10 +100,16 @@ class Symmetry:
         return text
 
     def to_dict(self) -> dict:
-        return {"template": self.template, "mapping": self.mapping, "cycles": self.cycles(),
-                "mismatch": self.mismatch, "break_link": self.break_link,
-                "break_lengths": self.break_lengths, "break_marker": self.break_marker,
-                "motion": self.motion}
+        return {
+            "template": self.template,
+            "mapping": self.mapping,
+            "cycles": self.cycles(),
+            "mismatch": self.mismatch,
+            "break_link": self.break_link,
+            "break_lengths": self.break_lengths,
+            "break_marker": self.break_marker,
+            "motion": self.motion,
+        }
 
 
 def _search(template: Template) -> tuple[list[tuple[int, ...]], bool]:
@@ -212,8 +221,9 @@ def _hops(adj: list[list[int]], start: int) -> np.ndarray:
     return hops
 
 
-def _breaker(template: Template, perm: tuple[int, ...]) -> tuple[tuple[str, str] | None,
-                                                                 tuple[float, float] | None]:
+def _breaker(
+    template: Template, perm: tuple[int, ...]
+) -> tuple[tuple[str, str] | None, tuple[float, float] | None]:
     """A pair, not linked, in the moved markers' part of the graph, whose image under
     ``perm`` is another pair: with the reference pose, the one whose two lengths differ
     most; without, the nearest in the graph, to a marker that stays put if possible."""
@@ -224,16 +234,24 @@ def _breaker(template: Template, perm: tuple[int, ...]) -> tuple[tuple[str, str]
     cands = []
     for a in [k for k in range(m) if perm[k] != k][:MAX_BREAK_TRIES]:  # bounded work
         hops = _hops(adj, a)
-        cands += [(int(hops[b]), perm[b] != b, a, b) for b in range(m)
-                  if hops[b] > 1 and frozenset((a, b)) not in linked
-                  and frozenset((perm[a], perm[b])) != frozenset((a, b))]
+        cands += [
+            (int(hops[b]), perm[b] != b, a, b)
+            for b in range(m)
+            if hops[b] > 1
+            and frozenset((a, b)) not in linked
+            and frozenset((perm[a], perm[b])) != frozenset((a, b))
+        ]
     if not cands:
         return None, None
     ref = template.reference
     if ref is not None:
+
         def lengths(a, b):
-            return (float(np.linalg.norm(ref[a] - ref[b])),
-                    float(np.linalg.norm(ref[perm[a]] - ref[perm[b]])))
+            return (
+                float(np.linalg.norm(ref[a] - ref[b])),
+                float(np.linalg.norm(ref[perm[a]] - ref[perm[b]])),
+            )
+
         scored = [(abs(np.subtract(*lengths(a, b))), a, b) for _, _, a, b in cands]
         scored = [s for s in scored if np.isfinite(s[0])]
         if scored:
@@ -259,7 +277,7 @@ def rigid_motion(template: Template, perm: tuple[int, ...]) -> str:
         return "unknown"
     a = ref[seen] - ref[seen].mean(axis=0)
     b = ref[p][seen] - ref[p][seen].mean(axis=0)
-    size = float(np.sqrt((a ** 2).sum(axis=1).mean()))
+    size = float(np.sqrt((a**2).sum(axis=1).mean()))
     tol = template.tolerance * (size if template.tolerance_mode != "absolute" else 1.0)
     rms = {}
     for sign in (1.0, -1.0):
@@ -283,9 +301,12 @@ def find_symmetries(template: Template) -> list[Symmetry]:
         return []
     found, complete = _search(template)
     if not complete and len(found) < MAX_FOUND:
-        warnings.warn(f"template {template.name!r}: the symmetry search stopped after "
-                      f"{MAX_NODES} steps; the list may be incomplete", RuntimeWarning,
-                      stacklevel=2)
+        warnings.warn(
+            f"template {template.name!r}: the symmetry search stopped after "
+            f"{MAX_NODES} steps; the list may be incomplete",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     supports = [({k for k, p in enumerate(perm) if p != k}, perm) for perm in found]
     supports.sort(key=lambda s: len(s[0]))
     kept: list[tuple[set[int], tuple[int, ...]]] = []
@@ -299,10 +320,19 @@ def find_symmetries(template: Template) -> list[Symmetry]:
     out = []
     for support, perm in kept:
         image = [link_of[frozenset((perm[a], perm[b]))] for a, b in template.link_index]
-        mismatch = float(np.max(np.maximum(np.abs(mins - mins[image]),
-                                           np.abs(maxs - maxs[image]))))
+        mismatch = float(
+            np.max(np.maximum(np.abs(mins - mins[image]), np.abs(maxs - maxs[image])))
+        )
         link, lengths = _breaker(template, perm)
-        out.append(Symmetry(template.name, {names[k]: names[perm[k]] for k in sorted(support)},
-                            mismatch, link, lengths, names[min(support)],
-                            rigid_motion(template, perm)))
+        out.append(
+            Symmetry(
+                template.name,
+                {names[k]: names[perm[k]] for k in sorted(support)},
+                mismatch,
+                link,
+                lengths,
+                names[min(support)],
+                rigid_motion(template, perm),
+            )
+        )
     return out

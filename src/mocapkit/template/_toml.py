@@ -64,11 +64,16 @@ def _plain(value):
 
 def template_to_dict(t: Template) -> dict:
     """One template as plain TOML-ready values."""
-    out = {"name": t.name, "units": t.units, "tolerance": float(t.tolerance),
-           "tolerance_mode": t.tolerance_mode,
-           "markers": [{"name": m.name, "required": m.required} for m in t.markers],
-           "links": [], "chains": [list(c) for c in t.chains],
-           "rigid_groups": [list(g) for g in t.rigid_groups]}
+    out = {
+        "name": t.name,
+        "units": t.units,
+        "tolerance": float(t.tolerance),
+        "tolerance_mode": t.tolerance_mode,
+        "markers": [{"name": m.name, "required": m.required} for m in t.markers],
+        "links": [],
+        "chains": [list(c) for c in t.chains],
+        "rigid_groups": [list(g) for g in t.rigid_groups],
+    }
     for l in t.links:
         row = {"a": l.a, "b": l.b, "min": float(l.min), "max": float(l.max)}
         if l.tolerance is not None:
@@ -83,8 +88,11 @@ def template_to_dict(t: Template) -> dict:
 
 def templates_toml(templates: list[Template]) -> str:
     """The native TOML text of ``templates`` (what :func:`write_toml` writes)."""
-    doc = {"format": FORMAT, "version": VERSION,
-           "template": [template_to_dict(t) for t in templates]}
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "template": [template_to_dict(t) for t in templates],
+    }
     return tomli_w.dumps(doc)
 
 
@@ -98,8 +106,7 @@ def _get(table: dict, key: str, kind, where: str, path: Path, default=None):
         raise InputFileError(f"{where}: missing {key!r}", path)
     if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
         what = {bool: "true or false", str: "text", list: "a list"}.get(kind, "a number")
-        raise InputFileError(f"{where}: {key!r} must be {what}, "
-                             f"got {value!r}", path)
+        raise InputFileError(f"{where}: {key!r} must be {what}, got {value!r}", path)
     return value
 
 
@@ -116,8 +123,9 @@ def _template(table: dict, k: int, path: Path) -> Template:
         if not isinstance(m, dict):
             raise InputFileError(f"{where}, marker {j + 1}: expected a table or a name", path)
         at = f"{where}, marker {j + 1}"
-        markers.append(Marker(_get(m, "name", str, at, path),
-                              _get(m, "required", bool, at, path, True)))
+        markers.append(
+            Marker(_get(m, "name", str, at, path), _get(m, "required", bool, at, path, True))
+        )
     links = []
     for j, l in enumerate(_get(table, "links", list, where, path, [])):
         at = f"{where}, link {j + 1}"
@@ -126,21 +134,30 @@ def _template(table: dict, k: int, path: Path) -> Template:
         tol = l.get("tolerance")
         if tol is not None:
             tol = _get(l, "tolerance", int | float, at, path)
-        links.append(Link(_get(l, "a", str, at, path), _get(l, "b", str, at, path),
-                          float(_get(l, "min", int | float, at, path)),
-                          float(_get(l, "max", int | float, at, path)),
-                          None if tol is None else float(tol)))
+        links.append(
+            Link(
+                _get(l, "a", str, at, path),
+                _get(l, "b", str, at, path),
+                float(_get(l, "min", int | float, at, path)),
+                float(_get(l, "max", int | float, at, path)),
+                None if tol is None else float(tol),
+            )
+        )
     ref = table.get("reference")
     try:
-        return Template(name, markers, links,
-                        tolerance=float(_get(table, "tolerance", int | float, where, path,
-                                             0.0)),
-                        tolerance_mode=table.get("tolerance_mode", ABSOLUTE),
-                        chains=[list(c) for c in table.get("chains", [])],
-                        rigid_groups=[list(g) for g in table.get("rigid_groups", [])],
-                        reference=None if ref is None else np.array(ref, dtype=np.float64),
-                        units=str(table.get("units", "mm")), extra=table.get("extra", {}),
-                        origin=str(path))
+        return Template(
+            name,
+            markers,
+            links,
+            tolerance=float(_get(table, "tolerance", int | float, where, path, 0.0)),
+            tolerance_mode=table.get("tolerance_mode", ABSOLUTE),
+            chains=[list(c) for c in table.get("chains", [])],
+            rigid_groups=[list(g) for g in table.get("rigid_groups", [])],
+            reference=None if ref is None else np.array(ref, dtype=np.float64),
+            units=str(table.get("units", "mm")),
+            extra=table.get("extra", {}),
+            origin=str(path),
+        )
     except MocapkitError as exc:  # the model's own message already names the template
         raise InputFileError(exc.reason, path) from None
     except (TypeError, ValueError) as exc:
@@ -155,19 +172,20 @@ def read_toml(path: Path) -> list[Template]:
     except UnicodeDecodeError:
         raise InputFileError("not a text file", path) from None
     except RecursionError:
-        raise InputFileError("malformed TOML: arrays or tables nested too deeply",
-                             path) from None
+        raise InputFileError("malformed TOML: arrays or tables nested too deeply", path) from None
     if _depth(doc) > MAX_DEPTH:
-        raise InputFileError(f"malformed TOML: values nested more than {MAX_DEPTH} deep",
-                             path)
+        raise InputFileError(f"malformed TOML: values nested more than {MAX_DEPTH} deep", path)
     if doc.get("format", FORMAT) != FORMAT:
         raise InputFileError(f"not a mocapkit template (format = {doc.get('format')!r})", path)
     version = doc.get("version", VERSION)
     if not isinstance(version, int) or isinstance(version, bool):
         raise InputFileError(f"'version' must be an integer, got {version!r}", path)
     if version > VERSION:
-        raise InputFileError(f"template format version {doc['version']} is newer than this "
-                             f"mocapkit reads ({VERSION})", path)
+        raise InputFileError(
+            f"template format version {doc['version']} is newer than this "
+            f"mocapkit reads ({VERSION})",
+            path,
+        )
     tables = doc.get("template")
     if not isinstance(tables, list) or not tables:
         raise InputFileError("no [[template]] tables", path)

@@ -53,12 +53,16 @@ def components(template: Template) -> list[list[str]]:
     if n == 0:
         return []
     known = {m.name: k for k, m in enumerate(template.markers)}
-    ij = np.array([(known[l.a], known[l.b]) for l in template.links
-                   if l.a in known and l.b in known], dtype=np.int64).reshape(-1, 2)
+    ij = np.array(
+        [(known[l.a], known[l.b]) for l in template.links if l.a in known and l.b in known],
+        dtype=np.int64,
+    ).reshape(-1, 2)
     graph = coo_matrix((np.ones(len(ij)), (ij[:, 0], ij[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
-    parts = [[template.markers[k].name for k in np.flatnonzero(label == c)]
-             for c in dict.fromkeys(label)]
+    parts = [
+        [template.markers[k].name for k in np.flatnonzero(label == c)]
+        for c in dict.fromkeys(label)
+    ]
     return sorted(parts, key=len, reverse=True)
 
 
@@ -76,8 +80,7 @@ def validate_template(template: Template) -> list[Issue]:
         out.append(Issue(severity, template.name, where, message, line))
 
     if template.n_markers > MAX_MARKERS:  # the checks and matching below would take forever
-        add(ERROR, "markers", f"{template.n_markers} markers is absurd (at most "
-            f"{MAX_MARKERS})")
+        add(ERROR, "markers", f"{template.n_markers} markers is absurd (at most {MAX_MARKERS})")
         return out
     counts = Counter(m.name for m in template.markers)
     seen: set[str] = set()
@@ -100,15 +103,23 @@ def validate_template(template: Template) -> list[Issue]:
             add(ERROR, where, "duplicate link", link.line)
         pairs.add(link.pair)
         if not (math.isfinite(link.min) and math.isfinite(link.max)):
-            add(ERROR, where, f"length must be a finite number, got {link.min}..{link.max}",
-                link.line)
+            add(
+                ERROR,
+                where,
+                f"length must be a finite number, got {link.min}..{link.max}",
+                link.line,
+            )
         elif link.min > link.max:
             add(ERROR, where, f"min {link.min:g} is greater than max {link.max:g}", link.line)
         elif link.min <= 0:
             add(ERROR, where, f"zero or negative length {link.min:g}", link.line)
         if link.tolerance is not None and not _finite_tolerance(link.tolerance):
-            add(ERROR, where, f"tolerance must be a finite number >= 0, got "
-                f"{link.tolerance:g}", link.line)
+            add(
+                ERROR,
+                where,
+                f"tolerance must be a finite number >= 0, got {link.tolerance:g}",
+                link.line,
+            )
     if not _finite_tolerance(template.tolerance):
         add(ERROR, "tolerance", f"must be a finite number >= 0, got {template.tolerance:g}")
     for kind, groups in (("chain", template.chains), ("rigid group", template.rigid_groups)):
@@ -120,23 +131,39 @@ def validate_template(template: Template) -> list[Issue]:
         return out  # the graph checks below assume valid names
     unmeasured = template.extra.get("vsk", {}).get("unmeasured", [])
     if unmeasured:
-        add(WARNING, "sticks", f"{len(unmeasured)} stick(s) cross a joint and have no fixed "
+        add(
+            WARNING,
+            "sticks",
+            f"{len(unmeasured)} stick(s) cross a joint and have no fixed "
             "length (e.g. " + "-".join(unmeasured[0]) + "); learn them from a labeled trial "
-            "(mocapkit template build TRIAL --links FILE)")
+            "(mocapkit template build TRIAL --links FILE)",
+        )
     if not template.links:
-        add(WARNING, "links", "no links: learn them from a labeled trial "
-            "(mocapkit template build TRIAL --links FILE)")
+        add(
+            WARNING,
+            "links",
+            "no links: learn them from a labeled trial "
+            "(mocapkit template build TRIAL --links FILE)",
+        )
         return out
     parts = components(template)
     if len(parts) > 1:
         shown = "; ".join(", ".join(p[:4]) + (" ..." if len(p) > 4 else "") for p in parts[:4])
-        add(WARNING, "link graph", f"disconnected: {len(parts)} parts ({shown}); the parts "
-            "are matched independently", None)
+        add(
+            WARNING,
+            "link graph",
+            f"disconnected: {len(parts)} parts ({shown}); the parts are matched independently",
+            None,
+        )
     degree = Counter(end for l in template.links for end in (l.a, l.b))
     for m in template.markers:
         if degree[m.name] < 2:
-            add(WARNING, f"marker {m.name!r}", f"only {degree[m.name]} link(s); a marker "
-                "needs at least 2 to be placed", m.line)
+            add(
+                WARNING,
+                f"marker {m.name!r}",
+                f"only {degree[m.name]} link(s); a marker needs at least 2 to be placed",
+                m.line,
+            )
     return out
 
 

@@ -97,14 +97,18 @@ def _rotation(v: np.ndarray) -> np.ndarray:
 def _joint_transform(joint: ET.Element, params: dict[str, float]):
     """``(R, p)`` taking child-segment coordinates to parent-segment ones (``x_parent =
     R x + p``) at the joint's zero pose, or ``None`` when a value cannot be resolved."""
+
     def vec(key):
         text = joint.attrib.get(key)
         return np.zeros(3) if text is None else _position(text, params)
 
     pre_p, pre_r = vec("PRE-POSITION"), vec("PRE-ORIENTATION")
     if "INVERSE-POST-POSITION" in joint.attrib or "INVERSE-POST-ORIENTATION" in joint.attrib:
-        post_p, post_r, inverse = vec("INVERSE-POST-POSITION"), \
-            vec("INVERSE-POST-ORIENTATION"), False
+        post_p, post_r, inverse = (
+            vec("INVERSE-POST-POSITION"),
+            vec("INVERSE-POST-ORIENTATION"),
+            False,
+        )
     else:
         post_p, post_r, inverse = vec("POST-POSITION"), vec("POST-ORIENTATION"), True
     if any(v is None for v in (pre_p, pre_r, post_p, post_r)):
@@ -125,10 +129,15 @@ def _segment_frames(root: ET.Element, params: dict[str, float]) -> dict[str, tup
             if local(child.tag) != "Segment":
                 walk(child, up)
                 continue
-            joint = next((j for j in child if local(j.tag).startswith("Joint")
-                          and local(j.tag) != "JointTemplate"), None)
-            step = (np.eye(3), np.zeros(3)) if joint is None else \
-                _joint_transform(joint, params)
+            joint = next(
+                (
+                    j
+                    for j in child
+                    if local(j.tag).startswith("Joint") and local(j.tag) != "JointTemplate"
+                ),
+                None,
+            )
+            step = (np.eye(3), np.zeros(3)) if joint is None else _joint_transform(joint, params)
             pose = None
             if step is not None and up is not None:
                 pose = (up[0] @ step[0], up[0] @ step[1] + up[1])
@@ -141,8 +150,9 @@ def _segment_frames(root: ET.Element, params: dict[str, float]) -> dict[str, tup
     return frames
 
 
-def _reference(markers: list[Marker], segment_of: dict, position: dict,
-               frames: dict) -> np.ndarray | None:
+def _reference(
+    markers: list[Marker], segment_of: dict, position: dict, frames: dict
+) -> np.ndarray | None:
     """(M, 3) marker positions at the default pose, NaN where unknown; ``None`` if none."""
     ref = np.full((len(markers), 3), np.nan)
     for k, m in enumerate(markers):
@@ -182,8 +192,10 @@ def _chains(order: list[str], parent: dict, members: dict[str, list[str]]) -> li
 def read_vsk(path: Path) -> list[Template]:
     root = parse_xml(path, "Vicon VSK file")
     if local(root.tag) != "KinematicModel":
-        raise InputFileError(f"root element is <{local(root.tag)}>, not <KinematicModel>: "
-                             "not a Vicon VSK file", path)
+        raise InputFileError(
+            f"root element is <{local(root.tag)}>, not <KinematicModel>: not a Vicon VSK file",
+            path,
+        )
     params = _parameters(root)
     segment_of, position = {}, {}
     for target in (e for e in root.iter() if local(e.tag) == "TargetLocalPointToWorldPoint"):
@@ -209,8 +221,9 @@ def read_vsk(path: Path) -> list[Template]:
         a, b = stick.attrib.get("MARKER1"), stick.attrib.get("MARKER2")
         for end in (a, b):
             if end not in names:
-                raise InputFileError(f"<Stick MARKER1={a!r} MARKER2={b!r}> names unknown "
-                                     f"marker {end!r}", path)
+                raise InputFileError(
+                    f"<Stick MARKER1={a!r} MARKER2={b!r}> names unknown marker {end!r}", path
+                )
         pa, pb = position.get(a), position.get(b)
         length = float(np.linalg.norm(pa - pb)) if pa is not None and pb is not None else 0.0
         if segment_of.get(a) and segment_of.get(a) == segment_of.get(b) and length > 0:
@@ -224,22 +237,37 @@ def read_vsk(path: Path) -> list[Template]:
             members.setdefault(segment_of[m.name], []).append(m.name)
     groups = [(seg, members[seg]) for seg in order if len(members.get(seg, [])) >= 2]
     groups += [(seg, g) for seg, g in members.items() if seg not in order and len(g) >= 2]
-    extra = {"vsk": {"model": root.attrib.get("MODEL", ""), "unmeasured": unmeasured,
-                     "segments": {m.name: segment_of[m.name] for m in markers
-                                  if segment_of.get(m.name)}},
-             "group_names": [seg for seg, _ in groups]}
+    extra = {
+        "vsk": {
+            "model": root.attrib.get("MODEL", ""),
+            "unmeasured": unmeasured,
+            "segments": {m.name: segment_of[m.name] for m in markers if segment_of.get(m.name)},
+        },
+        "group_names": [seg for seg, _ in groups],
+    }
     reference = _reference(markers, segment_of, position, _segment_frames(root, params))
-    return [Template(path.stem, markers, links, tolerance=VSK_STRETCH, tolerance_mode=RELATIVE,
-                     chains=_chains(order, parent, members), rigid_groups=[g for _, g in groups],
-                     reference=reference, units="mm", extra=extra, origin=str(path))]
+    return [
+        Template(
+            path.stem,
+            markers,
+            links,
+            tolerance=VSK_STRETCH,
+            tolerance_mode=RELATIVE,
+            chains=_chains(order, parent, members),
+            rigid_groups=[g for _, g in groups],
+            reference=reference,
+            units="mm",
+            extra=extra,
+            origin=str(path),
+        )
+    ]
 
 
 def write_vsk(templates: list[Template], path: Path) -> None:
     """A VSK whose segments are the rigid groups (one per ungrouped marker) and whose
     marker positions are the reference pose, so that lengths within a segment survive."""
     if len(templates) != 1:
-        raise MocapkitError(f"a .vsk file holds one subject, got {len(templates)} templates",
-                            path)
+        raise MocapkitError(f"a .vsk file holds one subject, got {len(templates)} templates", path)
     t = templates[0]
     names = t.extra.get("group_names", [])
     segment_of: dict[str, str] = {}
@@ -256,8 +284,12 @@ def write_vsk(templates: list[Template], path: Path) -> None:
     sticks = markers.makeelement("Sticks", {})
     markers_parent = root.find("MarkerSet")
     for k, m in enumerate(t.markers):
-        attrs = {"NAME": m.name, "STATUS": "required" if m.required else "optional",
-                 "SEGMENT": segment_of[m.name], "RADIUS": "12.5"}
+        attrs = {
+            "NAME": m.name,
+            "STATUS": "required" if m.required else "optional",
+            "SEGMENT": segment_of[m.name],
+            "RADIUS": "12.5",
+        }
         if t.reference is not None and np.isfinite(t.reference[k]).all():
             attrs["POSITION"] = " ".join(f"{v:.6g}" for v in t.reference[k])
         ET.SubElement(markers, "Marker", attrs)

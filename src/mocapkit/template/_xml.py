@@ -69,8 +69,11 @@ def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 def _xyz_rotation(angles: np.ndarray) -> np.ndarray:
     """OpenSim's orientation: body-fixed X, then Y, then Z rotations (radians)."""
     ex, ey, ez = np.eye(3)
-    return (_axis_rotation(ex, angles[0]) @ _axis_rotation(ey, angles[1])
-            @ _axis_rotation(ez, angles[2]))
+    return (
+        _axis_rotation(ex, angles[0])
+        @ _axis_rotation(ey, angles[1])
+        @ _axis_rotation(ez, angles[2])
+    )
 
 
 def _function(elem: ET.Element, q: float) -> float:
@@ -82,10 +85,18 @@ def _function(elem: ET.Element, q: float) -> float:
             return a * q + b
         if tag == "Constant":
             return float(_numbers(_child(f, "value"), 1)[0])
-        if tag in ("SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction",
-                   "GCVSpline", "PiecewiseConstantFunction"):
-            x = _numbers(_child(f, "x"), len((_child(f, "x").text or "").split())) \
-                if _child(f, "x") is not None else np.zeros(0)
+        if tag in (
+            "SimmSpline",
+            "NaturalCubicSpline",
+            "PiecewiseLinearFunction",
+            "GCVSpline",
+            "PiecewiseConstantFunction",
+        ):
+            x = (
+                _numbers(_child(f, "x"), len((_child(f, "x").text or "").split()))
+                if _child(f, "x") is not None
+                else np.zeros(0)
+            )
             y = _numbers(_child(f, "y"), len(x))
             return float(np.interp(q, x, y)) if len(x) else 0.0
         if tag == "MultiplierFunction":
@@ -108,8 +119,11 @@ def _joint_motion(joint: ET.Element, defaults: dict[str, float]) -> tuple:
         return np.eye(3), np.zeros(3)
     rot, trans = np.eye(3), np.zeros(3)
     for axis in (e for e in spatial if local(e.tag) == "TransformAxis"):
-        coords = (_child(axis, "coordinates").text or "").split() \
-            if _child(axis, "coordinates") is not None else []
+        coords = (
+            (_child(axis, "coordinates").text or "").split()
+            if _child(axis, "coordinates") is not None
+            else []
+        )
         value = _function(axis, defaults.get(coords[0], 0.0) if coords else 0.0)
         direction = _numbers(_child(axis, "axis"), 3)
         if axis.attrib.get("name", "").startswith("rotation"):
@@ -130,21 +144,26 @@ def _inverse(a: tuple) -> tuple:
 def _offset(elem: ET.Element | None, position: str, orientation: str) -> tuple:
     if elem is None:
         return np.eye(3), np.zeros(3)
-    return (_xyz_rotation(_numbers(_child(elem, orientation), 3)),
-            _numbers(_child(elem, position), 3))
+    return (
+        _xyz_rotation(_numbers(_child(elem, orientation), 3)),
+        _numbers(_child(elem, position), 3),
+    )
 
 
 def _frame_of(joint: ET.Element, socket: str) -> tuple[str, tuple]:
     """(body, offset in it) of an OpenSim 4 joint's parent or child frame."""
-    ref = (_child(joint, socket).text or "").strip() if _child(joint, socket) is not None \
-        else ""
+    ref = (_child(joint, socket).text or "").strip() if _child(joint, socket) is not None else ""
     frames = _child(joint, "frames")
-    for frame in (frames if frames is not None else []):
+    for frame in frames if frames is not None else []:
         if frame.attrib.get("name") == ref.rsplit("/", 1)[-1]:
-            parent = (_child(frame, "socket_parent").text or "").strip() \
-                if _child(frame, "socket_parent") is not None else ""
-            return parent.rstrip("/").rsplit("/", 1)[-1], \
-                _offset(frame, "translation", "orientation")
+            parent = (
+                (_child(frame, "socket_parent").text or "").strip()
+                if _child(frame, "socket_parent") is not None
+                else ""
+            )
+            return parent.rstrip("/").rsplit("/", 1)[-1], _offset(
+                frame, "translation", "orientation"
+            )
     return ref.rstrip("/").rsplit("/", 1)[-1], (np.eye(3), np.zeros(3))
 
 
@@ -156,27 +175,40 @@ def opensim_body_frames(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     ``location``/``orientation``) are both read; coordinates take their ``default_value``.
     """
     root = parse_xml(path, "OpenSim model")
-    defaults = {c.attrib.get("name", ""): float(_numbers(_child(c, "default_value"), 1)[0])
-                for c in root.iter() if local(c.tag) == "Coordinate"}
+    defaults = {
+        c.attrib.get("name", ""): float(_numbers(_child(c, "default_value"), 1)[0])
+        for c in root.iter()
+        if local(c.tag) == "Coordinate"
+    }
     steps: dict[str, tuple[str, tuple]] = {}  # child body -> (parent body, child in parent)
     for body in (e for e in root.iter() if local(e.tag) == "Body"):
         holder = _child(body, "Joint")
         joint = next(iter(holder), None) if holder is not None else None
         if joint is not None and _child(joint, "parent_body") is not None:  # OpenSim 3
-            x = _compose(_compose(_offset(joint, "location_in_parent", "orientation_in_parent"),
-                                  _joint_motion(joint, defaults)),
-                         _inverse(_offset(joint, "location", "orientation")))
-            steps[body.attrib.get("name", "")] = ((_child(joint, "parent_body").text or
-                                                   "").strip(), x)
+            x = _compose(
+                _compose(
+                    _offset(joint, "location_in_parent", "orientation_in_parent"),
+                    _joint_motion(joint, defaults),
+                ),
+                _inverse(_offset(joint, "location", "orientation")),
+            )
+            steps[body.attrib.get("name", "")] = (
+                (_child(joint, "parent_body").text or "").strip(),
+                x,
+            )
     jointset = next((e for e in root.iter() if local(e.tag) == "JointSet"), None)
-    for joint in (jointset.iter() if jointset is not None else []):
-        if _child(joint, "socket_parent_frame") is None or \
-                _child(joint, "socket_child_frame") is None:
+    for joint in jointset.iter() if jointset is not None else []:
+        if (
+            _child(joint, "socket_parent_frame") is None
+            or _child(joint, "socket_child_frame") is None
+        ):
             continue
         parent, p_off = _frame_of(joint, "socket_parent_frame")
         child, c_off = _frame_of(joint, "socket_child_frame")
-        steps[child] = (parent, _compose(_compose(p_off, _joint_motion(joint, defaults)),
-                                         _inverse(c_off)))
+        steps[child] = (
+            parent,
+            _compose(_compose(p_off, _joint_motion(joint, defaults)), _inverse(c_off)),
+        )
     frames: dict[str, tuple] = {"ground": (np.eye(3), np.zeros(3))}
 
     def resolve(name: str, depth: int = 0):

@@ -89,22 +89,38 @@ class Template:
             return NotImplemented
         same_ref = (self.reference is None) == (other.reference is None) and (
             self.reference is None
-            or np.array_equal(self.reference, other.reference, equal_nan=True))
-        return same_ref and all(getattr(self, k) == getattr(other, k) for k in (
-            "name", "markers", "links", "tolerance", "tolerance_mode", "chains",
-            "rigid_groups", "units", "extra"))
+            or np.array_equal(self.reference, other.reference, equal_nan=True)
+        )
+        return same_ref and all(
+            getattr(self, k) == getattr(other, k)
+            for k in (
+                "name",
+                "markers",
+                "links",
+                "tolerance",
+                "tolerance_mode",
+                "chains",
+                "rigid_groups",
+                "units",
+                "extra",
+            )
+        )
 
     __hash__ = None  # mutable, compared by value
 
     def __post_init__(self):
         if self.tolerance_mode not in (ABSOLUTE, RELATIVE):
-            raise MocapkitError(f"template {self.name!r}: tolerance_mode must be "
-                                f"'absolute' or 'relative', got {self.tolerance_mode!r}")
+            raise MocapkitError(
+                f"template {self.name!r}: tolerance_mode must be "
+                f"'absolute' or 'relative', got {self.tolerance_mode!r}"
+            )
         if self.reference is not None:
             ref = np.asarray(self.reference, dtype=np.float64)
             if ref.shape != (len(self.markers), 3):
-                raise MocapkitError(f"template {self.name!r}: reference pose must have shape "
-                                    f"({len(self.markers)}, 3), got {ref.shape}")
+                raise MocapkitError(
+                    f"template {self.name!r}: reference pose must have shape "
+                    f"({len(self.markers)}, 3), got {ref.shape}"
+                )
             self.reference = ref
 
     @property
@@ -127,11 +143,13 @@ class Template:
         """(K, 2) int marker positions of each link's two ends."""
         names = {m.name: k for k, m in enumerate(self.markers)}
         try:
-            return np.array([[names[l.a], names[l.b]] for l in self.links],
-                            dtype=np.int64).reshape(-1, 2)
+            return np.array(
+                [[names[l.a], names[l.b]] for l in self.links], dtype=np.int64
+            ).reshape(-1, 2)
         except KeyError as exc:
-            raise MocapkitError(f"template {self.name!r}: link names unknown marker "
-                                f"{exc.args[0]!r}") from None
+            raise MocapkitError(
+                f"template {self.name!r}: link names unknown marker {exc.args[0]!r}"
+            ) from None
 
     def neighbours(self, name: str) -> list[str]:
         """Markers linked to ``name``, in link order."""
@@ -139,8 +157,10 @@ class Template:
 
     def link_tolerances(self) -> np.ndarray:
         """(K,) tolerance in force for each link (the link's own, else the template's)."""
-        return np.array([self.tolerance if l.tolerance is None else l.tolerance
-                         for l in self.links], dtype=np.float64)
+        return np.array(
+            [self.tolerance if l.tolerance is None else l.tolerance for l in self.links],
+            dtype=np.float64,
+        )
 
     def link_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(K,) lower and upper accepted length of each link, tolerance applied."""
@@ -163,5 +183,7 @@ class Template:
         return out
 
     def __repr__(self) -> str:
-        return (f"Template({self.name!r}, {self.n_markers} markers, {len(self.links)} links, "
-                f"tolerance {self.tolerance:g} {self.tolerance_mode})")
+        return (
+            f"Template({self.name!r}, {self.n_markers} markers, {len(self.links)} links, "
+            f"tolerance {self.tolerance:g} {self.tolerance_mode})"
+        )

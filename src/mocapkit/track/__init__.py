@@ -16,10 +16,31 @@ from mocapkit.track._rigid import is_rigid, learn_references, tracking_links
 from mocapkit.track._stream import Labeler, instance_names
 from mocapkit.track._swaps import Swap, detect_swaps, drop_spikes, repair_swaps
 
-__all__ = ["KalmanBank", "LabelResult", "Labeler", "Swap", "adapt_template",
-           "adapt_templates", "assign", "check_links",
-           "detect_swaps", "drop_spikes", "fragment_ids", "gate_threshold", "instance_names",
-           "is_rigid", "label", "label_file", "learn_references", "mahalanobis2",
-           "process_noise",
-           "read_label_templates", "repair_swaps", "scaled_template",
-           "tracking_links", "transition", "unit_scale", "vote_fragments"]
+__all__ = [
+    "KalmanBank",
+    "LabelResult",
+    "Labeler",
+    "Swap",
+    "adapt_template",
+    "adapt_templates",
+    "assign",
+    "check_links",
+    "detect_swaps",
+    "drop_spikes",
+    "fragment_ids",
+    "gate_threshold",
+    "instance_names",
+    "is_rigid",
+    "label",
+    "label_file",
+    "learn_references",
+    "mahalanobis2",
+    "process_noise",
+    "read_label_templates",
+    "repair_swaps",
+    "scaled_template",
+    "tracking_links",
+    "transition",
+    "unit_scale",
+    "vote_fragments",
+]

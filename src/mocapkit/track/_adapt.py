@@ -29,8 +29,9 @@ def sample_frames(n_frames: int, count: int = ADAPT_FRAMES) -> np.ndarray:
     return np.unique(np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int))
 
 
-def label_by_parts(seq: PointCloudSequence, template: Template, frames: np.ndarray,
-                   stretch: float) -> np.ndarray:
+def label_by_parts(
+    seq: PointCloudSequence, template: Template, frames: np.ndarray, stretch: float
+) -> np.ndarray:
     """(K, M, 3) positions of the template markers found by parts in each of ``frames``,
     NaN where not found."""
     from mocapkit.identify import identify_by_parts, plate_templates
@@ -81,8 +82,13 @@ def relearn_ranges(template: Template, positions: np.ndarray, stretch: float) ->
     return out
 
 
-def adapt_template(seq: PointCloudSequence, template: Template, *, stretch: float = 0.25,
-                   frames: int = ADAPT_FRAMES) -> Template:
+def adapt_template(
+    seq: PointCloudSequence,
+    template: Template,
+    *,
+    stretch: float = 0.25,
+    frames: int = ADAPT_FRAMES,
+) -> Template:
     """Calibrate a template learned on another subject to the subject of ``seq``.
 
     Parameters
@@ -109,8 +115,9 @@ def adapt_template(seq: PointCloudSequence, template: Template, *, stretch: floa
     # markers the parts rarely find keep wide guessed ranges that would blow the
     # whole-template search up: they are left out of the calibrated template
     seen = np.isfinite(positions[:, :, 0]).mean(axis=0)
-    return restricted(out, [m.name for m, s in zip(out.markers, seen, strict=True)
-                            if s >= MIN_SEEN])
+    return restricted(
+        out, [m.name for m, s in zip(out.markers, seen, strict=True) if s >= MIN_SEEN]
+    )
 
 
 def restricted(template: Template, names: list[str]) -> Template:
@@ -126,9 +133,13 @@ def restricted(template: Template, names: list[str]) -> Template:
     out.chains = [c for c in out.chains if len(c) > 1]
     if out.reference is not None:
         out.reference = out.reference[idx]
-    out.extra = {**out.extra, "adapted": {**out.extra.get("adapted", {}),
-                                          "left_out": [m.name for m in template.markers
-                                                       if m.name not in keep]}}
+    out.extra = {
+        **out.extra,
+        "adapted": {
+            **out.extra.get("adapted", {}),
+            "left_out": [m.name for m in template.markers if m.name not in keep],
+        },
+    }
     return out
 
 
@@ -136,12 +147,15 @@ def finds_nothing(seq: PointCloudSequence, template: Template) -> bool:
     """Whether ``template`` identifies no instance in any of a few spread frames."""
     from mocapkit.identify import identify
 
-    return not any(identify(seq.frame(int(f)), [template]).instances
-                   for f in sample_frames(seq.n_frames, PROBE_FRAMES))
+    return not any(
+        identify(seq.frame(int(f)), [template]).instances
+        for f in sample_frames(seq.n_frames, PROBE_FRAMES)
+    )
 
 
-def adapt_templates(seq: PointCloudSequence, templates: list[Template], *,
-                    force: bool = False) -> tuple[list[Template], dict]:
+def adapt_templates(
+    seq: PointCloudSequence, templates: list[Template], *, force: bool = False
+) -> tuple[list[Template], dict]:
     """:func:`adapt_template` on each template with rigid groups that finds nothing in
     ``seq`` (every one with ``force``).
 
@@ -158,6 +172,7 @@ def adapt_templates(seq: PointCloudSequence, templates: list[Template], *,
                     f"template {t.name!r}: calibration to this subject by its marker "
                     f"plates found none of its {len(info[t.name].get('left_out', []))} "
                     f"markers often enough in {info[t.name].get('frames', 0)} frames",
-                    seq.source.get("path"))
+                    seq.source.get("path"),
+                )
         out.append(t)
     return out, info

@@ -34,25 +34,35 @@ def instance_infos(result) -> list[InstanceInfo]:
         slots = np.asarray(slots, dtype=np.int64)
         names = [result.names[s] for s in slots]
         prefix = names[0].rpartition(":")[0] if names else ""
-        markers = [n[len(prefix) + 1:] if prefix else n for n in names]
+        markers = [n[len(prefix) + 1 :] if prefix else n for n in names]
         fits = [k for k, t in enumerate(templates) if list(t.marker_names) == markers]
         if prefix:  # Name, Name2, Name3...: the template named so
-            named = [k for k in fits if prefix == templates[k].name or (
-                prefix.startswith(templates[k].name)
-                and prefix[len(templates[k].name):].isdigit())]
+            named = [
+                k
+                for k in fits
+                if prefix == templates[k].name
+                or (
+                    prefix.startswith(templates[k].name)
+                    and prefix[len(templates[k].name) :].isdigit()
+                )
+            ]
             fits = named or fits
         else:  # one instance per template: each template once
             fits = [k for k in fits if k not in used]
         tpl = templates[fits[0]] if fits else None
         if fits:
             used.add(fits[0])
-        out.append(InstanceInfo(prefix or (tpl.name if tpl is not None else f"instance{i + 1}"),
-                                slots, tpl))
+        out.append(
+            InstanceInfo(
+                prefix or (tpl.name if tpl is not None else f"instance{i + 1}"), slots, tpl
+            )
+        )
     return out
 
 
-def whole_partial(assigned: np.ndarray, infos: list[InstanceInfo]
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def whole_partial(
+    assigned: np.ndarray, infos: list[InstanceInfo]
+) -> tuple[np.ndarray, np.ndarray]:
     """(F, I) bool: every marker of each instance labeled, at least one labeled."""
     has = assigned >= 0
     F = has.shape[0]
@@ -65,8 +75,9 @@ def whole_partial(assigned: np.ndarray, infos: list[InstanceInfo]
     return whole, part
 
 
-def ambiguous_labels(result, infos: list[InstanceInfo] | None = None
-                     ) -> list[dict[int, list[int]]]:
+def ambiguous_labels(
+    result, infos: list[InstanceInfo] | None = None
+) -> list[dict[int, list[int]]]:
     """Per instance: ``{frame: slots}`` of the frames in which single-frame identification
     of its labeled points alone (the template used, its ambiguity check on) finds another
     labeling as good, with the slots that check leaves unlabeled. There the labels were
@@ -88,9 +99,11 @@ def ambiguous_labels(result, infos: list[InstanceInfo] | None = None
         if frames.size == 0:
             continue
         marker_of = [np.flatnonzero(have[f]) for f in frames]
-        seq = PointCloudSequence.from_frames([pos[f][have[f]] for f in frames],
-                                             rate=result.sequence.rate,
-                                             units=result.sequence.units)
+        seq = PointCloudSequence.from_frames(
+            [pos[f][have[f]] for f in frames],
+            rate=result.sequence.rate,
+            units=result.sequence.units,
+        )
         try:
             ident = Matcher([tpl], 1).identify_sequence(seq)
         except Exception:  # a template identification cannot compile: no check
@@ -101,8 +114,11 @@ def ambiguous_labels(result, infos: list[InstanceInfo] | None = None
                     continue
                 # points the check left unlabeled (of markers the labeling holds)
                 kept = {int(p) for p in m.indices[m.indices >= 0]}
-                dropped = [int(info.slots[marker_of[j][p]]) for p in range(len(marker_of[j]))
-                           if p not in kept]
+                dropped = [
+                    int(info.slots[marker_of[j][p]])
+                    for p in range(len(marker_of[j]))
+                    if p not in kept
+                ]
                 found[int(frames[j])] = dropped
     return out
 
@@ -122,8 +138,11 @@ def leave_ambiguous(result):
             if slots:
                 dropped += int(np.count_nonzero(assigned[f, slots] >= 0))
                 assigned[f, slots] = -1
-    out = dataclasses.replace(result, labels=_labels_of(assigned, len(result.sequence.points)),
-                              stats={**result.stats, "ambiguous_left": dropped})
+    out = dataclasses.replace(
+        result,
+        labels=_labels_of(assigned, len(result.sequence.points)),
+        stats={**result.stats, "ambiguous_left": dropped},
+    )
     return out
 
 
@@ -137,9 +156,13 @@ def instance_report(result) -> dict:
     per = {}
     for i, info in enumerate(infos):
         name = info.name if info.name not in per else f"{info.name}_{i}"
-        per[name] = {"whole": float(whole[:, i].mean()) if F else 0.0,
-                     "partial": float(part[:, i].mean()) if F else 0.0,
-                     "ambiguous_frames": sorted(amb[i])}
-    return {"all_whole": float(whole.all(axis=1).mean()) if F else 0.0,
-            "all_partial": float(part.all(axis=1).mean()) if F else 0.0,
-            "instances": per}
+        per[name] = {
+            "whole": float(whole[:, i].mean()) if F else 0.0,
+            "partial": float(part[:, i].mean()) if F else 0.0,
+            "ambiguous_frames": sorted(amb[i]),
+        }
+    return {
+        "all_whole": float(whole.all(axis=1).mean()) if F else 0.0,
+        "all_partial": float(part.all(axis=1).mean()) if F else 0.0,
+        "instances": per,
+    }

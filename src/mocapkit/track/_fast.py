@@ -29,8 +29,9 @@ def link_lengths(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return d
 
 
-def out_of_range(d: np.ndarray, mid: np.ndarray, half: np.ndarray, prev_len: np.ndarray,
-                 step: np.ndarray) -> np.ndarray:
+def out_of_range(
+    d: np.ndarray, mid: np.ndarray, half: np.ndarray, prev_len: np.ndarray, step: np.ndarray
+) -> np.ndarray:
     """(L,) bool: lengths ``d`` out of their range (``|d - mid| > half``) or changed by more
     than ``step`` since ``prev_len`` (a NaN length or previous length compares False)."""
     return (np.abs(d - mid) > half) | (np.abs(d - prev_len) > step)
@@ -42,10 +43,22 @@ def cap_costs(cost: np.ndarray, S: np.ndarray, cap2: np.ndarray) -> None:
     cost[cost * S[:, None] > cap2[:, None]] = np.inf
 
 
-def track_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
-               half: np.ndarray, step: np.ndarray, pred: np.ndarray, S: np.ndarray,
-               points: np.ndarray, prev_len: np.ndarray, best: np.ndarray,
-               labels: np.ndarray, z: np.ndarray, d: np.ndarray) -> bool:
+def track_step(
+    gate: float,
+    link_a: np.ndarray,
+    link_b: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    step: np.ndarray,
+    pred: np.ndarray,
+    S: np.ndarray,
+    points: np.ndarray,
+    prev_len: np.ndarray,
+    best: np.ndarray,
+    labels: np.ndarray,
+    z: np.ndarray,
+    d: np.ndarray,
+) -> bool:
     """Whether the nearest points are the frame's assignment, written into the outputs.
 
     Parameters
@@ -96,11 +109,23 @@ def track_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndar
     return not out_of_range(d, mid, half, prev_len, step).any()
 
 
-def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
-                 half: np.ndarray, step: np.ndarray, pred: np.ndarray, S: np.ndarray,
-                 act: np.ndarray, cap2: np.ndarray, points: np.ndarray,
-                 prev_len: np.ndarray, assigned: np.ndarray, d: np.ndarray,
-                 taken: np.ndarray) -> bool:
+def nearest_step(
+    gate: float,
+    link_a: np.ndarray,
+    link_b: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    step: np.ndarray,
+    pred: np.ndarray,
+    S: np.ndarray,
+    act: np.ndarray,
+    cap2: np.ndarray,
+    points: np.ndarray,
+    prev_len: np.ndarray,
+    assigned: np.ndarray,
+    d: np.ndarray,
+    taken: np.ndarray,
+) -> bool:
     """Whether the nearest points of the tracked markers ``act`` are their assignment,
     written into the outputs (the lost markers are looked for afterwards).
 
@@ -143,8 +168,15 @@ def nearest_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.nd
     return not out_of_range(d, mid, half, prev_len, step).any()
 
 
-def bound_step(gate: float, link_a: np.ndarray, link_b: np.ndarray, mid: np.ndarray,
-               half: np.ndarray, step: np.ndarray, name: str = "track_step"):
+def bound_step(
+    gate: float,
+    link_a: np.ndarray,
+    link_b: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    step: np.ndarray,
+    name: str = "track_step",
+):
     """:func:`track_step` (or :func:`nearest_step`, by ``name``), or its C++ version when
     the extension is built, with a labeler's constants bound: called with ``pred, S,
     points, prev_len, best, labels, z, d`` (``pred, S, act, cap2, points, prev_len,

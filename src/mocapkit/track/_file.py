@@ -49,13 +49,16 @@ def read_label_templates(paths: Sequence[str | os.PathLike]) -> list[Template]:
             out += read_template(path)
     for t in out:
         if not t.links:
-            raise MocapkitError(f"template {t.name!r} has no links: labeling needs link "
-                                "lengths (build one with `mocapkit template build`)")
+            raise MocapkitError(
+                f"template {t.name!r} has no links: labeling needs link "
+                "lengths (build one with `mocapkit template build`)"
+            )
     return out
 
 
-def labeler_options(model: str = "cv", acceleration: float | None = None,
-                    budget: int | None = None) -> dict:
+def labeler_options(
+    model: str = "cv", acceleration: float | None = None, budget: int | None = None
+) -> dict:
     """Keyword arguments of :func:`~mocapkit.track.label` for the tracker options."""
     opts: dict = {"model": model}
     if acceleration is not None:
@@ -65,12 +68,23 @@ def labeler_options(model: str = "cv", acceleration: float | None = None,
     return opts
 
 
-def label_file(input: str | os.PathLike, output: str | os.PathLike,
-               template: Sequence[str | os.PathLike], *, subjects: int = 1,
-               forward_only: bool = False, adapt: str = "auto", calibrate: str = "auto",
-               save_template: str | os.PathLike | None = None, model: str = "cv",
-               acceleration: float | None = None, budget: int | None = None,
-               rate: float | None = None, units: str = "mm", progress: bool = True) -> dict:
+def label_file(
+    input: str | os.PathLike,
+    output: str | os.PathLike,
+    template: Sequence[str | os.PathLike],
+    *,
+    subjects: int = 1,
+    forward_only: bool = False,
+    adapt: str = "auto",
+    calibrate: str = "auto",
+    save_template: str | os.PathLike | None = None,
+    model: str = "cv",
+    acceleration: float | None = None,
+    budget: int | None = None,
+    rate: float | None = None,
+    units: str = "mm",
+    progress: bool = True,
+) -> dict:
     """Label a file and write the labeled trial, as ``mocapkit label`` does.
 
     Parameters
@@ -118,18 +132,31 @@ def label_file(input: str | os.PathLike, output: str | os.PathLike,
             raise MocapkitError(f"{name} must be one of auto, yes, no; got {value!r}")
     trial = read(input, rate=rate, units=units)
     templates = read_label_templates(template)
-    res = label(trial, templates, subjects, backward=not forward_only, progress=progress,
-                adapt=_ADAPT[adapt], calibrate=_ADAPT[calibrate],
-                **labeler_options(model, acceleration, budget))
+    res = label(
+        trial,
+        templates,
+        subjects,
+        backward=not forward_only,
+        progress=progress,
+        adapt=_ADAPT[adapt],
+        calibrate=_ADAPT[calibrate],
+        **labeler_options(model, acceleration, budget),
+    )
     out = res.to_trial(like=trial)
-    out.add_log("label", input=str(input), templates=[t.name for t in templates],
-                instances=subjects, rf=res.rf, swaps_repaired=len(res.swaps),
-                # rigid templates given a reference pose learned from this trial
-                reference_learned=res.stats.get("reference_learned", {}),
-                # templates of another subject calibrated to this one
-                adapted=res.stats.get("adapted", {}),
-                # labeled by the reference pose, the subject's geometry learned pass by pass
-                calibrated="calibrated" in res.stats)
+    out.add_log(
+        "label",
+        input=str(input),
+        templates=[t.name for t in templates],
+        instances=subjects,
+        rf=res.rf,
+        swaps_repaired=len(res.swaps),
+        # rigid templates given a reference pose learned from this trial
+        reference_learned=res.stats.get("reference_learned", {}),
+        # templates of another subject calibrated to this one
+        adapted=res.stats.get("adapted", {}),
+        # labeled by the reference pose, the subject's geometry learned pass by pass
+        calibrated="calibrated" in res.stats,
+    )
     # the templates labeled with travel in a C3D output (MOCAPKIT:TEMPLATE): viewers draw
     # their links
     out.source["mocapkit_template"] = templates_toml(res.templates)

@@ -71,7 +71,7 @@ def _vote_one(lab: np.ndarray, min_run: int) -> tuple[np.ndarray, int]:
     for k, (label, first, last) in enumerate(segs):
         lo = 0 if k == 0 else first
         hi = lab.size - 1 if k == len(segs) - 1 else last
-        out[lo:hi + 1] = label
+        out[lo : hi + 1] = label
     # between two segments of different markers the join happened somewhere: keep only
     # the tracker's own labels that agree with one side
     for (la, _, ea), (lb, sb, _) in zip(segs[:-1], segs[1:], strict=True):
@@ -81,8 +81,9 @@ def _vote_one(lab: np.ndarray, min_run: int) -> tuple[np.ndarray, int]:
     return out, len(segs) - 1
 
 
-def vote_fragments(labels: np.ndarray, fragments: np.ndarray, frame_of: np.ndarray,
-                   min_run: int = 5) -> tuple[np.ndarray, int]:
+def vote_fragments(
+    labels: np.ndarray, fragments: np.ndarray, frame_of: np.ndarray, min_run: int = 5
+) -> tuple[np.ndarray, int]:
     """Label whole fragments by majority, splitting wrongly joined ones.
 
     Parameters

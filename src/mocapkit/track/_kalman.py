@@ -74,8 +74,16 @@ class KalmanBank:
         1-sigma of the unknown velocity of a newly started track, in units per s.
     """
 
-    def __init__(self, n_tracks: int, rate: float, *, model: str = "cv",
-                 acceleration: float, noise: float, speed: float):
+    def __init__(
+        self,
+        n_tracks: int,
+        rate: float,
+        *,
+        model: str = "cv",
+        acceleration: float,
+        noise: float,
+        speed: float,
+    ):
         if model not in ("cv", "ca"):
             raise MocapkitError(f"motion model must be 'cv' or 'ca', got {model!r}")
         order = 1 if model == "cv" else 2
@@ -125,8 +133,13 @@ class KalmanBank:
         """(T,) variance of each track's velocity per axis."""
         return self.P[1, 1]
 
-    def start(self, tracks: np.ndarray, z: np.ndarray, v: np.ndarray | None = None,
-              speed_var: np.ndarray | float | None = None) -> None:
+    def start(
+        self,
+        tracks: np.ndarray,
+        z: np.ndarray,
+        v: np.ndarray | None = None,
+        speed_var: np.ndarray | float | None = None,
+    ) -> None:
         """Start tracks at measured positions ``z`` (K, 3), with velocity ``v`` (K, 3) if
         known (e.g. from neighbouring markers), else zero with the initial uncertainty."""
         self._unsteady()
@@ -199,9 +212,13 @@ class KalmanBank:
         self._unsteady()
         if self._ext is not None and self.x.flags.c_contiguous and self.P.flags.c_contiguous:
             # the same correction in C++, without the passes over the other tracks
-            self._ext.partial_update(self.x, self.P, self.r,
-                                     np.ascontiguousarray(tracks, dtype=np.int64),
-                                     np.ascontiguousarray(z, dtype=np.float64))
+            self._ext.partial_update(
+                self.x,
+                self.P,
+                self.r,
+                np.ascontiguousarray(tracks, dtype=np.int64),
+                np.ascontiguousarray(z, dtype=np.float64),
+            )
             return
         # all tracks at once with a zero gain for the others (x + 0 y = x, P - 0 P = P
         # exactly): cheaper than gathering and scattering the chosen tracks' states
@@ -215,8 +232,9 @@ class KalmanBank:
         self.x += K[:, :, None] * y  # x = x + K y
         P -= K[:, None] * P[0]  # P = (I - K H) P
 
-    def _corrected(self, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> tuple[
-            np.ndarray, np.ndarray, np.ndarray]:
+    def _corrected(
+        self, x: np.ndarray, P: np.ndarray, z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         K = P[:, 0] / (P[0, 0] + self.r)  # K = P H' / S, S = H P H' + R; (n, K)
         y = z - x[0]  # y = z - H x
         x = x + K[:, :, None] * y  # x = x + K y

@@ -98,8 +98,11 @@ class LabelResult:
     @property
     def labeled_fraction(self) -> np.ndarray:
         """(T,) fraction of frames in which each slot is labeled."""
-        return (self.assigned >= 0).mean(axis=0) if self.sequence.n_frames else \
-            np.zeros(len(self.names))
+        return (
+            (self.assigned >= 0).mean(axis=0)
+            if self.sequence.n_frames
+            else np.zeros(len(self.names))
+        )
 
     @property
     def rf_instances(self) -> np.ndarray:
@@ -178,7 +181,7 @@ class LabelResult:
         # per marker of the templates given), then the unlabeled points
         T = len(self.names) + len(self.left_out)
         pos = np.full((F, T + len(extra), 3), np.nan)
-        pos[:, :len(self.names)] = self.positions
+        pos[:, : len(self.names)] = self.positions
         pos[frame_of[free], T + col_of] = seq.points[free]
         labels = _unique_names(self.names + self.left_out + extra)
         if like is not None:
@@ -187,10 +190,15 @@ class LabelResult:
             out.residuals = None
             out.filled = np.zeros(pos.shape[:2], dtype=bool)
             return out
-        return Trial(pos, labels, rate=seq.rate, units=seq.units,
-                     first_frame=seq.first_frame, log=list(seq.log),
-                     source={k: v for k, v in seq.source.items()
-                             if k not in ("channel", "labels")})
+        return Trial(
+            pos,
+            labels,
+            rate=seq.rate,
+            units=seq.units,
+            first_frame=seq.first_frame,
+            log=list(seq.log),
+            source={k: v for k, v in seq.source.items() if k not in ("channel", "labels")},
+        )
 
 
 def _is_star(name: str) -> bool:
@@ -242,8 +250,9 @@ def scaled_template(template: Template, units: str) -> Template:
     return out
 
 
-def check_links(assigned: np.ndarray, points: np.ndarray, link: np.ndarray,
-                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, int]:
+def check_links(
+    assigned: np.ndarray, points: np.ndarray, link: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, int]:
     """Unlabel, frame by frame, the markers in most out-of-range links until none is left.
 
     Returns the repaired copy of ``assigned`` (F, T) and the number of labels dropped.
@@ -290,8 +299,7 @@ def drop_short_runs(assigned: np.ndarray, min_run: int) -> tuple[np.ndarray, int
     return out, int(dropped)
 
 
-def carry_relabel(assigned: np.ndarray, frame: int,
-                  moves: Sequence[tuple[int, int, int]]) -> None:
+def carry_relabel(assigned: np.ndarray, frame: int, moves: Sequence[tuple[int, int, int]]) -> None:
     """Carry a relabeling found at ``frame`` back, in place: the points tracked as slot
     ``a`` from frame ``first`` on are slot ``b``, for each ``(a, b, first)`` of
     ``moves``."""
@@ -335,8 +343,8 @@ def drop_unconfirmed(assigned: np.ndarray, confirmed: np.ndarray) -> tuple[np.nd
             continue
         gaps = np.flatnonzero(out[:f, s] < 0)
         if gaps.size:
-            dropped += int(np.count_nonzero(out[:gaps[-1], s] >= 0))
-            out[:gaps[-1], s] = -1
+            dropped += int(np.count_nonzero(out[: gaps[-1], s] >= 0))
+            out[: gaps[-1], s] = -1
     return out, dropped
 
 
@@ -345,18 +353,29 @@ def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, 
     if isinstance(data, PointCloudSequence):
         return data, False
     if not isinstance(data, Trial):
-        raise MocapkitError(f"cannot label a {type(data).__name__}; give a Trial or a "
-                            "PointCloudSequence")
+        raise MocapkitError(
+            f"cannot label a {type(data).__name__}; give a Trial or a PointCloudSequence"
+        )
     seq = PointCloudSequence.from_trial(data)
     seq.source["path"] = data.source.get("path")
     return seq, data.source.get("format") != "pointcloud"
 
 
-def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
-          instances: int | Sequence[int] = 1, *, backward: bool = True, repair: bool = True,
-          fragments: bool | None = None, progress: bool = False,
-          learn_reference: bool = True, adapt: bool | None = None,
-          calibrate: bool | None = None, relearn: bool = True, **options) -> LabelResult:
+def label(
+    data: Trial | PointCloudSequence,
+    templates: Sequence[Template],
+    instances: int | Sequence[int] = 1,
+    *,
+    backward: bool = True,
+    repair: bool = True,
+    fragments: bool | None = None,
+    progress: bool = False,
+    learn_reference: bool = True,
+    adapt: bool | None = None,
+    calibrate: bool | None = None,
+    relearn: bool = True,
+    **options,
+) -> LabelResult:
     """Label a whole trial.
 
     Parameters
@@ -427,20 +446,33 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
     templates = [scaled_template(t, seq.units) for t in templates]
     for t in templates:
         if not t.links and not has_reference(t):
-            raise MocapkitError(f"template {t.name!r} has neither links nor a reference "
-                                "pose: labeling needs its geometry (build one from a "
-                                "labeled or static trial: mocapkit template build TRIAL "
-                                "--links FILE)", seq.source.get("path"))
+            raise MocapkitError(
+                f"template {t.name!r} has neither links nor a reference "
+                "pose: labeling needs its geometry (build one from a "
+                "labeled or static trial: mocapkit template build TRIAL "
+                "--links FILE)",
+                seq.source.get("path"),
+            )
     fragments = fragmented if fragments is None else fragments
     counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
     if calibrate is None and can_calibrate(templates, counts):
         # label as the template says; a template from elsewhere labels little (and one
         # whose ranges identify no probe frame at all is not worth trying): calibrate
         calibrate = True if fit_share(seq, templates[0]) == 0 else None
+
     def run(tpls, adapt=adapt) -> LabelResult:
-        return _label_with_ranges(seq, tpls, instances, backward=backward, repair=repair,
-                                  fragments=fragments, progress=progress, options=options,
-                                  learn_reference=learn_reference, adapt=adapt)
+        return _label_with_ranges(
+            seq,
+            tpls,
+            instances,
+            backward=backward,
+            repair=repair,
+            fragments=fragments,
+            progress=progress,
+            options=options,
+            learn_reference=learn_reference,
+            adapt=adapt,
+        )
 
     if calibrate is None and can_calibrate(templates, counts):
         first = run(templates)
@@ -449,8 +481,10 @@ def label(data: Trial | PointCloudSequence, templates: Sequence[Template],
         calibrate = True
     if calibrate:
         if not can_calibrate(templates, counts):
-            raise MocapkitError("calibration labels one subject with one template that "
-                                "has a reference pose", seq.source.get("path"))
+            raise MocapkitError(
+                "calibration labels one subject with one template that has a reference pose",
+                seq.source.get("path"),
+            )
         first = label_by_reference(seq, templates[0], fragments=fragments)
         return _relabeled(run, first) if relearn else first
     first = run(templates)
@@ -465,8 +499,9 @@ def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
     bench_label_transfer (c) shuffle, mean of 10 captures: 94.3 -> 96.1 % right,
     0.25 -> 0.30 % wrong)."""
     mm = unit_scale(first.sequence.units) / 1000.0
-    wide, n_widened, n_measured = widened(first.templates, counts, first.instances,
-                                          first.positions, mm=mm)
+    wide, n_widened, n_measured = widened(
+        first.templates, counts, first.instances, first.positions, mm=mm
+    )
     info = {"links_widened": n_widened, "links": n_measured}
     if n_widened == 0 or n_widened < RELEARN_SHARE * n_measured:
         first.stats["relearned"] = info
@@ -489,8 +524,11 @@ def _relabeled(run, first: LabelResult) -> LabelResult:
     # too many wrong labels to learn from: its template spreads them (CMU subjects on
     # bench_label_transfer (d): 34-52 % right but 1.8-2.5 -> 4.3-4.5 % wrong)
     share = labeled_share(first)
-    learned = None if share < KEEP_SHARE else learned_template(
-        template, first.positions, seq.rate, seq.units)
+    learned = (
+        None
+        if share < KEEP_SHARE
+        else learned_template(template, first.positions, seq.rate, seq.units)
+    )
     if learned is None:
         first.stats["relabeled"] = {"learned_markers": 0, "first_share": share}
         return first
@@ -498,12 +536,12 @@ def _relabeled(run, first: LabelResult) -> LabelResult:
     # second's slots are the learned template's markers: first's, less those unlearned
     assigned = np.full_like(first.assigned, -1)
     assigned[:, [template.index(m) for m in learned.marker_names]] = second.assigned
-    return _merged(first, second, assigned, {"learned_markers": learned.n_markers},
-                   "relabeled")
+    return _merged(first, second, assigned, {"learned_markers": learned.n_markers}, "relabeled")
 
 
-def _merged(first: LabelResult, second: LabelResult, second_assigned: np.ndarray,
-            info: dict, key: str) -> LabelResult:
+def _merged(
+    first: LabelResult, second: LabelResult, second_assigned: np.ndarray, info: dict, key: str
+) -> LabelResult:
     """``first`` with its labels merged with ``second``'s (given as ``first``'s slots),
     or ``first`` as it is when their conflicts take away more labels than the second
     adds: a second labeling that disagrees that much is no better evidence (on the
@@ -511,20 +549,41 @@ def _merged(first: LabelResult, second: LabelResult, second_assigned: np.ndarray
     seq = first.sequence
     merged, conflicts = merge_assigned(first.assigned, second_assigned)
     n_first, n_merged = int((first.labels >= 0).sum()), int((merged >= 0).sum())
-    info = {**info, "conflicts": conflicts, "first_labeled": n_first,
-            "second_labeled": int((second.labels >= 0).sum()), "merged_labeled": n_merged,
-            "kept": "merged" if n_merged > n_first else "first"}
-    out = first if n_merged <= n_first else dataclasses.replace(
-        first, labels=_labels_of(merged, len(seq.points)),
-        seconds=first.seconds + second.seconds, stats=dict(first.stats))
+    info = {
+        **info,
+        "conflicts": conflicts,
+        "first_labeled": n_first,
+        "second_labeled": int((second.labels >= 0).sum()),
+        "merged_labeled": n_merged,
+        "kept": "merged" if n_merged > n_first else "first",
+    }
+    out = (
+        first
+        if n_merged <= n_first
+        else dataclasses.replace(
+            first,
+            labels=_labels_of(merged, len(seq.points)),
+            seconds=first.seconds + second.seconds,
+            stats=dict(first.stats),
+        )
+    )
     out.stats[key] = info
     return out
 
 
-def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], instances, *,
-                       backward: bool, repair: bool, fragments: bool, progress: bool,
-                       learn_reference: bool, adapt: bool | None,
-                       options: dict) -> LabelResult:
+def _label_with_ranges(
+    seq: PointCloudSequence,
+    templates: list[Template],
+    instances,
+    *,
+    backward: bool,
+    repair: bool,
+    fragments: bool,
+    progress: bool,
+    learn_reference: bool,
+    adapt: bool | None,
+    options: dict,
+) -> LabelResult:
     """:func:`label` by the templates' link ranges: forward pass, repairs, backward pass,
     fragment votes and the final link check."""
     t0 = time.perf_counter()
@@ -539,7 +598,7 @@ def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], insta
     flags: list[list[str]] = []
     off = seq.offsets
     for f in _frames(range(seq.n_frames), progress, "forward"):
-        labels[off[f]:off[f + 1]] = fwd.push(seq.frame(f))
+        labels[off[f] : off[f + 1]] = fwd.push(seq.frame(f))
         flags.append(sorted(fwd.flags))
     stats = dict(fwd.stats)
     if learned:
@@ -555,8 +614,9 @@ def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], insta
             carry_relabel(assigned, f, moves)
         labels = _labels_of(assigned, len(seq.points))
     if fwd.released:
-        labels = _labels_of(drop_released(_assigned(labels, seq, T), fwd.released),
-                            len(seq.points))
+        labels = _labels_of(
+            drop_released(_assigned(labels, seq, T), fwd.released), len(seq.points)
+        )
     groups = [i.slots for i in fwd.instances]
     metre = unit_scale(seq.units)
     swap_jump = max(SWAP_ACCELERATION / seq.rate**2, 0.01) * metre
@@ -564,23 +624,23 @@ def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], insta
     if backward and repair:
         # undo exchanges first: the backward pass keeps the forward labels as given, and
         # an exchanged pair would reject the labels it carries back next to them
-        assigned, swaps = repair_swaps(_assigned(labels, seq, T), seq.points, groups,
-                                       jump=swap_jump)
+        assigned, swaps = repair_swaps(
+            _assigned(labels, seq, T), seq.points, groups, jump=swap_jump
+        )
         labels = _labels_of(assigned, len(seq.points))
     if backward:
         # Labels that no track carried for long (a wrong early identification, a ghost
         # taken for a frame) are dropped; the backward pass gives the frames back to the
         # long tracks they belong to.
         min_run = max(3, round(0.03 * seq.rate))
-        assigned, stats["short_runs_dropped"] = drop_short_runs(
-            _assigned(labels, seq, T), min_run)
+        assigned, stats["short_runs_dropped"] = drop_short_runs(_assigned(labels, seq, T), min_run)
         # before a check first agreed with a marker, its labels rest on one frame's
         # identification; those not continuous with the confirmed run are given back
-        assigned, stats["unconfirmed_dropped"] = drop_unconfirmed(assigned,
-                                                                  fwd.first_agreed)
+        assigned, stats["unconfirmed_dropped"] = drop_unconfirmed(assigned, fwd.first_agreed)
         labels = _labels_of(assigned, len(seq.points))
-        back = Labeler(templates, instances, rate=seq.rate, units=seq.units,
-                       **{**options, "identify": False})
+        back = Labeler(
+            templates, instances, rate=seq.rate, units=seq.units, **{**options, "identify": False}
+        )
         for f in _frames(range(seq.n_frames - 1, -1, -1), progress, "backward"):
             rows = slice(off[f], off[f + 1])
             labels[rows] = back.push(seq.frame(f), known=labels[rows])
@@ -594,25 +654,41 @@ def _label_with_ranges(seq: PointCloudSequence, templates: list[Template], insta
         jump = max(SPIKE_ACCELERATION / seq.rate**2, 0.01) * metre
         assigned, spikes = drop_spikes(assigned, seq.points, jump=jump)
         assigned, stats["shape_exchanged"] = repair_by_shape(
-            assigned, seq.points, fwd.link, floor=SHAPE_FLOOR * metre / 1000.0,
-            reference=_slot_reference(fwd))
+            assigned,
+            seq.points,
+            fwd.link,
+            floor=SHAPE_FLOOR * metre / 1000.0,
+            reference=_slot_reference(fwd),
+        )
     labels = _labels_of(assigned, len(seq.points))
     if fragments and "channel" in seq.source:
         frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
         frag = fragment_ids(seq.source["channel"], frame_of)
         labels, splits = vote_fragments(labels, frag, frame_of)
         assigned = _assigned(labels, seq, T)
-    assigned, stats["final_link_drops"] = check_links(assigned, seq.points, fwd.link,
-                                                      fwd.link_lo, fwd.link_hi)
+    assigned, stats["final_link_drops"] = check_links(
+        assigned, seq.points, fwd.link, fwd.link_lo, fwd.link_hi
+    )
     labels = _labels_of(assigned, len(seq.points))
     seconds = time.perf_counter() - t0
     left_out = []  # "Name:" prefixed as the slots of each instance are
-    for inst, prefix in zip(fwd.instances, instance_names(templates, fwd.counts),
-                            strict=True):
+    for inst, prefix in zip(fwd.instances, instance_names(templates, fwd.counts), strict=True):
         for m in templates[inst.template].extra.get("adapted", {}).get("left_out", []):
             left_out.append(f"{prefix}:{m}" if prefix else m)
-    return LabelResult(fwd.names, groups, seq, labels, flags, swaps, spikes, splits,
-                       seconds, stats, templates, left_out)
+    return LabelResult(
+        fwd.names,
+        groups,
+        seq,
+        labels,
+        flags,
+        swaps,
+        spikes,
+        splits,
+        seconds,
+        stats,
+        templates,
+        left_out,
+    )
 
 
 def _slot_reference(labeler: Labeler) -> np.ndarray:

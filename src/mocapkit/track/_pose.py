@@ -98,8 +98,9 @@ class Partners:
         return 1.0 / (np.nan_to_num(self.spread, nan=np.inf) + self.mm) ** 2
 
     @classmethod
-    def from_reference(cls, reference: np.ndarray, k: int,
-                       segments: list[list[int]] | None = None) -> Partners:
+    def from_reference(
+        cls, reference: np.ndarray, k: int, segments: list[list[int]] | None = None
+    ) -> Partners:
         """The ``k`` nearest markers in the reference pose, at their reference distance.
 
         With ``segments`` (marker indices riding on one body), a marker's segment mates
@@ -113,12 +114,10 @@ class Partners:
             index, joint = _segment_first(reference, index, segments, k)
         d = _partner_distances(reference[None], index)[0]
         tol = np.where(joint, JOINT_MM * mm + JOINT_REL * d, REF_MM * mm + REF_REL * d)
-        return cls(index, d - tol, d + tol, mm,
-                   np.where(joint, JOINT_REL * d, 0.0))
+        return cls(index, d - tol, d + tol, mm, np.where(joint, JOINT_REL * d, 0.0))
 
     @classmethod
-    def learned(cls, positions: np.ndarray, k: int, fallback: Partners,
-                mm: float) -> Partners:
+    def learned(cls, positions: np.ndarray, k: int, fallback: Partners, mm: float) -> Partners:
         """The ``k`` markers whose distance to each varied least over labeled frames
         (F, M, 3), with the range it spanned; ``fallback`` rows for markers seen in too
         few frames."""
@@ -130,7 +129,7 @@ class Partners:
         hi = np.full((M, k), np.nan)
         spread_seen = np.full((M, k), np.nan)
         for i in range(M):
-            d = np.linalg.norm(x - x[:, i:i + 1], axis=2)  # (F, M)
+            d = np.linalg.norm(x - x[:, i : i + 1], axis=2)  # (F, M)
             seen = np.isfinite(d)
             n = seen.sum(axis=0)
             q = np.full((2, M), np.nan)
@@ -139,26 +138,31 @@ class Partners:
             if enough.sum() < 2:
                 continue
             q[:, enough] = np.nanpercentile(
-                d[:, enough], [LEARNED_PERCENTILE, 100 - LEARNED_PERCENTILE], axis=0)
+                d[:, enough], [LEARNED_PERCENTILE, 100 - LEARNED_PERCENTILE], axis=0
+            )
             # absolute spread: a far marker varies little relative to its distance, yet
             # says little of where this one is; ties go to the nearer partner
             spread = np.where(enough, (q[1] - q[0]) + 0.02 * q[1], np.inf)
             order = np.argsort(spread)[:k]
             order = order[np.isfinite(spread[order])]
-            index[i, :order.size] = order
+            index[i, : order.size] = order
             tol = LEARNED_MM * mm + LEARNED_REL * q[1, order]
-            lo[i, :order.size] = q[0, order] - tol
-            hi[i, :order.size] = q[1, order] + tol
-            spread_seen[i, :order.size] = q[1, order] - q[0, order]
+            lo[i, : order.size] = q[0, order] - tol
+            hi[i, : order.size] = q[1, order] + tol
+            spread_seen[i, : order.size] = q[1, order] - q[0, order]
         weak = (index >= 0).sum(axis=1) < 2
-        index[weak], lo[weak], hi[weak] = (fallback.index[weak], fallback.lo[weak],
-                                           fallback.hi[weak])
+        index[weak], lo[weak], hi[weak] = (
+            fallback.index[weak],
+            fallback.lo[weak],
+            fallback.hi[weak],
+        )
         spread_seen[weak] = 0.0
         return cls(index, lo, hi, mm, spread_seen)
 
 
-def _segment_first(reference: np.ndarray, nearest: np.ndarray,
-                   segments: list[list[int]], k: int) -> tuple[np.ndarray, np.ndarray]:
+def _segment_first(
+    reference: np.ndarray, nearest: np.ndarray, segments: list[list[int]], k: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Partners (M, k) with each marker's segment mates first, then its nearest others,
     and (M, k) whether each partner is across a joint (not a mate)."""
     M = len(reference)
@@ -174,10 +178,10 @@ def _segment_first(reference: np.ndarray, nearest: np.ndarray,
             continue
         d = np.linalg.norm(reference[mates[i]] - reference[i], axis=1)
         own = [mates[i][j] for j in np.argsort(d)][:k]
-        rest = [int(j) for j in nearest[i] if j >= 0 and j not in own][:k - len(own)]
+        rest = [int(j) for j in nearest[i] if j >= 0 and j not in own][: k - len(own)]
         row = own + rest
-        index[i, :len(row)] = row
-        joint[i, len(own):len(row)] = True
+        index[i, : len(row)] = row
+        joint[i, len(own) : len(row)] = True
     return index, joint
 
 
@@ -255,21 +259,26 @@ class _Track:
         self.pos[f, ok] = points[idx[ok]]
         self.last[ok] = f
 
-    def predicted(self, markers: np.ndarray, now: np.ndarray, partners: Partners
-                  ) -> np.ndarray:
+    def predicted(self, markers: np.ndarray, now: np.ndarray, partners: Partners) -> np.ndarray:
         """(B, 3) where ``markers`` are now, by the rigid motion of their partners since
         each was last seen (NaN where not seen yet or fewer than three partners)."""
         out = np.full((len(markers), 3), np.nan)
         seen = self.last[markers] >= 0
         if seen.any():
             then = self.pos[self.last[markers[seen]]]
-            out[seen] = predict_from_partners(markers[seen], then, now, partners.index,
-                                              partners.weight)
+            out[seen] = predict_from_partners(
+                markers[seen], then, now, partners.index, partners.weight
+            )
         return out
 
 
-def predict_from_partners(markers: np.ndarray, then: np.ndarray, now: np.ndarray,
-                          index: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
+def predict_from_partners(
+    markers: np.ndarray,
+    then: np.ndarray,
+    now: np.ndarray,
+    index: np.ndarray,
+    weight: np.ndarray | None = None,
+) -> np.ndarray:
     """(B, 3) where each marker is now, by the rigid motion of its partners from
     ``then`` (B, M, 3: a pose in which that marker was seen) to ``now`` (M, 3); NaN where
     fewer than three partners are in both. ``weight`` (M, K) weighs each partner in the
@@ -302,8 +311,9 @@ def predict_from_partners(markers: np.ndarray, then: np.ndarray, now: np.ndarray
     return out
 
 
-def _tracked(p1: np.ndarray, p2: np.ndarray, points: np.ndarray, gate: float,
-             partners: Partners) -> np.ndarray:
+def _tracked(
+    p1: np.ndarray, p2: np.ndarray, points: np.ndarray, gate: float, partners: Partners
+) -> np.ndarray:
     """(M,) point of each marker seen in the frame before (``p1``), one-to-one, within
     ``gate`` of its prediction: constant velocity where it was seen in the frame before
     that too (``p2``), else where its partners' rigid motion since ``p1`` carries it (a
@@ -320,8 +330,9 @@ def _tracked(p1: np.ndarray, p2: np.ndarray, points: np.ndarray, gate: float,
     rest = np.flatnonzero(seen & ~moving)
     if rest.size:
         now = _pose_of(idx, points)
-        pred = predict_from_partners(rest, np.broadcast_to(p1, (rest.size, M, 3)), now,
-                                     partners.index, partners.weight)
+        pred = predict_from_partners(
+            rest, np.broadcast_to(p1, (rest.size, M, 3)), now, partners.index, partners.weight
+        )
         # no partner moved yet (the first frames): where it was
         pred = np.where(np.isfinite(pred).all(axis=1)[:, None], pred, p1[rest])
         free = np.ones(len(points), dtype=bool)
@@ -333,8 +344,9 @@ def _tracked(p1: np.ndarray, p2: np.ndarray, points: np.ndarray, gate: float,
     return idx
 
 
-def _self_agreement(now: np.ndarray, partners: Partners, before: np.ndarray | None,
-                    step_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _self_agreement(
+    now: np.ndarray, partners: Partners, before: np.ndarray | None, step_mm: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(M,) partners agreeing with each labeled marker of ``now`` (M, 3), summed
     disagreement, and partners known. A partner agrees when the distance is in its range
     and, where both were labeled in the frame ``before`` (M, 3), changed by at most
@@ -343,8 +355,7 @@ def _self_agreement(now: np.ndarray, partners: Partners, before: np.ndarray | No
     nb = np.where(partners.index >= 0, partners.index, 0)
     d = np.linalg.norm(now[nb] - now[:, None], axis=2)  # (M, K)
     known = (partners.index >= 0) & np.isfinite(d)
-    off = np.where(known, np.maximum(partners.lo - d, 0.0) + np.maximum(d - partners.hi, 0.0),
-                   0.0)
+    off = np.where(known, np.maximum(partners.lo - d, 0.0) + np.maximum(d - partners.hi, 0.0), 0.0)
     # a labeled marker is given the benefit of the doubt: a range exceeded by a little
     # (a pose the ranges did not see) is no disagreement
     off = np.maximum(off - (SLACK_MM * partners.mm + SLACK_REL * d), 0.0)
@@ -355,13 +366,17 @@ def _self_agreement(now: np.ndarray, partners: Partners, before: np.ndarray | No
     return (known & (off == 0)).sum(axis=1), off.sum(axis=1), known.sum(axis=1)
 
 
-def _drop_disagreeing(idx: np.ndarray, points: np.ndarray, partners: Partners,
-                      before: np.ndarray | None = None, step_mm: float = 0.0) -> None:
+def _drop_disagreeing(
+    idx: np.ndarray,
+    points: np.ndarray,
+    partners: Partners,
+    before: np.ndarray | None = None,
+    step_mm: float = 0.0,
+) -> None:
     """Unlabel, in place, markers most of whose known partners disagree with them
     (a ghost or a neighbour's point taken), worst first, until none is left."""
     for _ in range(len(idx)):
-        agree, off, known = _self_agreement(_pose_of(idx, points), partners, before,
-                                            step_mm)
+        agree, off, known = _self_agreement(_pose_of(idx, points), partners, before, step_mm)
         bad = (idx >= 0) & (known >= 2) & (2 * agree < known)
         if not bad.any():
             return
@@ -383,8 +398,15 @@ def _adopt(idx: np.ndarray, hint: np.ndarray) -> None:
     idx[take] = hint[take]
 
 
-def _reacquire(idx: np.ndarray, points: np.ndarray, partners: Partners,
-               hint: np.ndarray, track: _Track, reach: float, f: int) -> None:
+def _reacquire(
+    idx: np.ndarray,
+    points: np.ndarray,
+    partners: Partners,
+    hint: np.ndarray,
+    track: _Track,
+    reach: float,
+    f: int,
+) -> None:
     """Label, in place, lost markers by their distances to their labeled partners.
 
     Rounds of a one-to-one assignment of lost markers to free points that enough partners
@@ -409,8 +431,7 @@ def _reacquire(idx: np.ndarray, points: np.ndarray, partners: Partners,
             # blind ones last: markers not seen for a while (or never in this pass)
             recent = (track.last[lost] >= 0) & (np.abs(f - track.last[lost]) <= RECENT)
             blind = ~has & ~recent
-            cost = _reacquire_cost(lost, cand, points, now, pred, blind, partners, hint,
-                                   np.inf)
+            cost = _reacquire_cost(lost, cand, points, now, pred, blind, partners, hint, np.inf)
             if not np.isfinite(cost).any():
                 return
         big = np.where(np.isfinite(cost), cost, 1e9)
@@ -421,9 +442,17 @@ def _reacquire(idx: np.ndarray, points: np.ndarray, partners: Partners,
         idx[lost[rows[hit]]] = cand[cols[hit]]
 
 
-def _reacquire_cost(lost: np.ndarray, cand: np.ndarray, points: np.ndarray,
-                    now: np.ndarray, pred: np.ndarray, allowed: np.ndarray,
-                    partners: Partners, hint: np.ndarray, reach: float) -> np.ndarray:
+def _reacquire_cost(
+    lost: np.ndarray,
+    cand: np.ndarray,
+    points: np.ndarray,
+    now: np.ndarray,
+    pred: np.ndarray,
+    allowed: np.ndarray,
+    partners: Partners,
+    hint: np.ndarray,
+    reach: float,
+) -> np.ndarray:
     """(L, C) cost of giving lost marker l candidate point c (inf where not allowed): the
     summed disagreement with its labeled partners (:func:`agreement`, all markers at once)
     and a little for each partner that does not agree."""
@@ -449,8 +478,17 @@ def _reacquire_cost(lost: np.ndarray, cand: np.ndarray, points: np.ndarray,
     return np.where(ok, total + 1.0 / (1.0 + agree) + bonus, np.inf)
 
 
-def _step(track: _Track, f: int, prev: int, prev2: int, points: np.ndarray,
-          partners: Partners, gate: float, reach: float, hint: np.ndarray) -> np.ndarray:
+def _step(
+    track: _Track,
+    f: int,
+    prev: int,
+    prev2: int,
+    points: np.ndarray,
+    partners: Partners,
+    gate: float,
+    reach: float,
+    hint: np.ndarray,
+) -> np.ndarray:
     """Label frame ``f`` from frames ``prev`` and ``prev2`` (the frames before it in the
     pass's direction; -1 when there is none); ``hint`` (M,) proposes points (a
     registration, an earlier pass) that the partners must confirm."""
@@ -470,16 +508,18 @@ def _step(track: _Track, f: int, prev: int, prev2: int, points: np.ndarray,
     return idx
 
 
-def _registrations(seq: PointCloudSequence, reference: np.ndarray, spacing: float,
-                   opt: PoseOptions) -> tuple[list[int], np.ndarray]:
+def _registrations(
+    seq: PointCloudSequence, reference: np.ndarray, spacing: float, opt: PoseOptions
+) -> tuple[list[int], np.ndarray]:
     """Register the reference pose in frames spread over the trial, keeping the markers
     that keep their distances to their reference neighbours.
 
     Returns the registered frames, most markers kept first, and (F, M) the kept point of
     each marker in each registered frame (-1 elsewhere).
     """
-    frames = np.unique(np.linspace(0, seq.n_frames - 1, min(opt.start_frames, seq.n_frames))
-                       .round().astype(int))
+    frames = np.unique(
+        np.linspace(0, seq.n_frames - 1, min(opt.start_frames, seq.n_frames)).round().astype(int)
+    )
     ok = np.isfinite(reference).all(axis=1)
     ref = reference[ok]
     starts = headings(up_axis(ref))
@@ -511,8 +551,14 @@ def _starts(ranked: list[int], n_frames: int, count: int) -> list[int]:
     return out
 
 
-def _pass(seq: PointCloudSequence, start: int, hints: np.ndarray, partners: Partners,
-          gate: float, reach: float | None = None) -> _Track:
+def _pass(
+    seq: PointCloudSequence,
+    start: int,
+    hints: np.ndarray,
+    partners: Partners,
+    gate: float,
+    reach: float | None = None,
+) -> _Track:
     """One labeling pass from ``start``, forward then backward; ``hints`` (F, M) point
     proposals (``hints[start]`` starts it)."""
     reach = 1.2 * gate if reach is None else reach
@@ -531,8 +577,7 @@ def _pass(seq: PointCloudSequence, start: int, hints: np.ndarray, partners: Part
             prev, prev2 = f - step, f - 2 * step
             prev2 = prev2 if 0 <= prev2 < seq.n_frames else -1
             pts = seq.frame(f)
-            track.set(f, _step(track, f, prev, prev2, pts, partners, gate, reach, hints[f]),
-                      pts)
+            track.set(f, _step(track, f, prev, prev2, pts, partners, gate, reach, hints[f]), pts)
     return track
 
 
@@ -542,14 +587,13 @@ def _handedness(pose: np.ndarray, a: int, b: int, c: int, d: int) -> np.ndarray:
     return np.sign(np.einsum("...i,...i->...", np.cross(ab, ac), ad))
 
 
-def _witnesses(reference: np.ndarray, a: int, b: int, near: np.ndarray
-               ) -> tuple[int, int] | None:
+def _witnesses(reference: np.ndarray, a: int, b: int, near: np.ndarray) -> tuple[int, int] | None:
     """The two markers among ``near`` that make the most solid tetrahedron with the pair
     in the reference pose (the pair's handedness is read against them), or None."""
     best, pair = 0.25, None  # flatter than this, noise flips the sign
     ref = reference
     for i, c in enumerate(near):
-        for d in near[i + 1:]:
+        for d in near[i + 1 :]:
             if {int(c), int(d)} & {a, b}:
                 continue
             e = [ref[b] - ref[a], ref[c] - ref[a], ref[d] - ref[a]]
@@ -565,8 +609,9 @@ def _witnesses(reference: np.ndarray, a: int, b: int, near: np.ndarray
 def _rigid_partners(partners: Partners, m: int) -> np.ndarray:
     """Partners of ``m`` whose learned distance range is no wider than a rigid body's."""
     width = partners.hi[m] - partners.lo[m]
-    rigid = (partners.index[m] >= 0) & (width <= RIGID_WIDTH_MM * partners.mm
-                                        + 2 * LEARNED_REL * partners.hi[m])
+    rigid = (partners.index[m] >= 0) & (
+        width <= RIGID_WIDTH_MM * partners.mm + 2 * LEARNED_REL * partners.hi[m]
+    )
     return partners.index[m][rigid]
 
 
@@ -603,9 +648,16 @@ def unmirror(track: _Track, reference: np.ndarray, partners: Partners) -> int:
     return swapped
 
 
-def _passes(seq: PointCloudSequence, reference: np.ndarray, start: int, hints: np.ndarray,
-            prior: Partners, spacing: float, opt: PoseOptions, stats: dict
-            ) -> tuple[_Track, Partners]:
+def _passes(
+    seq: PointCloudSequence,
+    reference: np.ndarray,
+    start: int,
+    hints: np.ndarray,
+    prior: Partners,
+    spacing: float,
+    opt: PoseOptions,
+    stats: dict,
+) -> tuple[_Track, Partners]:
     """Label, calibrate, relabel from one starting frame: ``opt.passes`` passes, each
     after the first with partners and ranges learned from the one before."""
     partners, track = prior, None
@@ -621,9 +673,12 @@ def _passes(seq: PointCloudSequence, reference: np.ndarray, start: int, hints: n
     return track, partners
 
 
-def label_by_pose(seq: PointCloudSequence, reference: np.ndarray,
-                  options: PoseOptions | None = None,
-                  segments: list[list[int]] | None = None) -> PoseResult:
+def label_by_pose(
+    seq: PointCloudSequence,
+    reference: np.ndarray,
+    options: PoseOptions | None = None,
+    segments: list[list[int]] | None = None,
+) -> PoseResult:
     """Label one marker set in every frame from its reference pose.
 
     Parameters
@@ -646,8 +701,10 @@ def label_by_pose(seq: PointCloudSequence, reference: np.ndarray,
     ranked, hints = _registrations(seq, reference, spacing, opt)
     prior = Partners.from_reference(reference, opt.partners, segments)
     starts = _starts(ranked, seq.n_frames, opt.starts)
-    stats: dict = {"start_frames": starts,
-                   "start_found": [int((hints[f] >= 0).sum()) for f in starts]}
+    stats: dict = {
+        "start_frames": starts,
+        "start_found": [int((hints[f] >= 0).sum()) for f in starts],
+    }
     runs = [_passes(seq, reference, f, hints, prior, spacing, opt, stats) for f in starts]
     point = runs[0][0].point
     for track, _ in runs[1:]:  # independent starts must agree

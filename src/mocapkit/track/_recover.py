@@ -42,8 +42,9 @@ def _median0(a: np.ndarray) -> np.ndarray:
     return (srt[k // 2 - 1] + srt[k // 2]) / 2.0
 
 
-def _clear_pairs(slots: np.ndarray, points: np.ndarray, dist: np.ndarray,
-                 ratio: float = 0.5) -> list[tuple[int, int]]:
+def _clear_pairs(
+    slots: np.ndarray, points: np.ndarray, dist: np.ndarray, ratio: float = 0.5
+) -> list[tuple[int, int]]:
     """Candidate (slot, point) pairs with distances: keep those where the point is the
     slot's only or clearly nearest candidate and the slot the point's (``ratio``)."""
     out = []
@@ -82,8 +83,13 @@ class Recovery:
                 continue
             allowed = free.copy()
             allowed[mine[mine >= 0]] = True
-            res = _identify(pts, [self.templates[inst.template]], instances=1,
-                            candidates=allowed, **self.identify_options)
+            res = _identify(
+                pts,
+                [self.templates[inst.template]],
+                instances=1,
+                candidates=allowed,
+                **self.identify_options,
+            )
             self.stats["verified"] = self.stats.get("verified", 0) + 1
             if not res.instances:
                 continue
@@ -95,16 +101,22 @@ class Recovery:
             self.first_agreed[ok[self.first_agreed[ok] < 0]] = self.frame
             owner = {int(p): j for j, p in enumerate(mine) if p >= 0}
             # (j, k): the point tracked as marker j is marker k, says the identification
-            moves = {(int(inst.slots[owner[int(p)]]), int(inst.slots[k]))
-                     for k, p in enumerate(idx) if owner.get(int(p), k) != k}
+            moves = {
+                (int(inst.slots[owner[int(p)]]), int(inst.slots[k]))
+                for k, p in enumerate(idx)
+                if owner.get(int(p), k) != k
+            }
             # Only markers that no check confirmed since their track started are
             # relabeled, when two checks in a row see the same: one frame's
             # identification is less certain than a track it confirmed (the
             # near-symmetric wrist markers of a 50 Hz tennis serve: it keeps changing its
             # mind where the tracks are right). Doubts about confirmed tracks are ignored,
             # and do not bring checks closer (they would keep doing so).
-            votes = {(j, k): self._doubts.get((j, k), 0) + 1 for j, k in moves
-                     if self.agreements[j] == 0 and self.agreements[k] == 0}
+            votes = {
+                (j, k): self._doubts.get((j, k), 0) + 1
+                for j, k in moves
+                if self.agreements[j] == 0 and self.agreements[k] == 0
+            }
             sure = {m for m, n in votes.items() if n >= 2}
             self.agreements[ok] += 1
             if sure:
@@ -125,11 +137,15 @@ class Recovery:
         one frame's identification is the least certain labeling there is)."""
         if self._verify_period > 0:
             self._verify_wait = min(self.max_wait, self._verify_period)
-            self._next_verify = min(self._next_verify, self.frame + self._verify_wait) \
-                if self._next_verify > self.frame else self.frame + self._verify_wait
+            self._next_verify = (
+                min(self._next_verify, self.frame + self._verify_wait)
+                if self._next_verify > self.frame
+                else self.frame + self._verify_wait
+            )
 
-    def _relabel(self, inst, idx: np.ndarray, confirmed: set[tuple[int, int]],
-                 assigned: np.ndarray) -> None:
+    def _relabel(
+        self, inst, idx: np.ndarray, confirmed: set[tuple[int, int]], assigned: np.ndarray
+    ) -> None:
         """Give the markers of confirmed disagreements, and every marker whose point they
         take, the identification's points ``idx`` (M,) from this frame on; a marker whose
         filter followed the point hands its state over, the others start afresh."""
@@ -151,8 +167,10 @@ class Recovery:
         # the labels were wrong from where the track picked up its point, and since the
         # last check that agreed with any of them
         since = int(self._agreed[group].max()) + 1
-        moves = tuple((int(a), int(b), max(int(f), since)) for a, b, f in zip(
-            src[handed], group[handed], began, strict=True))
+        moves = tuple(
+            (int(a), int(b), max(int(f), since))
+            for a, b, f in zip(src[handed], group[handed], began, strict=True)
+        )
         assigned[group] = new
         self.kf.copy_tracks(group[handed], src[handed])
         self.last[group[handed]], self.miss[group[handed]] = last, miss
@@ -184,8 +202,11 @@ class Recovery:
     def _estimate(self, s: int, assigned: np.ndarray, pts: np.ndarray) -> np.ndarray | None:
         """Where lost slot ``s`` should be: its last position moved as its labeled
         instance-mates moved since it was last seen."""
-        if self.snapshot is None or np.isnan(self.last[s]).any() or \
-                self.miss[s] > 4 * self.max_coast:
+        if (
+            self.snapshot is None
+            or np.isnan(self.last[s]).any()
+            or self.miss[s] > 4 * self.max_coast
+        ):
             return None  # moved as its mates only over short losses (no rotation model)
         # its link neighbours first (same body part), else the whole instance
         links = self.link[self._slot_links[s]]
@@ -290,8 +311,9 @@ class Recovery:
             inst.reid_wait = 1 if found else min(inst.reid_wait * 2, 5 * self.max_wait)
             inst.next_reid = self.frame + inst.reid_wait
 
-    def _anchored(self, k: int, assigned: np.ndarray, pts: np.ndarray, have: np.ndarray,
-                  missing: np.ndarray) -> bool:
+    def _anchored(
+        self, k: int, assigned: np.ndarray, pts: np.ndarray, have: np.ndarray, missing: np.ndarray
+    ) -> bool:
         """Identify instance ``k`` anchored on its labeled markers (``have`` (M,)) among
         the free points near them, for its ``missing`` (M,) markers. Whether any was
         found (``assigned`` gains them, in place)."""
@@ -301,18 +323,21 @@ class Recovery:
         lab = pts[assigned[slots[have]]]
         margin = self._margins[k]
         lo, hi = lab.min(axis=0) - margin, lab.max(axis=0) + margin
-        near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & \
-            ~self._contested(assigned, pts)
+        near = free & ((pts >= lo) & (pts <= hi)).all(axis=1) & ~self._contested(assigned, pts)
         if not near.any():
             return False
         self.flags.add("reid")
         self.stats["reid"] += 1
         anchor = np.where(have, assigned[slots], -1)
-        res = _identify(pts, [self.templates[inst.template]], instances=1,
-                        anchors=[(0, anchor)], candidates=near | ~free,
-                        **self.identify_options)
-        match = next((m for m in res.instances
-                      if np.shape(m.indices) == slots.shape), None)
+        res = _identify(
+            pts,
+            [self.templates[inst.template]],
+            instances=1,
+            anchors=[(0, anchor)],
+            candidates=near | ~free,
+            **self.identify_options,
+        )
+        match = next((m for m in res.instances if np.shape(m.indices) == slots.shape), None)
         if match is None:
             return False
         idx = np.asarray(match.indices, dtype=np.int64)
@@ -346,10 +371,18 @@ class Recovery:
             if (mine < 0).any():
                 held[mine[mine >= 0]] = True
         cand = self._free_mask(assigned, len(pts)) | held
-        res = _identify(pts, [self.templates[inst.template]], instances=1,
-                        candidates=cand, **self.identify_options)
-        idx = np.asarray(res.instances[0].indices, dtype=np.int64) if res.instances \
+        res = _identify(
+            pts,
+            [self.templates[inst.template]],
+            instances=1,
+            candidates=cand,
+            **self.identify_options,
+        )
+        idx = (
+            np.asarray(res.instances[0].indices, dtype=np.int64)
+            if res.instances
             else np.empty(0, dtype=np.int64)
+        )
         if idx.shape != slots.shape or (idx < 0).any():
             inst.unstick = None
             return False  # not the whole instance
@@ -361,12 +394,16 @@ class Recovery:
             return False
         inst.unstick = None
         mine = assigned[slots]
-        if all(int(p) in idx for p in mine[mine >= 0]) and \
-                all(owner.get(int(p), s) in slots for p, s in zip(idx, slots, strict=True)):
+        if all(int(p) in idx for p in mine[mine >= 0]) and all(
+            owner.get(int(p), s) in slots for p, s in zip(idx, slots, strict=True)
+        ):
             # its own points in another order: relabel (carried back to where the tracks
             # began by the batch labeler)
-            moves = {(owner[int(p)], int(s)) for p, s in zip(idx, slots, strict=True)
-                     if owner.get(int(p), s) != s}
+            moves = {
+                (owner[int(p)], int(s))
+                for p, s in zip(idx, slots, strict=True)
+                if owner.get(int(p), s) != s
+            }
             if moves:
                 self._relabel(inst, idx, moves, assigned)
         else:
@@ -397,8 +434,9 @@ class Recovery:
 
     def _search(self, assigned: np.ndarray, pts: np.ndarray) -> None:
         """Full identification of instances with no labeled marker left."""
-        gone = [k for k, inst in enumerate(self.instances)
-                if not (assigned[inst.slots] >= 0).any()]
+        gone = [
+            k for k, inst in enumerate(self.instances) if not (assigned[inst.slots] >= 0).any()
+        ]
         if not gone:
             return
         want: dict[int, list[int]] = {}
@@ -412,9 +450,13 @@ class Recovery:
         order = sorted(want)
         self.flags.add("identify")
         self.stats["identify"] += 1
-        res = _identify(pts, [self.templates[t] for t in order],
-                        instances=[len(want[t]) for t in order], candidates=free,
-                        **self.identify_options)
+        res = _identify(
+            pts,
+            [self.templates[t] for t in order],
+            instances=[len(want[t]) for t in order],
+            candidates=free,
+            **self.identify_options,
+        )
         got = {t: 0 for t in order}
         for match in sorted(res.instances, key=lambda m: (-m.n_found, m.residual)):
             t = order[match.template]
@@ -423,7 +465,8 @@ class Recovery:
             inst = self.instances[want[t][got[t]]]
             idx = np.asarray(match.indices, dtype=np.int64)
             if idx.shape != inst.slots.shape or np.count_nonzero(idx >= 0) < min(
-                    3, inst.slots.size):
+                3, inst.slots.size
+            ):
                 continue
             ok = idx >= 0
             ok[ok] = free[idx[ok]]
@@ -438,6 +481,5 @@ class Recovery:
             self._check_soon()
         for t in order:
             found = got[t] > 0
-            self._search_wait[t] = 1 if found else min(self._search_wait[t] * 2,
-                                                       self.max_wait)
+            self._search_wait[t] = 1 if found else min(self._search_wait[t] * 2, self.max_wait)
             self._next_search[t] = self.frame + self._search_wait[t]

@@ -65,9 +65,15 @@ def headings(axis: int, count: int = HEADINGS) -> np.ndarray:
     return np.array(out)
 
 
-def consistent(idx: np.ndarray, points: np.ndarray, reference: np.ndarray,
-               neighbours: np.ndarray, tol_mm: float, tol_rel: float,
-               need: int = 2) -> np.ndarray:
+def consistent(
+    idx: np.ndarray,
+    points: np.ndarray,
+    reference: np.ndarray,
+    neighbours: np.ndarray,
+    tol_mm: float,
+    tol_rel: float,
+    need: int = 2,
+) -> np.ndarray:
     """(M,) bool: markers whose assigned point keeps its distance to at least ``need`` of
     its assigned reference neighbours (M, K) within ``tol_mm + tol_rel * d``: a marker
     on a segment keeps its distances to the segment's other markers in every pose, a
@@ -95,8 +101,14 @@ def _initial_sigma2(x: np.ndarray, y: np.ndarray) -> float:
     return float(((y[:, None, :] - x[None, :, :]) ** 2).sum() / (3 * len(x) * len(y)))
 
 
-def rigid_cpd(x: np.ndarray, y: np.ndarray, *, iterations: int = RIGID_ITERATIONS,
-              w: float = OUTLIER_WEIGHT, scale: bool = False) -> tuple[np.ndarray, float]:
+def rigid_cpd(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    iterations: int = RIGID_ITERATIONS,
+    w: float = OUTLIER_WEIGHT,
+    scale: bool = False,
+) -> tuple[np.ndarray, float]:
     """Rigid CPD: ``y`` (M, 3) moved onto the point cloud ``x`` (N, 3), scaled too if
     ``scale`` (a template in the frame's units has the subject's size, or near it).
 
@@ -127,9 +139,16 @@ def rigid_cpd(x: np.ndarray, y: np.ndarray, *, iterations: int = RIGID_ITERATION
     return t, sigma2
 
 
-def nonrigid_cpd(x: np.ndarray, y: np.ndarray, sigma2: float, *,
-                 iterations: int = NONRIGID_ITERATIONS, w: float = OUTLIER_WEIGHT,
-                 beta: float | None = None, lam: float | None = None) -> np.ndarray:
+def nonrigid_cpd(
+    x: np.ndarray,
+    y: np.ndarray,
+    sigma2: float,
+    *,
+    iterations: int = NONRIGID_ITERATIONS,
+    w: float = OUTLIER_WEIGHT,
+    beta: float | None = None,
+    lam: float | None = None,
+) -> np.ndarray:
     """Non-rigid CPD: ``y`` (M, 3) bent smoothly onto ``x`` (N, 3), from ``sigma2``."""
     radius = np.sqrt(((y - y.mean(axis=0)) ** 2).sum(axis=1).mean())
     beta = SMOOTH_WIDTH * radius if beta is None else beta
@@ -149,8 +168,15 @@ def nonrigid_cpd(x: np.ndarray, y: np.ndarray, sigma2: float, *,
         wts = np.linalg.solve(lhs, rhs)
         t = y + g @ wts
         pt1 = p.sum(axis=0)
-        sigma2 = max(((pt1 * (x**2).sum(axis=1)).sum() - 2 * ((p @ x) * t).sum()
-                      + (p1 * (t**2).sum(axis=1)).sum()) / (3 * n_p), 1e-10)
+        sigma2 = max(
+            (
+                (pt1 * (x**2).sum(axis=1)).sum()
+                - 2 * ((p @ x) * t).sum()
+                + (p1 * (t**2).sum(axis=1)).sum()
+            )
+            / (3 * n_p),
+            1e-10,
+        )
     return t
 
 
@@ -167,8 +193,9 @@ def assign_nearest(moved: np.ndarray, points: np.ndarray, gate: float) -> np.nda
     return out
 
 
-def register(points: np.ndarray, reference: np.ndarray, gate: float, *,
-             starts: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+def register(
+    points: np.ndarray, reference: np.ndarray, gate: float, *, starts: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Find the reference pose's markers among a frame's points.
 
     Parameters
@@ -199,8 +226,9 @@ def register(points: np.ndarray, reference: np.ndarray, gate: float, *,
     return idx, res * size
 
 
-def _register_unit(points: np.ndarray, ref: np.ndarray, gate: float, starts: np.ndarray
-                   ) -> tuple[np.ndarray, float]:
+def _register_unit(
+    points: np.ndarray, ref: np.ndarray, gate: float, starts: np.ndarray
+) -> tuple[np.ndarray, float]:
     best = (-1, np.inf, None)
     centre = np.zeros(3)
     # every start briefly, the most promising ones to the end

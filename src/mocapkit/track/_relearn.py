@@ -61,9 +61,13 @@ def link_samples(positions: np.ndarray, slots: np.ndarray, template: Template) -
     return out
 
 
-def widened(templates: Sequence[Template], counts: Sequence[int],
-            instances: Sequence[np.ndarray], positions: np.ndarray,
-            mm: float = 1.0) -> tuple[list[Template], int, int]:
+def widened(
+    templates: Sequence[Template],
+    counts: Sequence[int],
+    instances: Sequence[np.ndarray],
+    positions: np.ndarray,
+    mm: float = 1.0,
+) -> tuple[list[Template], int, int]:
     """Templates whose link ranges also cover what a labeling measured.
 
     Parameters
@@ -124,8 +128,9 @@ def merge_assigned(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, i
     return out, int(clash.sum() + twice.sum())
 
 
-def learned_template(template: Template, positions: np.ndarray, rate: float,
-                     units: str) -> Template | None:
+def learned_template(
+    template: Template, positions: np.ndarray, rate: float, units: str
+) -> Template | None:
     """A template learned afresh from one subject's labeled positions (its links, ranges,
     rigid groups and reference pose of this motion), with ``template``'s marker order.
 
@@ -184,8 +189,7 @@ def _with_unlearned(learned: Template, template: Template) -> Template:
             if to_learned and d > NEAR_FACTOR * min(near):
                 continue
             slack = to_learned * (JOINT_MM * per_mm + JOINT_REL * link.max)
-            links.append(dataclasses.replace(link, min=link.min - slack,
-                                             max=link.max + slack))
+            links.append(dataclasses.replace(link, min=link.min - slack, max=link.max + slack))
         added.append(m)
     if not added:
         return learned
@@ -200,8 +204,14 @@ def _with_unlearned(learned: Template, template: Template) -> Template:
             if m in idx:
                 reference[i] = learned.reference[idx[m]]
     pairs = set()
-    links = [ln for ln in links if ln.a in order and ln.b in order
-             and not (ln.pair in pairs or pairs.add(ln.pair))]
-    return dataclasses.replace(learned, markers=[marker[m] for m in order],
-                               links=learned.links + links, reference=reference)
-
+    links = [
+        ln
+        for ln in links
+        if ln.a in order and ln.b in order and not (ln.pair in pairs or pairs.add(ln.pair))
+    ]
+    return dataclasses.replace(
+        learned,
+        markers=[marker[m] for m in order],
+        links=learned.links + links,
+        reference=reference,
+    )

@@ -33,8 +33,9 @@ def is_rigid(template: Template) -> bool:
     return bool(np.all(hi - lo <= RIGID_SPREAD * np.maximum(hi, 1e-12)))
 
 
-def learn_references(seq: PointCloudSequence, templates: Sequence[Template], *,
-                     n_frames: int = 300) -> tuple[list[Template], dict[str, int]]:
+def learn_references(
+    seq: PointCloudSequence, templates: Sequence[Template], *, n_frames: int = 300
+) -> tuple[list[Template], dict[str, int]]:
     """Give every rigid template without a reference pose one learned from the data.
 
     The poses come from :func:`mocapkit.identify.estimate_reference` (complete instances
@@ -72,8 +73,11 @@ def learn_references(seq: PointCloudSequence, templates: Sequence[Template], *,
                 out[k] = estimate_reference(seq, out[k], n_frames=n_frames)
             except MocapkitError:
                 continue
-    learned = {out[k].name: int(out[k].extra.get("reference_frames", 0))
-               for k in todo if out[k].reference is not None}
+    learned = {
+        out[k].name: int(out[k].extra.get("reference_frames", 0))
+        for k in todo
+        if out[k].reference is not None
+    }
     return out, learned
 
 
@@ -99,8 +103,12 @@ def tracking_links(template: Template) -> tuple[np.ndarray, np.ndarray, np.ndarr
     extra = []
     for group in template.rigid_groups:
         members = sorted(template.index(m) for m in group)
-        extra += [(a, b) for i, a in enumerate(members) for b in members[i + 1:]
-                  if (a, b) not in have and np.isfinite(ref[[a, b]]).all()]
+        extra += [
+            (a, b)
+            for i, a in enumerate(members)
+            for b in members[i + 1 :]
+            if (a, b) not in have and np.isfinite(ref[[a, b]]).all()
+        ]
     if not extra:
         return index, lo, hi
     pairs = np.array(extra, dtype=np.int64)
@@ -110,5 +118,4 @@ def tracking_links(template: Template) -> tuple[np.ndarray, np.ndarray, np.ndarr
         elo, ehi = np.maximum(d - tol, 0.0), d + tol
     else:
         elo, ehi = d * (1.0 - tol), d * (1.0 + tol)
-    return (np.concatenate([index, pairs]), np.concatenate([lo, elo]),
-            np.concatenate([hi, ehi]))
+    return (np.concatenate([index, pairs]), np.concatenate([lo, elo]), np.concatenate([hi, ehi]))

@@ -20,8 +20,9 @@ CLIP = 25.0  # largest squared z-score one link adds per frame (an outlier is on
 RIGID_SPREAD = 0.05  # handedness is trusted on four markers whose lengths vary this little
 
 
-def link_statistics(pos: np.ndarray, link: np.ndarray, floor: float) -> tuple[
-        np.ndarray, np.ndarray]:
+def link_statistics(
+    pos: np.ndarray, link: np.ndarray, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Median and robust spread (at least ``floor``) of each link's length (L,)."""
     d = np.linalg.norm(pos[:, link[:, 0]] - pos[:, link[:, 1]], axis=2)
     with warnings.catch_warnings():  # all-NaN links: never measured
@@ -32,8 +33,15 @@ def link_statistics(pos: np.ndarray, link: np.ndarray, floor: float) -> tuple[
     return np.nan_to_num(mu), sd
 
 
-def _fit(pos: np.ndarray, at: np.ndarray, slot: int, skip: int, link: np.ndarray,
-         mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
+def _fit(
+    pos: np.ndarray,
+    at: np.ndarray,
+    slot: int,
+    skip: int,
+    link: np.ndarray,
+    mu: np.ndarray,
+    sd: np.ndarray,
+) -> np.ndarray:
     """(F,) squared z-scores of the links of ``slot`` (but the one to ``skip``) with the
     slot placed at ``at`` (F, 3); NaN where no such link has both ends."""
     rows = np.flatnonzero(((link == slot).any(axis=1)) & ~((link == skip).any(axis=1)))
@@ -53,9 +61,17 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def repair_by_shape(assigned: np.ndarray, points: np.ndarray, link: np.ndarray, *,
-                    floor: float, reference: np.ndarray | None = None, min_run: int = 3,
-                    min_part: int = 12, ratio: float = 0.25) -> tuple[np.ndarray, int]:
+def repair_by_shape(
+    assigned: np.ndarray,
+    points: np.ndarray,
+    link: np.ndarray,
+    *,
+    floor: float,
+    reference: np.ndarray | None = None,
+    min_run: int = 3,
+    min_part: int = 12,
+    ratio: float = 0.25,
+) -> tuple[np.ndarray, int]:
     """Exchange the labels of linked markers over runs in which both are labeled and the
     trial's link lengths say they are exchanged.
 
@@ -112,8 +128,9 @@ def repair_by_shape(assigned: np.ndarray, points: np.ndarray, link: np.ndarray, 
                     _exchange(out, pos, points, a, b, f0 + g0, f0 + g1)
                     n += 1
         if quads is not None:
-            n += _repair_handedness(out, pos, points, a, b, quads.get((a, b), []),
-                                    min_part, now_alt=(link, mu, sd))
+            n += _repair_handedness(
+                out, pos, points, a, b, quads.get((a, b), []), min_part, now_alt=(link, mu, sd)
+            )
     return out, n
 
 
@@ -127,8 +144,16 @@ def _close(mask: np.ndarray, gap: int) -> np.ndarray:
     return out
 
 
-def _scores(pos: np.ndarray, a: int, b: int, f0: int, f1: int, link: np.ndarray,
-            mu: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _scores(
+    pos: np.ndarray,
+    a: int,
+    b: int,
+    f0: int,
+    f1: int,
+    link: np.ndarray,
+    mu: np.ndarray,
+    sd: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """(F,) summed squared z-scores of the links of ``a`` and ``b`` over frames
     ``f0:f1``, with their labels as they are and exchanged."""
     p = pos[f0:f1]
@@ -142,12 +167,14 @@ def _exchanged(now: np.ndarray, alt: np.ndarray, ratio: float) -> bool:
     have = ~(np.isnan(now) | np.isnan(alt))
     if np.count_nonzero(have) < max(3, 0.5 * now.size):
         return False
-    return bool(alt[have].sum() < ratio * now[have].sum() and
-                np.mean(alt[have] < now[have]) >= 0.8)
+    return bool(
+        alt[have].sum() < ratio * now[have].sum() and np.mean(alt[have] < now[have]) >= 0.8
+    )
 
 
-def _exchange(out: np.ndarray, pos: np.ndarray, points: np.ndarray, a: int, b: int,
-              f0: int, f1: int) -> None:
+def _exchange(
+    out: np.ndarray, pos: np.ndarray, points: np.ndarray, a: int, b: int, f0: int, f1: int
+) -> None:
     rows = slice(f0, f1)
     out[rows, a], out[rows, b] = out[rows, b].copy(), out[rows, a].copy()
     for s in (a, b):
@@ -174,9 +201,8 @@ def _quads(link: np.ndarray, ref: np.ndarray) -> dict[tuple[int, int], list]:
     for a, b in pairs:
         common = sorted((nb[a] & nb[b]) - {a, b})
         for i, c in enumerate(common):
-            for d in common[i + 1:]:
-                if (min(c, d), max(c, d)) not in pairs or \
-                        not np.isfinite(ref[[a, b, c, d]]).all():
+            for d in common[i + 1 :]:
+                if (min(c, d), max(c, d)) not in pairs or not np.isfinite(ref[[a, b, c, d]]).all():
                     continue
                 v = float(_volume(ref, a, b, c, d))
                 edges = [np.linalg.norm(ref[x] - ref[a]) for x in (b, c, d)]
@@ -186,8 +212,16 @@ def _quads(link: np.ndarray, ref: np.ndarray) -> dict[tuple[int, int], list]:
     return out
 
 
-def _repair_handedness(out: np.ndarray, pos: np.ndarray, points: np.ndarray, a: int, b: int,
-                       quads: list, min_part: int, now_alt: tuple) -> int:
+def _repair_handedness(
+    out: np.ndarray,
+    pos: np.ndarray,
+    points: np.ndarray,
+    a: int,
+    b: int,
+    quads: list,
+    min_part: int,
+    now_alt: tuple,
+) -> int:
     """Exchange a and b over stretches where every clear volume they span with common
     neighbours of one rigid cluster (a foot: heel, ankle, toe, fifth metatarsal) has the
     reference's opposite sign, and distances do not object."""
@@ -195,7 +229,7 @@ def _repair_handedness(out: np.ndarray, pos: np.ndarray, points: np.ndarray, a: 
     row = {(min(p), max(p)): k for k, p in enumerate(link.tolist())}
 
     def rigid(*m: int) -> bool:  # every pair linked, each length steady within 5%
-        ks = [row.get((min(x, y), max(x, y))) for i, x in enumerate(m) for y in m[i + 1:]]
+        ks = [row.get((min(x, y), max(x, y))) for i, x in enumerate(m) for y in m[i + 1 :]]
         return all(k is not None and sd[k] <= RIGID_SPREAD * mu[k] for k in ks)
 
     quads = [q for q in quads if rigid(a, b, *q[0])]
@@ -220,8 +254,9 @@ def _repair_handedness(out: np.ndarray, pos: np.ndarray, points: np.ndarray, a: 
         # evidence either way), judged by the frames that are known
         for g0, g1 in _runs(~agree):
             flipped = known[g0:g1] & (votes[g0:g1] == -count[g0:g1])
-            if np.count_nonzero(flipped) < min_part or \
-                    np.count_nonzero(flipped) < 0.9 * np.count_nonzero(known[g0:g1]):
+            if np.count_nonzero(flipped) < min_part or np.count_nonzero(
+                flipped
+            ) < 0.9 * np.count_nonzero(known[g0:g1]):
                 continue
             now, alt = _scores(pos, a, b, f0 + g0, f0 + g1, *now_alt)
             have = ~(np.isnan(now) | np.isnan(alt))

@@ -61,8 +61,7 @@ def instance_names(templates: Sequence[Template], counts: Sequence[int]) -> list
     names = []
     for t, n in zip(templates, counts, strict=True):
         prefix = n > 1 or any(seen[label] > 1 for label in t.marker_names)
-        names += [(t.name if k == 0 else f"{t.name}{k + 1}") if prefix else ""
-                  for k in range(n)]
+        names += [(t.name if k == 0 else f"{t.name}{k + 1}") if prefix else "" for k in range(n)]
     return names
 
 
@@ -137,14 +136,25 @@ class Labeler(Recovery):
         ``link_rejected``, ``lost``).
     """
 
-    def __init__(self, templates: Sequence[Template], instances: int | Sequence[int] = 1, *,
-                 rate: float, units: str = "mm", model: str = "cv",
-                 acceleration: float | None = None, noise: float | None = None,
-                 gate: float = 0.9999, link_slack: float | None = None,
-                 rigid_slack: float | None = None,
-                 max_coast: int | None = None, identify: bool = True,
-                 verify_every: float = 1.0, identify_options: dict | None = None,
-                 max_points: int = MAX_POINTS):
+    def __init__(
+        self,
+        templates: Sequence[Template],
+        instances: int | Sequence[int] = 1,
+        *,
+        rate: float,
+        units: str = "mm",
+        model: str = "cv",
+        acceleration: float | None = None,
+        noise: float | None = None,
+        gate: float = 0.9999,
+        link_slack: float | None = None,
+        rigid_slack: float | None = None,
+        max_coast: int | None = None,
+        identify: bool = True,
+        verify_every: float = 1.0,
+        identify_options: dict | None = None,
+        max_points: int = MAX_POINTS,
+    ):
         templates = list(templates)
         if not templates:
             raise MocapkitError("no template given")
@@ -202,34 +212,52 @@ class Labeler(Recovery):
         self._link_b = np.ascontiguousarray(self.link[:, 1])
         # largest link range of each instance: how far around its labeled markers a lost
         # one is looked for by anchored identification
-        self._margins = [float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(
-            initial=0.0)) for i in self.instances]
-        self.slot_instance = np.concatenate([np.full(i.slots.size, k)
-                                             for k, i in enumerate(self.instances)])
+        self._margins = [
+            float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(initial=0.0))
+            for i in self.instances
+        ]
+        self.slot_instance = np.concatenate(
+            [np.full(i.slots.size, k) for k, i in enumerate(self.instances)]
+        )
         # links of each slot, for re-acquisition from labeled neighbours
         self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
         # the other end of each of them, and their ranges (re-acquisition gathers these
         # for every lost marker in every frame)
-        self._slot_other = [np.where(self.link[k, 0] == s, self.link[k, 1], self.link[k, 0])
-                            for s, k in enumerate(self._slot_links)]
+        self._slot_other = [
+            np.where(self.link[k, 0] == s, self.link[k, 1], self.link[k, 0])
+            for s, k in enumerate(self._slot_links)
+        ]
         self._slot_lo = [self.link_lo[k] for k in self._slot_links]
         self._slot_hi = [self.link_hi[k] for k in self._slot_links]
         # how far a coasting marker may be found from its prediction: half its shortest
         # link (the nearest neighbour it could be mistaken for), 1 cm at least
-        self._coast_reach = np.array([max(0.5 * self.link_lo[k].min(initial=np.inf),
-                                          0.01 * scale) for k in self._slot_links])
+        self._coast_reach = np.array(
+            [
+                max(0.5 * self.link_lo[k].min(initial=np.inf), 0.01 * scale)
+                for k in self._slot_links
+            ]
+        )
         acc = (DEFAULT_ACCELERATION if acceleration is None else acceleration) * scale
         sigma = noise_mm * scale / 1000.0
-        self.kf = KalmanBank(T, rate, model=model, acceleration=acc, noise=sigma,
-                             speed=DEFAULT_SPEED * scale)
+        self.kf = KalmanBank(
+            T, rate, model=model, acceleration=acc, noise=sigma, speed=DEFAULT_SPEED * scale
+        )
         self.gate = gate_threshold(gate)
         # the test of the common frame, in C++ when built (see _push_tracked); it writes
         # into these, and the last positions and link lengths trade places with them
-        self._step = bound_step(self.gate, self._link_a, self._link_b, self._link_mid,
-                                self._link_half, self.link_step)
+        self._step = bound_step(
+            self.gate, self._link_a, self._link_b, self._link_mid, self._link_half, self.link_step
+        )
         # the same when some markers are lost (see _nearest_tracked), with its scratch
-        self._nearest = bound_step(self.gate, self._link_a, self._link_b, self._link_mid,
-                                   self._link_half, self.link_step, "nearest_step")
+        self._nearest = bound_step(
+            self.gate,
+            self._link_a,
+            self._link_b,
+            self._link_mid,
+            self._link_half,
+            self.link_step,
+            "nearest_step",
+        )
         self._taken = np.empty(64, dtype=np.int64)
         self._ext = core()  # the frame's bookkeeping in C++ when built (see _advance)
         self._best = np.empty(T, dtype=np.int64)
@@ -270,8 +298,13 @@ class Labeler(Recovery):
         self.agreements = np.zeros(T, dtype=np.int64)
         self.track_start = np.zeros(T, dtype=np.int64)  # frame each track began
         self._settled = False  # see push
-        self.stats = {"identify": 0, "reid": 0, "reacquired": 0, "link_rejected": 0,
-                      "fast_frames": 0}
+        self.stats = {
+            "identify": 0,
+            "reid": 0,
+            "reacquired": 0,
+            "link_rejected": 0,
+            "fast_frames": 0,
+        }
 
     @property
     def n_slots(self) -> int:
@@ -300,12 +333,10 @@ class Labeler(Recovery):
         # the last frame took the fast path: every marker is still tracked and seen
         settled, self._settled = self._settled, False
         self.kf.predict()
-        due = self.use_identify and self._verify_period > 0 and \
-            self.frame >= self._next_verify
+        due = self.use_identify and self._verify_period > 0 and self.frame >= self._next_verify
         if due:
             pass  # the general path checks the labels by identification
-        elif known is None and N >= T and (settled or (
-                self.active.all() and not self.miss.any())):
+        elif known is None and N >= T and (settled or (self.active.all() and not self.miss.any())):
             # (a coasting marker needs the reach of _cap_coasting: not this path)
             labels = self._push_tracked(pts)
             if labels is not None:
@@ -319,8 +350,9 @@ class Labeler(Recovery):
         if known is not None:
             known = np.asarray(known, dtype=np.int64).reshape(-1)
             if known.size != N or (known >= T).any():
-                raise MocapkitError(f"frame {self.frame}: known labels must be {N} slot "
-                                    f"numbers below {T}")
+                raise MocapkitError(
+                    f"frame {self.frame}: known labels must be {N} slot numbers below {T}"
+                )
             kp = np.flatnonzero(known >= 0)
             if np.unique(known[kp]).size != kp.size:
                 raise MocapkitError(f"frame {self.frame}: a slot is known for two points")
@@ -332,8 +364,9 @@ class Labeler(Recovery):
         tracks = np.flatnonzero(self.active & ~forced)
         free = np.flatnonzero(~taken)
         if tracks.size and free.size:
-            cost = mahalanobis2(self.kf.position[tracks], self.kf.innovation_var(tracks),
-                                pts[free])
+            cost = mahalanobis2(
+                self.kf.position[tracks], self.kf.innovation_var(tracks), pts[free]
+            )
             self._cap_coasting(cost, tracks)
             a = assign(cost, self.gate)
             hit = a >= 0
@@ -351,8 +384,9 @@ class Labeler(Recovery):
             lengths = None  # it may relabel
         return self._finish(assigned, lengths, pts)
 
-    def _finish(self, assigned: np.ndarray, lengths: np.ndarray | None,
-                pts: np.ndarray) -> np.ndarray:
+    def _finish(
+        self, assigned: np.ndarray, lengths: np.ndarray | None, pts: np.ndarray
+    ) -> np.ndarray:
         """Look for lost markers among the points left, advance the frame, and turn the
         slot -> point assignment into point labels (``lengths``: the assignment's link
         lengths, if known)."""
@@ -377,8 +411,17 @@ class Labeler(Recovery):
         d = np.empty(len(self.link))
         if len(self._taken) < len(pts):
             self._taken = np.empty(2 * len(pts), dtype=np.int64)
-        if not self._nearest(self.kf.position, self.kf.innovation_var(), act, cap2, pts,
-                             self.prev_len, assigned, d, self._taken[:len(pts)]):
+        if not self._nearest(
+            self.kf.position,
+            self.kf.innovation_var(),
+            act,
+            cap2,
+            pts,
+            self.prev_len,
+            assigned,
+            d,
+            self._taken[: len(pts)],
+        ):
             return None
         self.kf.update(pts[assigned[act]], act)
         self.stats["fast_frames"] += 1
@@ -390,8 +433,16 @@ class Labeler(Recovery):
         the optimal assignment and the general path is not needed (``None`` if it is)."""
         labels = np.empty(len(pts), dtype=np.int64)
         z, d = self._spare_last, self._spare_len
-        if not self._step(self.kf.position, self.kf.innovation_var(), pts, self.prev_len,
-                          self._best, labels, z, d):
+        if not self._step(
+            self.kf.position,
+            self.kf.innovation_var(),
+            pts,
+            self.prev_len,
+            self._best,
+            labels,
+            z,
+            d,
+        ):
             return None
         self.kf.update(z)
         # the step's outputs become the state, the state's arrays the next outputs
@@ -408,16 +459,21 @@ class Labeler(Recovery):
         if pts.size == 0:
             return np.empty((0, 3))
         if pts.ndim != 2 or pts.shape[1] != 3:
-            raise MocapkitError(f"frame {self.frame}: points must have shape (N, 3), "
-                                f"got {pts.shape}")
+            raise MocapkitError(
+                f"frame {self.frame}: points must have shape (N, 3), got {pts.shape}"
+            )
         if len(pts) > self.max_points:
-            raise MocapkitError(f"frame {self.frame}: {len(pts)} points (limit "
-                                f"{self.max_points}): not a frame of markers")
+            raise MocapkitError(
+                f"frame {self.frame}: {len(pts)} points (limit "
+                f"{self.max_points}): not a frame of markers"
+            )
         # one sum first (a NaN or inf anywhere makes it non-finite), the full test only
         # to tell an overflow of huge coordinates from a bad one
         if not math.isfinite(pts.sum()) and not np.isfinite(pts).all():
-            raise MocapkitError(f"frame {self.frame}: NaN or infinite coordinates; drop "
-                                "missing points before labeling")
+            raise MocapkitError(
+                f"frame {self.frame}: NaN or infinite coordinates; drop "
+                "missing points before labeling"
+            )
         return pts
 
     # -- ambiguity ------------------------------------------------------------------------
@@ -475,8 +531,9 @@ class Labeler(Recovery):
         """(L,) length of every link with both ends labeled, NaN elsewhere."""
         return link_lengths(pts, assigned[self._link_a], assigned[self._link_b])
 
-    def _reject_links(self, assigned: np.ndarray, pts: np.ndarray, forced: np.ndarray,
-                      score: np.ndarray) -> np.ndarray | None:
+    def _reject_links(
+        self, assigned: np.ndarray, pts: np.ndarray, forced: np.ndarray, score: np.ndarray
+    ) -> np.ndarray | None:
         """Unlabel markers until no labeled link is out of range: each round drops the
         marker in most bad links (ties: the least likely under its filter). A missing
         label is better than a wrong one. Returns the link lengths of the final
@@ -525,8 +582,13 @@ class Labeler(Recovery):
         self.track_start[slots] = self.frame
         self.miss[slots] = 0
 
-    def _advance(self, assigned: np.ndarray, pts: np.ndarray,
-                 lengths: np.ndarray | None = None, have: np.ndarray | None = None) -> None:
+    def _advance(
+        self,
+        assigned: np.ndarray,
+        pts: np.ndarray,
+        lengths: np.ndarray | None = None,
+        have: np.ndarray | None = None,
+    ) -> None:
         """Carry the frame's assignment into the state: last positions, link lengths,
         coasting counts, and losing markers that coasted too long (``have``: the slots
         with a point, if known). In C++ when built (``mocapkit._core.advance``, a dozen
@@ -535,16 +597,29 @@ class Labeler(Recovery):
         if self._ext is not None:
             # (the state arrays are the Labeler's own, of the layout the binding takes)
             snap = _NO_SNAPSHOT if self.snapshot is None else self.snapshot
-            if self._ext.advance(assigned, pts, d, self.frame, self._len_keep,
-                                 self.max_coast, self.active, self.miss, self.last, snap,
-                                 self.prev_len, self._len_frame, self._try_wait,
-                                 self._next_try):
+            if self._ext.advance(
+                assigned,
+                pts,
+                d,
+                self.frame,
+                self._len_keep,
+                self.max_coast,
+                self.active,
+                self.miss,
+                self.last,
+                snap,
+                self.prev_len,
+                self._len_frame,
+                self._try_wait,
+                self._next_try,
+            ):
                 self.flags.add("lost")
             return
         self._advance_reference(assigned, pts, d, have)
 
-    def _advance_reference(self, assigned: np.ndarray, pts: np.ndarray, d: np.ndarray,
-                           have: np.ndarray | None = None) -> None:
+    def _advance_reference(
+        self, assigned: np.ndarray, pts: np.ndarray, d: np.ndarray, have: np.ndarray | None = None
+    ) -> None:
         """:meth:`_advance` in NumPy, ``d`` the frame's link lengths."""
         # slot numbers rather than a mask: a few of them, indexed several times
         seen = np.flatnonzero(assigned >= 0) if have is None else have

@@ -39,8 +39,9 @@ def _predicted(pos: np.ndarray) -> np.ndarray:
     return pred
 
 
-def detect_swaps(assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarray], *,
-                 jump: float) -> list[Swap]:
+def detect_swaps(
+    assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarray], *, jump: float
+) -> list[Swap]:
     """Find label exchanges.
 
     Parameters
@@ -69,9 +70,10 @@ def detect_swaps(assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarr
         for g in groups:
             cand = g[suspect[t, g]]
             for i, a in enumerate(cand):
-                for b in cand[i + 1:]:
-                    cross = (np.linalg.norm(pos[t, a] - pred[t, b])
-                             + np.linalg.norm(pos[t, b] - pred[t, a]))
+                for b in cand[i + 1 :]:
+                    cross = np.linalg.norm(pos[t, a] - pred[t, b]) + np.linalg.norm(
+                        pos[t, b] - pred[t, a]
+                    )
                     # each landed where the other was going
                     if cross < 0.25 * (dev[t, a] + dev[t, b]):
                         swaps.append(Swap(int(t), int(a), int(b), 0))
@@ -83,7 +85,7 @@ def _run_end(assigned: np.ndarray, swap: Swap, swaps: list[Swap]) -> int:
     F = assigned.shape[0]
     later = [s.frame for s in swaps if s.frame > swap.frame and {s.a, s.b} & {swap.a, swap.b}]
     stop = min(later, default=F)
-    lost = np.flatnonzero((assigned[swap.frame:stop][:, [swap.a, swap.b]] < 0).any(axis=1))
+    lost = np.flatnonzero((assigned[swap.frame : stop][:, [swap.a, swap.b]] < 0).any(axis=1))
     return int(swap.frame + lost[0]) if lost.size else stop
 
 
@@ -97,12 +99,18 @@ def _run_begin(assigned: np.ndarray, swap: Swap, done: list[Swap]) -> int:
     unlabeled, or the last repair touching the pair."""
     earlier = [s.frame for s in done if {s.a, s.b} & {swap.a, swap.b}]
     start = max(earlier, default=0)
-    lost = np.flatnonzero((assigned[start:swap.frame][:, [swap.a, swap.b]] < 0).any(axis=1))
+    lost = np.flatnonzero((assigned[start : swap.frame][:, [swap.a, swap.b]] < 0).any(axis=1))
     return int(start + lost[-1] + 1) if lost.size else start
 
 
-def repair_swaps(assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarray], *,
-                 jump: float, max_rounds: int = 1000) -> tuple[np.ndarray, list[Swap]]:
+def repair_swaps(
+    assigned: np.ndarray,
+    points: np.ndarray,
+    groups: list[np.ndarray],
+    *,
+    jump: float,
+    max_rounds: int = 1000,
+) -> tuple[np.ndarray, list[Swap]]:
     """Detect and undo label exchanges, earliest first (each repair can remove later
     detections: a pair that swapped back is then continuous).
 
@@ -116,8 +124,11 @@ def repair_swaps(assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarr
     out = np.array(assigned, dtype=np.int64, copy=True)
     done: list[Swap] = []
     for _ in range(max_rounds):
-        found = [s for s in detect_swaps(out, points, groups, jump=jump)
-                 if not done or s.frame >= done[-1].frame]
+        found = [
+            s
+            for s in detect_swaps(out, points, groups, jump=jump)
+            if not done or s.frame >= done[-1].frame
+        ]
         if not found:
             break
         s = found[0]
@@ -133,8 +144,9 @@ def repair_swaps(assigned: np.ndarray, points: np.ndarray, groups: list[np.ndarr
     return out, done
 
 
-def drop_spikes(assigned: np.ndarray, points: np.ndarray, *, jump: float) -> tuple[
-        np.ndarray, int]:
+def drop_spikes(
+    assigned: np.ndarray, points: np.ndarray, *, jump: float
+) -> tuple[np.ndarray, int]:
     """Unlabel single-frame excursions (a ghost taken for one frame): the marker leaves
     its path and comes straight back to it.
 
@@ -148,8 +160,9 @@ def drop_spikes(assigned: np.ndarray, points: np.ndarray, *, jump: float) -> tup
     out = np.array(assigned, dtype=np.int64, copy=True)
     if len(pos) < 3:
         return out, 0
-    here = np.linalg.norm(pos[1:-1] - pos[:-2], axis=2) + \
-        np.linalg.norm(pos[2:] - pos[1:-1], axis=2)
+    here = np.linalg.norm(pos[1:-1] - pos[:-2], axis=2) + np.linalg.norm(
+        pos[2:] - pos[1:-1], axis=2
+    )
     across = np.linalg.norm(pos[2:] - pos[:-2], axis=2)
     with np.errstate(invalid="ignore"):
         spike = (here - across > 2.0 * jump) & (here > 4.0 * across)

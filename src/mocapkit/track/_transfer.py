@@ -35,15 +35,15 @@ def has_reference(template: Template) -> bool:
     return ref is not None and int(np.isfinite(ref).all(axis=1).sum()) >= MIN_REFERENCE
 
 
-def fit_share(seq: PointCloudSequence, template: Template,
-              frames: int = PROBE_FRAMES) -> float:
+def fit_share(seq: PointCloudSequence, template: Template, frames: int = PROBE_FRAMES) -> float:
     """Share of frames spread over ``seq`` in which the template's link ranges identify
     most of its markers (:data:`MOST`): 1 for a template learned on these poses, 0 for
     a static trial's on a moving subject."""
     from mocapkit.identify import identify
 
-    picks = np.unique(np.linspace(0, seq.n_frames - 1, min(frames, seq.n_frames))
-                      .round().astype(int))
+    picks = np.unique(
+        np.linspace(0, seq.n_frames - 1, min(frames, seq.n_frames)).round().astype(int)
+    )
     found = 0
     for f in picks:
         res = identify(seq.frame(int(f)), [template])
@@ -65,8 +65,13 @@ def labeled_share(result) -> float:
     return float((assigned >= 0).mean()) if assigned.size else 0.0
 
 
-def label_by_reference(seq: PointCloudSequence, template: Template, *,
-                       fragments: bool = False, options: PoseOptions | None = None):
+def label_by_reference(
+    seq: PointCloudSequence,
+    template: Template,
+    *,
+    fragments: bool = False,
+    options: PoseOptions | None = None,
+):
     """Label one subject by the template's reference pose (label, calibrate, relabel).
 
     Parameters
@@ -92,8 +97,9 @@ def label_by_reference(seq: PointCloudSequence, template: Template, *,
     segments = [[template.index(n) for n in g] for g in template.rigid_groups]
     res = label_by_pose(seq, template.reference, options, segments)
     # a label held for a few frames only is a ghost taken while the marker was hidden
-    assigned, dropped = drop_short_runs(_assigned(res.labels, seq, template.n_markers),
-                                        max(3, round(SHORT_RUN * seq.rate)))
+    assigned, dropped = drop_short_runs(
+        _assigned(res.labels, seq, template.n_markers), max(3, round(SHORT_RUN * seq.rate))
+    )
     labels = _labels_of(assigned, len(seq.points))
     res.stats["short_runs_dropped"] = dropped
     splits = 0
@@ -104,5 +110,17 @@ def label_by_reference(seq: PointCloudSequence, template: Template, *,
     stats = {"calibrated": {**res.stats, "method": "reference pose"}}
     flags = [[] for _ in range(seq.n_frames)]
     slots = np.arange(template.n_markers)
-    return LabelResult(template.marker_names, [slots], seq, labels, flags, [], 0, splits,
-                       time.perf_counter() - t0, stats, [template], [])
+    return LabelResult(
+        template.marker_names,
+        [slots],
+        seq,
+        labels,
+        flags,
+        [],
+        0,
+        splits,
+        time.perf_counter() - t0,
+        stats,
+        [template],
+        [],
+    )

@@ -11,6 +11,19 @@ from mocapkit.view._meta import FileMeta, UpAxis, read_file_meta, up_axis
 from mocapkit.view._page import render_page, write_view
 from mocapkit.view._scene import MAX_PAGE_BYTES, ViewScene, build_scene, choose_every, page_bytes
 
-__all__ = ["MAX_PAGE_BYTES", "FileMeta", "TrialLinks", "UpAxis", "ViewScene", "build_scene",
-           "choose_every", "load_templates", "page_bytes", "read_file_meta", "render_page",
-           "trial_links", "up_axis", "write_view"]
+__all__ = [
+    "MAX_PAGE_BYTES",
+    "FileMeta",
+    "TrialLinks",
+    "UpAxis",
+    "ViewScene",
+    "build_scene",
+    "choose_every",
+    "load_templates",
+    "page_bytes",
+    "read_file_meta",
+    "render_page",
+    "trial_links",
+    "up_axis",
+    "write_view",
+]

@@ -83,8 +83,12 @@ def _learned(trial: Trial) -> list[Template]:
         return []
 
 
-def trial_links(trial: Trial, templates: list[Template] | None = None,
-                meta: FileMeta | None = None, learn: bool = True) -> TrialLinks:
+def trial_links(
+    trial: Trial,
+    templates: list[Template] | None = None,
+    meta: FileMeta | None = None,
+    learn: bool = True,
+) -> TrialLinks:
     """Links of ``templates`` (else of the file, else learned) as trial columns.
 
     Parameters
@@ -103,10 +107,12 @@ def trial_links(trial: Trial, templates: list[Template] | None = None,
     if not templates and learn:
         templates, origin = _learned(trial), "learned"
     if not templates:
-        return TrialLinks(np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0),
-                          _segments(trial, []), "none", [])
-    templates = [scaled_template(t, trial.units) if t.units != trial.units else t
-                 for t in templates]
+        return TrialLinks(
+            np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0), _segments(trial, []), "none", []
+        )
+    templates = [
+        scaled_template(t, trial.units) if t.units != trial.units else t for t in templates
+    ]
     found = template_links(trial, templates)
     pairs = np.array([(a, b) for a, b, _, _ in found], dtype=np.int64).reshape(-1, 2)
     lo = np.array([lo for _, _, lo, _ in found], dtype=np.float64)

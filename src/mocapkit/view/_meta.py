@@ -66,8 +66,11 @@ def read_file_meta(path: str | Path | None) -> FileMeta:
         value = point.get(name, {}).get("value")
         return str(value[0]).strip() if value is not None and len(value) else None
 
-    mk = {k: list(v.get("value", [])) for k, v in params.get("MOCAPKIT", {}).items()
-          if isinstance(v, dict) and "value" in v}
+    mk = {
+        k: list(v.get("value", []))
+        for k, v in params.get("MOCAPKIT", {}).items()
+        if isinstance(v, dict) and "value" in v
+    }
     return FileMeta(y_screen=first("Y_SCREEN"), x_screen=first("X_SCREEN"), mocapkit=mk)
 
 

@@ -67,27 +67,47 @@ def render_page(scene: ViewScene) -> str:
     """The page's HTML text."""
     js = resources.files("mocapkit.view").joinpath("player.js").read_text(encoding="utf-8")
     m = scene.meta
-    facts = (f"{m['frames']} frames shown at {m['rate']:g} Hz, {len(m['labels'])} "
-             f"trajectories, {len(m['links'])} links, units {html.escape(m['units'])}")
+    facts = (
+        f"{m['frames']} frames shown at {m['rate']:g} Hz, {len(m['labels'])} "
+        f"trajectories, {len(m['links'])} links, units {html.escape(m['units'])}"
+    )
     notes = "".join(f"<p>{html.escape(n)}</p>" for n in scene.notes)
     body = _BODY.format(title=html.escape(m["title"]), facts=facts, notes=notes)
-    return "\n".join([
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(m['title'])} - mocapkit view</title>",
-        '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; '
-        "script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data:\">",
-        f"<style>{_CSS}</style></head><body>", body,
-        f'<script type="application/json" id="mk-meta">{_script_json(m)}</script>',
-        f'<script type="application/octet-stream" id="mk-pos">{_b64(scene.positions)}</script>',
-        f'<script type="application/octet-stream" id="mk-status">{_b64(scene.status)}</script>',
-        f'<script type="application/octet-stream" id="mk-centre">{_b64(scene.centre)}</script>',
-        f"<script>{js}</script>", "</body></html>", ""])
+    return "\n".join(
+        [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            f"<title>{html.escape(m['title'])} - mocapkit view</title>",
+            '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; '
+            "script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data:\">",
+            f"<style>{_CSS}</style></head><body>",
+            body,
+            f'<script type="application/json" id="mk-meta">{_script_json(m)}</script>',
+            f'<script type="application/octet-stream" id="mk-pos">'
+            f"{_b64(scene.positions)}</script>",
+            f'<script type="application/octet-stream" id="mk-status">'
+            f"{_b64(scene.status)}</script>",
+            f'<script type="application/octet-stream" id="mk-centre">'
+            f"{_b64(scene.centre)}</script>",
+            f"<script>{js}</script>",
+            "</body></html>",
+            "",
+        ]
+    )
 
 
-def write_view(trial: Trial, path: str | os.PathLike, *, templates=None,
-               meta: FileMeta | None = None, up: str | None = None, start: int = 0,
-               stop: int | None = None, every: int | None = None,
-               max_bytes: int = MAX_PAGE_BYTES) -> ViewScene:
+def write_view(
+    trial: Trial,
+    path: str | os.PathLike,
+    *,
+    templates=None,
+    meta: FileMeta | None = None,
+    up: str | None = None,
+    start: int = 0,
+    stop: int | None = None,
+    every: int | None = None,
+    max_bytes: int = MAX_PAGE_BYTES,
+) -> ViewScene:
     """Write the player page of a trial, atomically.
 
     Parameters
@@ -114,8 +134,16 @@ def write_view(trial: Trial, path: str | os.PathLike, *, templates=None,
     meta = read_file_meta(trial.source.get("path")) if meta is None else meta
     links = trial_links(trial, templates, meta)
     title = Path(trial.source.get("path") or "trial").name
-    scene = build_scene(trial, links, up_axis(trial, meta, up), start=start, stop=stop,
-                        every=every, max_bytes=max_bytes, title=title)
+    scene = build_scene(
+        trial,
+        links,
+        up_axis(trial, meta, up),
+        start=start,
+        stop=stop,
+        every=every,
+        max_bytes=max_bytes,
+        title=title,
+    )
     text = render_page(scene)
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -16,8 +16,9 @@ def _axes(ax, size=(9.0, 4.0)):
     return ax.figure, ax
 
 
-def plot_coverage(status: np.ndarray, labels: list[str], columns: list[int] | None = None,
-                  ax=None):
+def plot_coverage(
+    status: np.ndarray, labels: list[str], columns: list[int] | None = None, ax=None
+):
     """Coverage timeline: one row per marker, observed / filled / missing per frame.
 
     Parameters
@@ -40,21 +41,35 @@ def plot_coverage(status: np.ndarray, labels: list[str], columns: list[int] | No
     cols = list(range(status.shape[1])) if columns is None else list(columns)
     fig, ax = _axes(ax, (9.0, max(2.0, 0.14 * len(cols) + 1.2)))
     img = status[:, cols].T if cols else np.ones((1, max(len(status), 1)), np.uint8)
-    ax.imshow(img, aspect="auto", interpolation="nearest", vmin=0, vmax=2,
-              cmap=ListedColormap(STATUS_COLOURS))
+    ax.imshow(
+        img,
+        aspect="auto",
+        interpolation="nearest",
+        vmin=0,
+        vmax=2,
+        cmap=ListedColormap(STATUS_COLOURS),
+    )
     ax.set_yticks(range(len(cols)))
     size = max(4, min(8, 500 // max(len(cols), 1)))
     ax.set_yticklabels([labels[c] for c in cols], fontsize=size)
     ax.set_xlabel("frame (0-based row)")
     ax.set_title("coverage")
-    ax.legend(handles=[Patch(color=c, label=n) for c, n in
-                       zip(STATUS_COLOURS, ("missing", "observed", "filled"), strict=True)],
-              loc="upper right", fontsize="small", ncol=3, framealpha=0.9)
+    ax.legend(
+        handles=[
+            Patch(color=c, label=n)
+            for c, n in zip(STATUS_COLOURS, ("missing", "observed", "filled"), strict=True)
+        ],
+        loc="upper right",
+        fontsize="small",
+        ncol=3,
+        framealpha=0.9,
+    )
     return fig, ax
 
 
-def plot_link_lengths(lengths: np.ndarray, names: list[str], bounds: np.ndarray,
-                      which: list[int], ax=None):
+def plot_link_lengths(
+    lengths: np.ndarray, names: list[str], bounds: np.ndarray, which: list[int], ax=None
+):
     """Length over time of some links, with their accepted range as a band.
 
     Parameters

@@ -116,8 +116,10 @@ class QualityReport:
         return {
             "markers": markers,
             "links": [asdict(k) for k in self.links],
-            "swaps": [{"frame": s.frame, "frames": s.frames, "markers": list(s.markers)}
-                      for s in self.swaps],
+            "swaps": [
+                {"frame": s.frame, "frames": s.frames, "markers": list(s.markers)}
+                for s in self.swaps
+            ],
             "confidence": None if self.confidence is None else self.confidence.tolist(),
             "summary": self.summary,
         }
@@ -167,8 +169,9 @@ def _sigma(entry: dict | None) -> float | None:
     return float(np.median(values)) if values.size else None
 
 
-def marker_quality(trial: Trial, status: np.ndarray,
-                   fill_report: dict | None = None) -> list[MarkerQuality]:
+def marker_quality(
+    trial: Trial, status: np.ndarray, fill_report: dict | None = None
+) -> list[MarkerQuality]:
     """Coverage and gap list of every labeled trajectory.
 
     A gap is a run of frames where the marker is not observed (missing or filled); its
@@ -183,7 +186,7 @@ def marker_quality(trial: Trial, status: np.ndarray,
         s = status[:, c]
         gaps = []
         for start, length in zip(*missing_runs(s != 1), strict=True):
-            filled = int((s[start:start + length] == 2).sum())
+            filled = int((s[start : start + length] == 2).sum())
             entry = lookup.get((trial.labels[c], int(start)))
             method = None
             if filled:
@@ -203,8 +206,9 @@ def _mm(trial: Trial) -> float | None:
     return MM_PER_UNIT.get(trial.units.strip().lower())
 
 
-def link_quality(trial: Trial, links: TrialLinks, status: np.ndarray) -> tuple[
-        list[LinkQuality], np.ndarray]:
+def link_quality(
+    trial: Trial, links: TrialLinks, status: np.ndarray
+) -> tuple[list[LinkQuality], np.ndarray]:
     """Median length, p99 of the deviation from it, and frames out of range per link.
 
     Returns the list and the (F, K) lengths in mm."""
@@ -221,10 +225,19 @@ def link_quality(trial: Trial, links: TrialLinks, status: np.ndarray) -> tuple[
     labels = trial.labels
     stats = []
     for k, (a, b) in enumerate(links.pairs.tolist()):
-        stats.append(LinkQuality(
-            labels[a], labels[b], _finite(med[k]), _finite(dev[k]), int(out[:, k].sum()),
-            int((out[:, k] & filled[:, k]).sum()), int(np.isfinite(d[:, k]).sum()),
-            float(lo[k]), float(hi[k])))
+        stats.append(
+            LinkQuality(
+                labels[a],
+                labels[b],
+                _finite(med[k]),
+                _finite(dev[k]),
+                int(out[:, k].sum()),
+                int((out[:, k] & filled[:, k]).sum()),
+                int(np.isfinite(d[:, k]).sum()),
+                float(lo[k]),
+                float(hi[k]),
+            )
+        )
     return stats, d
 
 
@@ -242,9 +255,17 @@ def _mirror(name: str) -> str | None:
     if not m:
         return None
     side = m.group(1)
-    other = {"L": "R", "R": "L", "l": "r", "r": "l", "Left": "Right", "Right": "Left",
-             "left": "right", "right": "left"}[side]
-    return (f"{subject}:" if subject else "") + other + marker[len(side):]
+    other = {
+        "L": "R",
+        "R": "L",
+        "l": "r",
+        "r": "l",
+        "Left": "Right",
+        "Right": "Left",
+        "left": "right",
+        "right": "left",
+    }[side]
+    return (f"{subject}:" if subject else "") + other + marker[len(side) :]
 
 
 def _swap_pairs(trial: Trial, links: TrialLinks) -> list[tuple[int, int]]:
@@ -259,8 +280,7 @@ def _swap_pairs(trial: Trial, links: TrialLinks) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def suspected_swaps(trial: Trial, links: TrialLinks, status: np.ndarray) -> list[
-        SuspectedSwap]:
+def suspected_swaps(trial: Trial, links: TrialLinks, status: np.ndarray) -> list[SuspectedSwap]:
     """Runs of frames where two markers' link-length patterns exchange.
 
     Each link's length is compared, as a squared z-score clipped at ``SWAP_CLIP``, with its
@@ -288,15 +308,21 @@ def suspected_swaps(trial: Trial, links: TrialLinks, status: np.ndarray) -> list
             # join the suspect frames on either side into one run
             either = bad | ((n > 0) & (alt <= now))
         for start, length in zip(*missing_runs(either), strict=True):
-            hit = np.flatnonzero(bad[start:start + length])
+            hit = np.flatnonzero(bad[start : start + length])
             if hit.size >= SWAP_MIN_RUN:
-                out.append(SuspectedSwap(int(start + hit[0]), int(hit[-1] - hit[0] + 1),
-                                         (trial.labels[a], trial.labels[b])))
+                out.append(
+                    SuspectedSwap(
+                        int(start + hit[0]),
+                        int(hit[-1] - hit[0] + 1),
+                        (trial.labels[a], trial.labels[b]),
+                    )
+                )
     return sorted(out, key=lambda s: (s.frame, s.markers))
 
 
-def _swap_scores(x: np.ndarray, pairs: np.ndarray, mu: np.ndarray, sd: np.ndarray,
-                 a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _swap_scores(
+    x: np.ndarray, pairs: np.ndarray, mu: np.ndarray, sd: np.ndarray, a: int, b: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(F,) summed squared z-scores of the links of ``a`` and ``b`` (but the one joining
     them) as labeled and exchanged, and the number of links measured."""
     now = np.zeros(len(x))
@@ -320,8 +346,13 @@ def _z2(d: np.ndarray, mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.minimum(((d - mu) / sd) ** 2, SWAP_CLIP)
 
 
-def quality_report(trial: Trial, links: TrialLinks, *, fill_report: dict | None = None,
-                   confidence: np.ndarray | None = None) -> QualityReport:
+def quality_report(
+    trial: Trial,
+    links: TrialLinks,
+    *,
+    fill_report: dict | None = None,
+    confidence: np.ndarray | None = None,
+) -> QualityReport:
     """Measure one trial.
 
     Parameters
@@ -339,8 +370,7 @@ def quality_report(trial: Trial, links: TrialLinks, *, fill_report: dict | None 
     link_stats, lengths = link_quality(trial, links, status)
     swaps = suspected_swaps(trial, links, status)
     conf = None if confidence is None else np.asarray(confidence, dtype=np.float64)
-    report = QualityReport(markers, link_stats, swaps, status, lengths, list(trial.labels),
-                           conf)
+    report = QualityReport(markers, link_stats, swaps, status, lengths, list(trial.labels), conf)
     report.summary = _summary(trial, links, report)
     return report
 

@@ -42,8 +42,10 @@ def figure_png(draw, size: tuple[float, float] | None = None) -> str:
 
 def worst_links(report: QualityReport, n: int = WORST_LINKS) -> list[int]:
     """Links with most frames out of range, then the largest p99 deviation."""
-    order = sorted(range(len(report.links)), key=lambda k: (
-        -report.links[k].frames_out_of_range, -(report.links[k].p99_dev_mm or 0.0)))
+    order = sorted(
+        range(len(report.links)),
+        key=lambda k: (-report.links[k].frames_out_of_range, -(report.links[k].p99_dev_mm or 0.0)),
+    )
     return order[:n]
 
 
@@ -63,9 +65,12 @@ def _table(head: list[str], rows: list[list], bad: list[bool] | None = None) -> 
 
 
 def _gap_text(gaps) -> str:
-    shown = [f"{g.start}+{g.length}" + (f" {g.method}" if g.method else "")
-             + (f" σ{g.sigma_mm:.1f}mm" if g.sigma_mm is not None else "")
-             for g in gaps[:MAX_GAPS_SHOWN]]
+    shown = [
+        f"{g.start}+{g.length}"
+        + (f" {g.method}" if g.method else "")
+        + (f" σ{g.sigma_mm:.1f}mm" if g.sigma_mm is not None else "")
+        for g in gaps[:MAX_GAPS_SHOWN]
+    ]
     more = len(gaps) - MAX_GAPS_SHOWN
     return ", ".join(shown) + (f" and {more} more" if more > 0 else "")
 
@@ -74,8 +79,16 @@ def _marker_rows(report: QualityReport) -> tuple[list[list], list[bool]]:
     rows, bad = [], []
     for m in sorted(report.markers, key=lambda m: m.coverage):
         longest = max((g.length for g in m.gaps), default=0)
-        rows.append([m.name, round(100 * m.coverage, 2), len(m.gaps), longest,
-                     sum(1 for g in m.gaps if not g.filled), _gap_text(m.gaps)])
+        rows.append(
+            [
+                m.name,
+                round(100 * m.coverage, 2),
+                len(m.gaps),
+                longest,
+                sum(1 for g in m.gaps if not g.filled),
+                _gap_text(m.gaps),
+            ]
+        )
         bad.append(m.coverage < 0.9)
     return rows, bad
 
@@ -84,9 +97,18 @@ def _link_rows(report: QualityReport) -> tuple[list[list], list[bool]]:
     rows, bad = [], []
     for k in worst_links(report, len(report.links)):
         x = report.links[k]
-        rows.append([x.a, x.b, x.median_mm, x.p99_dev_mm, x.frames_out_of_range,
-                     x.filled_frames_out_of_range, x.frames_measured,
-                     f"{x.min_mm:.1f}-{x.max_mm:.1f}"])
+        rows.append(
+            [
+                x.a,
+                x.b,
+                x.median_mm,
+                x.p99_dev_mm,
+                x.frames_out_of_range,
+                x.filled_frames_out_of_range,
+                x.frames_measured,
+                f"{x.min_mm:.1f}-{x.max_mm:.1f}",
+            ]
+        )
         bad.append(x.frames_out_of_range > 0)
     return rows, bad
 
@@ -95,78 +117,131 @@ def _plots(report: QualityReport) -> list[str]:
     n_rows = len(report.markers)
     cols = [m.column for m in report.markers]
     labels = report.labels
-    uris = [figure_png(lambda ax: plot_coverage(report.status, labels, cols, ax=ax),
-                       (9.0, max(2.0, 0.14 * n_rows + 1.2)))]
+    uris = [
+        figure_png(
+            lambda ax: plot_coverage(report.status, labels, cols, ax=ax),
+            (9.0, max(2.0, 0.14 * n_rows + 1.2)),
+        )
+    ]
     which = worst_links(report)
     if which:
         names = [f"{x.a}-{x.b}" for x in report.links]
         bounds = np.array([[x.min_mm, x.max_mm] for x in report.links])
-        uris.append(figure_png(lambda ax: plot_link_lengths(report.lengths, names, bounds,
-                                                            which, ax=ax)))
+        uris.append(
+            figure_png(lambda ax: plot_link_lengths(report.lengths, names, bounds, which, ax=ax))
+        )
     if report.confidence is not None:
-        uris.append(figure_png(lambda ax: plot_confidence(report.confidence, ax=ax),
-                               (9.0, 2.4)))
+        uris.append(figure_png(lambda ax: plot_confidence(report.confidence, ax=ax), (9.0, 2.4)))
     return uris
 
 
 def report_body(report: QualityReport, title: str) -> str:
     """The HTML of one trial's report (no ``<html>`` wrapper)."""
     s = report.summary
-    facts = [["frames", s["frames"]], ["rate (Hz)", s["rate"]], ["units", s["units"]],
-             ["labeled markers", s["labeled_markers"]],
-             ["unlabeled trajectories", s["unlabeled_trajectories"]],
-             ["mean coverage", s["coverage_mean"]],
-             ["worst marker", f"{s['worst_marker']} ({100 * (s['coverage_min'] or 0):.1f} %)"],
-             ["gaps (unfilled / filled)", f"{s['gaps']} ({s['gaps_unfilled']} / "
-                                          f"{s['gaps_filled']})"],
-             ["filled samples", s["samples_filled"]],
-             ["fill methods", ", ".join(f"{k} {v}" for k, v in s["fill_methods"].items())],
-             ["links", f"{s['links']} ({s['links_from']}), {s['links_out_of_range']} "
-                       "ever out of range"],
-             ["suspected swaps", s["swaps"]],
-             ["label confidence", "not reported by the labeler" if s["confidence_mean"] is None
-              else f"mean {s['confidence_mean']:.3f}"]]
+    facts = [
+        ["frames", s["frames"]],
+        ["rate (Hz)", s["rate"]],
+        ["units", s["units"]],
+        ["labeled markers", s["labeled_markers"]],
+        ["unlabeled trajectories", s["unlabeled_trajectories"]],
+        ["mean coverage", s["coverage_mean"]],
+        ["worst marker", f"{s['worst_marker']} ({100 * (s['coverage_min'] or 0):.1f} %)"],
+        ["gaps (unfilled / filled)", f"{s['gaps']} ({s['gaps_unfilled']} / {s['gaps_filled']})"],
+        ["filled samples", s["samples_filled"]],
+        ["fill methods", ", ".join(f"{k} {v}" for k, v in s["fill_methods"].items())],
+        [
+            "links",
+            f"{s['links']} ({s['links_from']}), {s['links_out_of_range']} ever out of range",
+        ],
+        ["suspected swaps", s["swaps"]],
+        [
+            "label confidence",
+            "not reported by the labeler"
+            if s["confidence_mean"] is None
+            else f"mean {s['confidence_mean']:.3f}",
+        ],
+    ]
     parts = [f"<h1>{html.escape(title)}</h1>", _table(["", ""], facts)]
     parts += [f'<img alt="plot" src="{u}">' for u in _plots(report)]
     parts.append("<h2>Suspected swaps</h2>")
-    parts.append(_table(["first frame (row)", "frames", "markers"],
-                        [[w.frame, w.frames, " / ".join(w.markers)] for w in report.swaps])
-                 if report.swaps else "<p>None found.</p>")
+    parts.append(
+        _table(
+            ["first frame (row)", "frames", "markers"],
+            [[w.frame, w.frames, " / ".join(w.markers)] for w in report.swaps],
+        )
+        if report.swaps
+        else "<p>None found.</p>"
+    )
     rows, bad = _marker_rows(report)
-    parts += ["<h2>Markers (worst coverage first)</h2>",
-              _table(["marker", "coverage %", "gaps", "longest", "unfilled",
-                      "gaps: first row+length method"], rows, bad)]
+    parts += [
+        "<h2>Markers (worst coverage first)</h2>",
+        _table(
+            [
+                "marker",
+                "coverage %",
+                "gaps",
+                "longest",
+                "unfilled",
+                "gaps: first row+length method",
+            ],
+            rows,
+            bad,
+        ),
+    ]
     rows, bad = _link_rows(report)
-    parts += ["<h2>Links (worst first; lengths in mm)</h2>",
-              _table(["a", "b", "median", "p99 deviation", "out of range",
-                      "of them filled", "frames measured", "accepted"], rows, bad)]
+    parts += [
+        "<h2>Links (worst first; lengths in mm)</h2>",
+        _table(
+            [
+                "a",
+                "b",
+                "median",
+                "p99 deviation",
+                "out of range",
+                "of them filled",
+                "frames measured",
+                "accepted",
+            ],
+            rows,
+            bad,
+        ),
+    ]
     return "\n".join(parts)
 
 
 def page(body: str, title: str) -> str:
     """A complete offline HTML page around ``body``."""
-    return "\n".join([
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(title)} - mocapkit report</title>",
-        '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; '
-        "style-src 'unsafe-inline'; img-src data:\">",
-        f"<style>{_CSS}</style></head><body>", body, "</body></html>", ""])
+    return "\n".join(
+        [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            f"<title>{html.escape(title)} - mocapkit report</title>",
+            '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; '
+            "style-src 'unsafe-inline'; img-src data:\">",
+            f"<style>{_CSS}</style></head><body>",
+            body,
+            "</body></html>",
+            "",
+        ]
+    )
 
 
 def read_batch(folder: str | os.PathLike) -> list[dict]:
     """The ``trials`` of ``folder/batch.json``."""
     path = Path(folder) / "batch.json"
     if not path.is_file():
-        raise InputFileError("is a folder without batch.json (give a trial or a batch "
-                             "OUTDIR)", folder)
+        raise InputFileError(
+            "is a folder without batch.json (give a trial or a batch OUTDIR)", folder
+        )
     try:
         data = json.loads(path.read_text())
         trials = data["trials"]
         if not isinstance(trials, list):
             raise TypeError
     except (ValueError, KeyError, TypeError):
-        raise InputFileError("is not a batch record (strict JSON with a trials list)",
-                             path) from None
+        raise InputFileError(
+            "is not a batch record (strict JSON with a trials list)", path
+        ) from None
     return [t for t in trials if isinstance(t, dict)]
 
 

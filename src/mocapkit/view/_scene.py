@@ -20,9 +20,28 @@ PAGE_OVERHEAD = 60_000  # bytes of HTML, CSS and JavaScript around the data
 MISSING, OBSERVED, FILLED = 0, 1, 2
 
 # tab10 then the light half of tab20: distinct on white, none of them grey
-PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-           "#bcbd22", "#17becf", "#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5",
-           "#c49c94", "#f7b6d2", "#dbdb8d", "#9edae5", "#393b79", "#637939"]
+PALETTE = [
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#bcbd22",
+    "#17becf",
+    "#aec7e8",
+    "#ffbb78",
+    "#98df8a",
+    "#ff9896",
+    "#c5b0d5",
+    "#c49c94",
+    "#f7b6d2",
+    "#dbdb8d",
+    "#9edae5",
+    "#393b79",
+    "#637939",
+]
 UNLABELED_COLOUR = "#9a9a9a"
 CROSS_LINK_COLOUR = "#a8a8a8"
 
@@ -80,8 +99,10 @@ def _colours(trial: Trial, links: TrialLinks) -> list[str]:
 
 def _link_colours(links: TrialLinks, colours: list[str]) -> list[str]:
     seg = {c: k for k, s in enumerate(links.segments) for c in s}
-    return [colours[a] if seg.get(a, -1) == seg.get(b, -2) else CROSS_LINK_COLOUR
-            for a, b in links.pairs.tolist()]
+    return [
+        colours[a] if seg.get(a, -1) == seg.get(b, -2) else CROSS_LINK_COLOUR
+        for a, b in links.pairs.tolist()
+    ]
 
 
 def _smooth_centre(x: np.ndarray, window: int) -> np.ndarray:
@@ -108,29 +129,43 @@ def _camera(x: np.ndarray, centre: np.ndarray, up: UpAxis, unit_mm: float) -> di
         whole = np.nanmedian(x.reshape(-1, 3), axis=0)
         whole = np.where(np.isfinite(whole), whole, 0.0)
         radius = np.nanpercentile(np.linalg.norm(x - whole, axis=2), 95)
-        radius_frame = np.nanmedian(np.nanmax(np.linalg.norm(x - centre[:, None], axis=2),
-                                              axis=1))
+        radius_frame = np.nanmedian(np.nanmax(np.linalg.norm(x - centre[:, None], axis=2), axis=1))
         floor = np.nanpercentile(up.sign * x[..., up.axis], 1)
     fallback = 1000.0 / unit_mm
     radius = float(radius) if np.isfinite(radius) and radius > 0 else fallback
-    radius_frame = float(radius_frame) if np.isfinite(radius_frame) and radius_frame > 0 \
-        else radius
-    return {"centre": whole.tolist(), "radius": radius, "radius_frame": radius_frame,
-            "floor": float(floor) if np.isfinite(floor) else 0.0,
-            "grid_step": 500.0 / unit_mm, "marker_size": 14.0 / unit_mm,
-            "decimals": max(0, min(6, round(math.log10(unit_mm)) + 1))}
+    radius_frame = (
+        float(radius_frame) if np.isfinite(radius_frame) and radius_frame > 0 else radius
+    )
+    return {
+        "centre": whole.tolist(),
+        "radius": radius,
+        "radius_frame": radius_frame,
+        "floor": float(floor) if np.isfinite(floor) else 0.0,
+        "grid_step": 500.0 / unit_mm,
+        "marker_size": 14.0 / unit_mm,
+        "decimals": max(0, min(6, round(math.log10(unit_mm)) + 1)),
+    }
 
 
-def build_scene(trial: Trial, links: TrialLinks, up: UpAxis, *, start: int = 0,
-                stop: int | None = None, every: int | None = None,
-                max_bytes: int = MAX_PAGE_BYTES, title: str = "") -> ViewScene:
+def build_scene(
+    trial: Trial,
+    links: TrialLinks,
+    up: UpAxis,
+    *,
+    start: int = 0,
+    stop: int | None = None,
+    every: int | None = None,
+    max_bytes: int = MAX_PAGE_BYTES,
+    title: str = "",
+) -> ViewScene:
     """The frames ``start:stop`` (0-based rows), every ``every``-th one (default: the
     smallest step keeping the page within ``max_bytes``), ready for the page."""
     stop = trial.n_frames if stop is None else min(stop, trial.n_frames)
     start = max(0, start)
     if stop <= start:
-        raise MocapkitError(f"no frames to show in rows {start}:{stop} "
-                            f"(the trial has {trial.n_frames})")
+        raise MocapkitError(
+            f"no frames to show in rows {start}:{stop} (the trial has {trial.n_frames})"
+        )
     auto = every is None
     every = choose_every(stop - start, trial.n_markers, max_bytes) if auto else int(every)
     if every < 1:
@@ -143,37 +178,63 @@ def build_scene(trial: Trial, links: TrialLinks, up: UpAxis, *, start: int = 0,
     centre = _smooth_centre(x, max(1, round(0.5 * trial.rate / every)))
     colours = _colours(trial, links)
     short = trial.stripped_labels if len(trial.subjects) == 1 else list(trial.labels)
-    meta = {"title": title, "labels": list(trial.labels), "short_labels": short,
-            "colours": colours, "cross_colour": CROSS_LINK_COLOUR,
-            "unlabeled": trial.unlabeled.tolist(), "links": links.pairs.tolist(),
-            "link_colours": _link_colours(links, colours), "frames": len(rows),
-            "rows_start": start, "every": every, "rate": trial.rate,
-            "first_frame": trial.first_frame, "units": trial.units,
-            "up_axis": up.axis, "up_sign": up.sign, "up_name": up.name,
-            **_camera(x, centre, up, unit_mm)}
+    meta = {
+        "title": title,
+        "labels": list(trial.labels),
+        "short_labels": short,
+        "colours": colours,
+        "cross_colour": CROSS_LINK_COLOUR,
+        "unlabeled": trial.unlabeled.tolist(),
+        "links": links.pairs.tolist(),
+        "link_colours": _link_colours(links, colours),
+        "frames": len(rows),
+        "rows_start": start,
+        "every": every,
+        "rate": trial.rate,
+        "first_frame": trial.first_frame,
+        "units": trial.units,
+        "up_axis": up.axis,
+        "up_sign": up.sign,
+        "up_name": up.name,
+        **_camera(x, centre, up, unit_mm),
+    }
     notes = _notes(trial, links, up, rows, every, auto)
-    return ViewScene(rows, np.ascontiguousarray(x, dtype="<f4"),
-                     np.ascontiguousarray(status, dtype=np.uint8),
-                     np.ascontiguousarray(centre, dtype="<f4"), meta, notes)
+    return ViewScene(
+        rows,
+        np.ascontiguousarray(x, dtype="<f4"),
+        np.ascontiguousarray(status, dtype=np.uint8),
+        np.ascontiguousarray(centre, dtype="<f4"),
+        meta,
+        notes,
+    )
 
 
-def _notes(trial: Trial, links: TrialLinks, up: UpAxis, rows: np.ndarray, every: int,
-           auto: bool) -> list[str]:
+def _notes(
+    trial: Trial, links: TrialLinks, up: UpAxis, rows: np.ndarray, every: int, auto: bool
+) -> list[str]:
     notes = []
     if every > 1:
         why = "to keep the page under 15 MB" if auto else "(--every)"
-        notes.append(f"Every {every}th frame is shown {why}: {len(rows)} of "
-                     f"{rows[-1] - rows[0] + 1} frames; gaps shorter than {every} frames "
-                     "may not show.")
-    origin = {"Y_SCREEN": "from the file's POINT:Y_SCREEN", "--up": "set with --up",
-              "guessed": "guessed from the markers' spread (set it with --up)"}[up.origin]
+        notes.append(
+            f"Every {every}th frame is shown {why}: {len(rows)} of "
+            f"{rows[-1] - rows[0] + 1} frames; gaps shorter than {every} frames "
+            "may not show."
+        )
+    origin = {
+        "Y_SCREEN": "from the file's POINT:Y_SCREEN",
+        "--up": "set with --up",
+        "guessed": "guessed from the markers' spread (set it with --up)",
+    }[up.origin]
     notes.append(f"Up axis {up.name}, {origin}.")
-    notes.append({"template": f"{links.n_links} links from the template.",
-                  "file": f"{links.n_links} links from the file's MOCAPKIT template.",
-                  "learned": f"{links.n_links} links learned from this trial "
-                             "(give -t TEMPLATE for the marker set's own).",
-                  "none": "No links: no template and nothing labeled to learn from."}
-                 [links.origin])
+    notes.append(
+        {
+            "template": f"{links.n_links} links from the template.",
+            "file": f"{links.n_links} links from the file's MOCAPKIT template.",
+            "learned": f"{links.n_links} links learned from this trial "
+            "(give -t TEMPLATE for the marker set's own).",
+            "none": "No links: no template and nothing labeled to learn from.",
+        }[links.origin]
+    )
     n_unl = int(trial.unlabeled.sum())
     if n_unl:
         notes.append(f"{n_unl} unlabeled trajectories in grey.")

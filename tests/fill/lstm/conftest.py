@@ -15,8 +15,16 @@ from mocapkit.fill.lstm import TrainOptions, train  # noqa: E402
 def tiny_model(tmp_path_factory):
     """A one-layer 16-wide bidirectional model trained for 6 steps (about a second)."""
     torch.manual_seed(0)
-    trials = [make_body_trial(400, rate=100.0, seed=s, n_segments=3, markers_per_segment=3)
-              for s in (1, 2)]
+    trials = [
+        make_body_trial(400, rate=100.0, seed=s, n_segments=3, markers_per_segment=3)
+        for s in (1, 2)
+    ]
     out = tmp_path_factory.mktemp("tiny_lstm")
-    return train(trials, out, body_chains(), centre_markers=["S0M0", "S0M1", "S0M2"],
-                 options=TrainOptions(model="bilstm", **TINY), progress=False)
+    return train(
+        trials,
+        out,
+        body_chains(),
+        centre_markers=["S0M0", "S0M1", "S0M2"],
+        options=TrainOptions(model="bilstm", **TINY),
+        progress=False,
+    )

@@ -25,5 +25,15 @@ def _top_conftest():
 
 make_body_trial = _top_conftest().make_body_trial
 
-TINY = dict(width=16, depth=1, rate=50.0, chunk=48, window=64, batch=4, max_steps=6,
-            eval_every=3, max_minutes=1.0, threads=1)
+TINY = dict(
+    width=16,
+    depth=1,
+    rate=50.0,
+    chunk=48,
+    window=64,
+    batch=4,
+    max_steps=6,
+    eval_every=3,
+    max_minutes=1.0,
+    threads=1,
+)

@@ -36,11 +36,10 @@ def test_fill_keeps_observed_and_marks_filled(tiny_model):
     missing = before.missing
     np.testing.assert_array_equal(out.positions[~missing], before.positions[~missing])
     np.testing.assert_array_equal(trial.positions[~missing], before.positions[~missing])
-    assert np.isnan(trial.positions[missing]).all()            # the input is not modified
+    assert np.isnan(trial.positions[missing]).all()  # the input is not modified
     assert not out.missing.any()
     np.testing.assert_array_equal(out.filled, missing)
-    assert out.log[-1]["step"] == "fill_lstm" and out.log[-1]["params"]["samples"] == \
-        missing.sum()
+    assert out.log[-1]["step"] == "fill_lstm" and out.log[-1]["params"]["samples"] == missing.sum()
     # edge matching: the fill starts and ends near the observed neighbours
     k = trial.index("S2M2")
     assert np.linalg.norm(out.positions[100, k] - truth.positions[99, k]) < 100
@@ -94,12 +93,15 @@ def test_units_are_converted(tiny_model):
 def test_two_subjects_are_filled_separately(tiny_model):
     _, one = _gappy(seed=5)
     _, two = _gappy(seed=6)
-    both = Trial(np.concatenate([one.positions, two.positions + 2000.0], axis=1),
-                 [f"A:{s}" for s in one.labels] + [f"B:{s}" for s in two.labels], rate=100.0)
+    both = Trial(
+        np.concatenate([one.positions, two.positions + 2000.0], axis=1),
+        [f"A:{s}" for s in one.labels] + [f"B:{s}" for s in two.labels],
+        rate=100.0,
+    )
     out = fill_lstm(both, model=tiny_model)
     assert not out.missing.any()
     solo = fill_lstm(one, model=tiny_model)
-    np.testing.assert_allclose(out.positions[:, :one.n_markers], solo.positions, atol=1e-6)
+    np.testing.assert_allclose(out.positions[:, : one.n_markers], solo.positions, atol=1e-6)
 
 
 def test_mismatched_marker_set_is_a_clear_error(tiny_model):
@@ -138,8 +140,9 @@ def test_training_is_reproducible_and_resumes(tmp_path):
     opts = TrainOptions(model="raw-lstm", **{**TINY, "max_steps": 3, "eval_every": 3})
     a = train(trials, tmp_path / "a", body_chains(), options=opts, progress=False)
     b = train(trials, tmp_path / "b", body_chains(), options=opts, progress=False)
-    for (ka, va), (kb, vb) in zip(a.net.state_dict().items(), b.net.state_dict().items(),
-                                  strict=True):
+    for (ka, va), (kb, vb) in zip(
+        a.net.state_dict().items(), b.net.state_dict().items(), strict=True
+    ):
         assert ka == kb and bool((va == vb).all())
     assert (tmp_path / "a" / "checkpoint.pt").is_file()
     more = TrainOptions(model="raw-lstm", **{**TINY, "max_steps": 6, "eval_every": 3})
@@ -184,8 +187,9 @@ def test_shipped_default_model_fills_a_short_cmu_clip(data):
     linear = np.stack([np.interp(t, t[ok], clip.positions[ok, k, i]) for i in range(3)], 1)
     rmse_linear = np.sqrt(np.mean((linear[200:320] - ref[200:320, k]) ** 2))
     assert rmse < 0.5 * rmse_linear
-    np.testing.assert_array_equal(out.positions[~np.isnan(clip.positions)],
-                                  clip.positions[~np.isnan(clip.positions)])
+    np.testing.assert_array_equal(
+        out.positions[~np.isnan(clip.positions)], clip.positions[~np.isnan(clip.positions)]
+    )
     config = json.loads((DEFAULT_DIR / "config.json").read_text())
     assert config["markers"] == load_model().markers and len(config["markers"]) == 41
 
@@ -199,8 +203,13 @@ def test_interpolated_inputs_option(tmp_path):
     out = fill_lstm(trial, model=tmp_path)
     assert not out.missing.any() and out.filled.sum() == trial.missing.sum()
     with pytest.raises(MocapkitError, match="unknown inputs"):
-        train(trials, tmp_path / "x", body_chains(),
-              options=TrainOptions(inputs="hold", **TINY), progress=False)
+        train(
+            trials,
+            tmp_path / "x",
+            body_chains(),
+            options=TrainOptions(inputs="hold", **TINY),
+            progress=False,
+        )
 
 
 def test_group_occlusions_hide_several_markers_together():

@@ -17,8 +17,9 @@ from mocapkit.fill.lstm._fit import (
     onto_bones_numpy,
 )
 
-needs_core = pytest.mark.skipif(_backend.core() is None,
-                                reason="the C++ extension is missing or disabled")
+needs_core = pytest.mark.skipif(
+    _backend.core() is None, reason="the C++ extension is missing or disabled"
+)
 
 
 def test_newton_rotations_match_the_svd_reference():
@@ -26,16 +27,17 @@ def test_newton_rotations_match_the_svd_reference():
     n = 400
     R_true = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
     P = rng.normal(size=(n, 5, 3)) * [100.0, 80.0, 30.0]
-    P[:20, :, 2] = 0.0                                   # planar: det(H) ~ 0, SVD path
+    P[:20, :, 2] = 0.0  # planar: det(H) ~ 0, SVD path
     Y = P @ np.swapaxes(R_true, 1, 2) + rng.normal(size=P.shape)
     H = np.swapaxes(P, 1, 2) @ Y
-    H[20:40] *= -1.0                                     # reflections: SVD path
-    H[40] = 0.0                                          # degenerate
+    H[20:40] *= -1.0  # reflections: SVD path
+    H[40] = 0.0  # degenerate
     R = kabsch_rotations(H)
     np.testing.assert_allclose(R, kabsch_svd(H), atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(R[41:]), 1.0, atol=1e-12)
-    np.testing.assert_allclose(R[41:] @ np.swapaxes(R[41:], 1, 2),
-                               np.broadcast_to(np.eye(3), (n - 41, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(
+        R[41:] @ np.swapaxes(R[41:], 1, 2), np.broadcast_to(np.eye(3), (n - 41, 3, 3)), atol=1e-12
+    )
 
 
 @needs_core
@@ -46,18 +48,18 @@ def test_rigid_fits_in_cpp_match_the_numpy_reference(monkeypatch):
     n, S = 300, 7
     R_true = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
     P = rng.normal(size=(n, S, 3)) * [100.0, 80.0, 30.0]
-    P[:20, :, 2] = 0.0                                       # planar
+    P[:20, :, 2] = 0.0  # planar
     Y = P @ np.swapaxes(R_true, 1, 2) + rng.normal(size=(n, S, 3)) + [500.0, 0.0, 900.0]
-    Y[20:40] = -Y[20:40]                                     # reflected
-    P[40], Y[40] = 0.0, 1.0                                  # degenerate
+    Y[20:40] = -Y[20:40]  # reflected
+    P[40], Y[40] = 0.0, 1.0  # degenerate
     w = rng.uniform(0.0, 1.0, size=(n, S))
-    w[50:60, :3] = 0.0                                       # neighbours not seen
+    w[50:60, :3] = 0.0  # neighbours not seen
     w /= w.sum(axis=1, keepdims=True)
     out, res = rigid_fits(P, Y, w)
     ref_out, ref_res = rigid_fits_numpy(P, Y, w)
     np.testing.assert_allclose(out, ref_out, atol=1e-8)
     np.testing.assert_allclose(res, ref_res, atol=1e-8)
-    monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")              # the fallback is the reference
+    monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")  # the fallback is the reference
     np.testing.assert_array_equal(rigid_fits(P, Y, w)[0], ref_out)
 
 
@@ -67,25 +69,25 @@ def test_spread_and_bone_projection_in_cpp_match_the_numpy_references(body_trial
     Y = np.concatenate([body_trial.positions] * 8)  # 2400 frames: every 2nd one counted
     observed = rng.random(Y.shape[:2]) > 0.3
     observed[:, 4] = False
-    observed[5, 4] = True                             # seen once: an infinite spread
+    observed[5, 4] = True  # seen once: an infinite spread
     Y = np.where(observed[..., None], Y, np.nan)
     near = [0, 2, 3, 4, 7]
     for k in (1, 6):
-        got, ref = distance_spread(k, near, Y, observed), distance_spread_numpy(k, near, Y,
-                                                                               observed)
+        got, ref = (
+            distance_spread(k, near, Y, observed),
+            distance_spread_numpy(k, near, Y, observed),
+        )
         assert np.isinf(got[3]) and np.isinf(ref[3])
         # (sums in another order: rigid pairs, s.d. ~0, differ by the rounding of
         # E[d^2] - E[d]^2 at 100 mm, ~1e-5 mm)
-        np.testing.assert_allclose(got[[0, 1, 2, 4]], ref[[0, 1, 2, 4]], rtol=1e-9,
-                                   atol=1e-4)
+        np.testing.assert_allclose(got[[0, 1, 2, 4]], ref[[0, 1, 2, 4]], rtol=1e-9, atol=1e-4)
     x = Y[:300, 1] + rng.normal(0.0, 20.0, (300, 3))
     x[7] = np.nan
     parent, child = Y[:300, 0].copy(), Y[:300, 2].copy()
-    child[:50] = np.nan                               # one end only there
-    child[60:70] = parent[60:70] = np.nan             # no end: kept
+    child[:50] = np.nan  # one end only there
+    child[60:70] = parent[60:70] = np.nan  # no end: kept
     ends = [(parent, 120.0), (child, 90.0)]
-    np.testing.assert_allclose(onto_bones(x, ends, 20), onto_bones_numpy(x, ends, 20),
-                               atol=1e-9)
+    np.testing.assert_allclose(onto_bones(x, ends, 20), onto_bones_numpy(x, ends, 20), atol=1e-9)
     np.testing.assert_array_equal(onto_bones(x, ends, 20)[60:70], x[60:70])
 
 
@@ -118,11 +120,10 @@ def test_edge_poses_place_a_marker_of_a_rigid_segment(body_trial):
     edges, rigid with its own segment's markers, explains them far better and wins."""
     feat, Y, centre, X, fill, k = _gap_case(body_trial)
     rng = np.random.default_rng(1)
-    X = X * (1.0 + rng.normal(scale=0.3, size=X.shape))   # every bone direction off
+    X = X * (1.0 + rng.normal(scale=0.3, size=X.shape))  # every bone direction off
     hidden = np.where(fill[..., None], np.nan, Y)
     plain = feat.positions(X, hidden, centre, fill, False)
-    edged = dataclasses.replace(feat, edge_poses=True).positions(X, hidden, centre, fill,
-                                                                 False)
+    edged = dataclasses.replace(feat, edge_poses=True).positions(X, hidden, centre, fill, False)
     err_plain = np.linalg.norm(plain[fill] - Y[fill], axis=1).mean()
     err_edged = np.linalg.norm(edged[fill] - Y[fill], axis=1).mean()
     assert err_plain > 10.0 and err_edged < 0.25 * err_plain

@@ -35,7 +35,7 @@ def _cmu(data, relpath, frames=600):
     trial = read(data(relpath))
     cols = subject_columns(trial, CMU41_MARKERS)[0][0]
     # cmu_02_05 misses RSHN in its first 3 frames: start after them
-    return trial.positions[10:10 + frames, cols], bone_tree(CMU41_MARKERS, CMU41_CHAINS)
+    return trial.positions[10 : 10 + frames, cols], bone_tree(CMU41_MARKERS, CMU41_CHAINS)
 
 
 def _reference(Y, tree):
@@ -51,12 +51,15 @@ def test_tree_of_cmu_set_has_one_root_and_parents_first():
     assert all(pos[p] < pos[k] for k, p in enumerate(tree.parent) if p >= 0)
 
 
-@pytest.mark.parametrize("chains, match", [
-    ([["A", "B"], ["C", "B"]], "two parents"),
-    ([["A", "B"], ["B", "A"]], "two parents|cycle"),
-    ([["A", "B", "C"], ["C", "A"]], "cycle"),
-    ([["A", "Z"]], "'Z'"),
-])
+@pytest.mark.parametrize(
+    "chains, match",
+    [
+        ([["A", "B"], ["C", "B"]], "two parents"),
+        ([["A", "B"], ["B", "A"]], "two parents|cycle"),
+        ([["A", "B", "C"], ["C", "A"]], "cycle"),
+        ([["A", "Z"]], "'Z'"),
+    ],
+)
 def test_bad_chains_are_named(chains, match):
     with pytest.raises(MocapkitError, match=match):
         bone_tree(["A", "B", "C"], chains)
@@ -82,13 +85,14 @@ def test_algorithm2_gives_reference_lengths_and_eq1_shortcut(body_trial):
     Y = body_trial.positions
     L = np.where(tree.bones, 100.0 + np.arange(tree.n_markers), 0.0)
     Ys, dY = standardize_bones(Y, tree, L)
-    np.testing.assert_allclose(bone_lengths(Ys, tree)[:, tree.bones],
-                               np.broadcast_to(L[tree.bones], (len(Y), tree.bones.sum())))
-    np.testing.assert_allclose(Ys - dY, Y, atol=1e-9)                     # Eq. 2
+    np.testing.assert_allclose(
+        bone_lengths(Ys, tree)[:, tree.bones],
+        np.broadcast_to(L[tree.bones], (len(Y), tree.bones.sum())),
+    )
+    np.testing.assert_allclose(Ys - dY, Y, atol=1e-9)  # Eq. 2
     root = np.flatnonzero(~tree.bones)
-    np.testing.assert_array_equal(dY[:, root], 0.0)                       # dy_1 = 0
-    np.testing.assert_allclose(standardized_f1(Y, tree, L), local_differences(Ys, tree),
-                               atol=1e-9)
+    np.testing.assert_array_equal(dY[:, root], 0.0)  # dy_1 = 0
+    np.testing.assert_allclose(standardized_f1(Y, tree, L), local_differences(Ys, tree), atol=1e-9)
 
 
 def test_round_trip_and_eq4_on_synthetic(body_trial):
@@ -98,12 +102,14 @@ def test_round_trip_and_eq4_on_synthetic(body_trial):
     enc = encode(Y, tree, L)
     np.testing.assert_allclose(decode(enc.f2, tree, enc.lengths), Y, rtol=0, atol=1e-9)
     s = np.abs(enc.f2).sum(axis=2)
-    np.testing.assert_allclose(s[:, tree.bones], np.broadcast_to(L[tree.bones] ** 2,
-                                                                 s[:, tree.bones].shape))
+    np.testing.assert_allclose(
+        s[:, tree.bones], np.broadcast_to(L[tree.bones] ** 2, s[:, tree.bones].shape)
+    )
 
 
-@pytest.mark.parametrize("relpath", ["mocaprecovery/data/85_12.c3d",
-                                     "nimblephysics/data/c3d/cmu_02_05.c3d"])
+@pytest.mark.parametrize(
+    "relpath", ["mocaprecovery/data/85_12.c3d", "nimblephysics/data/c3d/cmu_02_05.c3d"]
+)
 def test_round_trip_to_1e9_on_real_cmu_data(data, relpath):
     Y, tree = _cmu(data, relpath)
     Yc = Y - Y[:, :4].mean(axis=1, keepdims=True)

@@ -29,8 +29,7 @@ def _turned(Y, degrees=35.0):
 
 
 def test_neighbourhood_walks_outward_over_the_tree():
-    tree = BoneTree(["a", "b", "c", "d", "e"], np.array([-1, 0, 1, 2, 1]),
-                    np.arange(5))
+    tree = BoneTree(["a", "b", "c", "d", "e"], np.array([-1, 0, 1, 2, 1]), np.arange(5))
     reach = neighbourhood(tree, 2, 2)
     assert {j for j, _, _ in reach} == {0, 1, 3, 4}
     assert (3, 2, True) in reach and (1, 2, False) in reach and (4, 1, True) in reach
@@ -43,8 +42,7 @@ def test_fit_from_true_features_is_exact(body_trial):
     X, _ = feat.features(Y, centre)
     fill = np.zeros(Y.shape[:2], dtype=bool)
     fill[80:200, body_trial.index("S1M2")] = True
-    out = feat.positions(X, np.where(fill[..., None], np.nan, Y), centre, fill,
-                         match_edges=False)
+    out = feat.positions(X, np.where(fill[..., None], np.nan, Y), centre, fill, match_edges=False)
     np.testing.assert_allclose(out[fill], Y[fill], atol=1e-6)
     np.testing.assert_array_equal(out[~fill], Y[~fill])
 
@@ -58,8 +56,9 @@ def test_fit_undoes_a_wrongly_oriented_prediction(body_trial, segment):
     X_turned, _ = feat.features(_turned(Y - centre[:, None]), np.zeros_like(centre))
     fill = np.zeros(Y.shape[:2], dtype=bool)
     fill[80:200, body_trial.index("S1M2")] = True
-    out = feat.positions(X_turned, np.where(fill[..., None], np.nan, Y), centre, fill,
-                         match_edges=False)
+    out = feat.positions(
+        X_turned, np.where(fill[..., None], np.nan, Y), centre, fill, match_edges=False
+    )
     err = np.abs(out[fill] - Y[fill]).max()
     if segment:
         assert err < 1e-6
@@ -98,8 +97,11 @@ def test_onto_bones_meets_the_lengths_it_can():
     # two ends 10 apart, lengths 6 and 8: the points at both distances form a circle
     child = np.tile([10.0, 0.0, 0.0], (3, 1))
     child[2] = np.nan  # the child unseen in this frame: only the parent counts
-    two = onto_bones(np.array([[5.0, 3.0, 0.0], [5.0, 3.0, 0.0], [0.0, 3.0, 4.0]]),
-                      [(parent, 6.0), (child, 8.0)], 200)
+    two = onto_bones(
+        np.array([[5.0, 3.0, 0.0], [5.0, 3.0, 0.0], [0.0, 3.0, 4.0]]),
+        [(parent, 6.0), (child, 8.0)],
+        200,
+    )
     np.testing.assert_allclose(np.linalg.norm(two[:2] - parent[:2], axis=1), 6.0, atol=1e-3)
     np.testing.assert_allclose(np.linalg.norm(two[:2] - child[:2], axis=1), 8.0, atol=1e-3)
     np.testing.assert_allclose(two[2], [0.0, 3.6, 4.8])
@@ -154,8 +156,9 @@ def test_fast_path_skips_the_fit(tiny_model):
 
     trial = make_body_trial(300, rate=100.0, seed=5, n_segments=3, markers_per_segment=3)
     trial.positions[100:160, trial.index("S1M1")] = np.nan
-    plain = type(tiny_model)(tiny_model.config, tiny_model.net,
-                             dataclasses.replace(tiny_model.featurizer, segment=0))
+    plain = type(tiny_model)(
+        tiny_model.config, tiny_model.net, dataclasses.replace(tiny_model.featurizer, segment=0)
+    )
     fast = fill_lstm(trial, model=tiny_model, fit=False)
     np.testing.assert_array_equal(fast.positions, fill_lstm(trial, model=plain).positions)
     fitted = fill_lstm(trial, model=tiny_model)

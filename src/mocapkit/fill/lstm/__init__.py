@@ -29,11 +29,30 @@ from mocapkit.fill.lstm._skeleton import (
 from mocapkit.fill.lstm._train import TrainOptions, train
 
 __all__ = [
-    "CMU41_CENTRE", "CMU41_CHAINS", "CMU41_MARKERS", "DEFAULT_DIR", "BoneEncoding",
-    "BoneTree", "LstmModel", "TrainOptions", "bone_lengths", "bone_tree", "decode", "encode",
-    "fill_lstm", "inherit_signs", "integrate", "load_model", "local_differences",
-    "model_matches", "save_model", "signed_sqrt", "signed_square", "standardize_bones",
-    "register_methods", "train",
+    "CMU41_CENTRE",
+    "CMU41_CHAINS",
+    "CMU41_MARKERS",
+    "DEFAULT_DIR",
+    "BoneEncoding",
+    "BoneTree",
+    "LstmModel",
+    "TrainOptions",
+    "bone_lengths",
+    "bone_tree",
+    "decode",
+    "encode",
+    "fill_lstm",
+    "inherit_signs",
+    "integrate",
+    "load_model",
+    "local_differences",
+    "model_matches",
+    "save_model",
+    "signed_sqrt",
+    "signed_square",
+    "standardize_bones",
+    "register_methods",
+    "train",
 ]
 
 from mocapkit.fill.lstm._evaluate import register_methods  # noqa: E402

@@ -16,9 +16,9 @@ from mocapkit.fill.lstm._skeleton import bone_tree
 FORMAT = "mocapkit-lstm"
 # model name -> (representation, bidirectional, default bone-loss weight, default inputs)
 MODELS: dict[str, tuple[str, bool, float, str]] = {
-    "lstm": ("bone", False, 0.0, "zero"),       # the seed: LSTM on F2
-    "bilstm": ("bone", True, 0.1, "zero"),      # beyond the seed: both sides, bone loss
-    "raw-lstm": ("raw", False, 0.0, "zero"),    # Kucherenko et al. 2018, hips-centred
+    "lstm": ("bone", False, 0.0, "zero"),  # the seed: LSTM on F2
+    "bilstm": ("bone", True, 0.1, "zero"),  # beyond the seed: both sides, bone loss
+    "raw-lstm": ("raw", False, 0.0, "zero"),  # Kucherenko et al. 2018, hips-centred
 }
 # inputs "interp" (unknown rows pre-filled by linear interpolation, residual output) is an
 # option of every model; on the CMU data it helped 0.1 s gaps and hurt 100-600-frame ones.
@@ -28,10 +28,18 @@ DEFAULT_DIR = Path(__file__).resolve().parent / "default"
 # rigid with it to 5 mm) and the observed edge poses onto its observed markers, then onto
 # its bone lengths, the gap-edge shift fading over 0.3 s, for gaps of 0.05 s or more (see
 # Featurizer); models without the key place it from its parent and children
-DECODE = {"segment_radius": 3, "rigid_floor_mm": 10.0, "bone_iterations": 20,
-          "edge_decay_s": 0.3, "fit_min_gap_s": 0.05, "edge_poses": True,
-          "edge_floor_mm": 3.0, "max_radius": 6, "min_neighbours": 4,
-          "rigid_partner_mm": 5.0}
+DECODE = {
+    "segment_radius": 3,
+    "rigid_floor_mm": 10.0,
+    "bone_iterations": 20,
+    "edge_decay_s": 0.3,
+    "fit_min_gap_s": 0.05,
+    "edge_poses": True,
+    "edge_floor_mm": 3.0,
+    "max_radius": 6,
+    "min_neighbours": 4,
+    "rigid_partner_mm": 5.0,
+}
 
 
 def _torch():
@@ -88,22 +96,28 @@ def make_model(config: dict, state_dict: dict | None = None) -> LstmModel:
     if missing:
         raise MocapkitError(f"centre markers {missing} are not in the model's marker set")
     centre = [markers.index(m) for m in config.get("centre_markers", [])] or list(
-        range(len(markers)))
+        range(len(markers))
+    )
     reference = np.asarray(config["reference_lengths"], dtype=np.float64)
     if reference.shape != (len(markers),):
         raise MocapkitError(f"{len(reference)} reference lengths for {len(markers)} markers")
     decode = config.get("decode", {})  # older models: parent and children anchors only
-    feat = Featurizer(config["representation"], tree, reference, centre,
-                      segment=int(decode.get("segment_radius", 0)),
-                      rigid_floor=float(decode.get("rigid_floor_mm", 10.0)),
-                      bone_iterations=int(decode.get("bone_iterations", 0)),
-                      edge_decay=float(decode.get("edge_decay_s", 0.0)),
-                      fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)),
-                      edge_poses=bool(decode.get("edge_poses", False)),
-                      edge_floor=float(decode.get("edge_floor_mm", 3.0)),
-                      max_segment=int(decode.get("max_radius", 0)),
-                      min_neighbours=int(decode.get("min_neighbours", 3)),
-                      rigid_partner=float(decode.get("rigid_partner_mm", 0.0)))
+    feat = Featurizer(
+        config["representation"],
+        tree,
+        reference,
+        centre,
+        segment=int(decode.get("segment_radius", 0)),
+        rigid_floor=float(decode.get("rigid_floor_mm", 10.0)),
+        bone_iterations=int(decode.get("bone_iterations", 0)),
+        edge_decay=float(decode.get("edge_decay_s", 0.0)),
+        fit_min_gap=float(decode.get("fit_min_gap_s", 0.0)),
+        edge_poses=bool(decode.get("edge_poses", False)),
+        edge_floor=float(decode.get("edge_floor_mm", 3.0)),
+        max_segment=int(decode.get("max_radius", 0)),
+        min_neighbours=int(decode.get("min_neighbours", 3)),
+        rigid_partner=float(decode.get("rigid_partner_mm", 0.0)),
+    )
     net = GapLSTM(NetConfig(**config["net"]))
     if state_dict is not None:
         try:
@@ -137,8 +151,9 @@ def load_model(path: str | Path | LstmModel | None = None) -> LstmModel:
     cfg_path, pt_path = path / "config.json", path / "model.pt"
     for p in (cfg_path, pt_path):
         if not p.is_file():
-            raise MocapkitError("model file not found (a model directory holds config.json "
-                                "and model.pt)", path=p)
+            raise MocapkitError(
+                "model file not found (a model directory holds config.json and model.pt)", path=p
+            )
     try:
         config = json.loads(cfg_path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

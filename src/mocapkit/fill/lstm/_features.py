@@ -54,11 +54,11 @@ def fill_unknown(X: np.ndarray, known: np.ndarray, period: int | None = None) ->
     period = period or n
     t = np.arange(period)
     for start in range(0, n, period):
-        seg, ok = out[start:start + period], known[start:start + period]
+        seg, ok = out[start : start + period], known[start : start + period]
         for m in np.flatnonzero(~ok.all(axis=0) & ok.any(axis=0)):
             good = ok[:, m]
             for i in range(3):
-                seg[:, m, i] = np.interp(t[:len(seg)], t[:len(seg)][good], seg[good, m, i])
+                seg[:, m, i] = np.interp(t[: len(seg)], t[: len(seg)][good], seg[good, m, i])
     return out
 
 
@@ -130,15 +130,15 @@ class Featurizer:
     reference: np.ndarray
     centre_rows: list[int]
     anchors: bool = True  # also place a missing marker from its observed children
-    segment: int = 0      # radius (bones) of the predicted neighbourhood fitted (0: off)
+    segment: int = 0  # radius (bones) of the predicted neighbourhood fitted (0: off)
     rigid_floor: float = 10.0  # mm, in the neighbour weights 1 / (sd^2 + floor^2)
     bone_iterations: int = 20  # of the projection of the fit onto its bones' lengths
-    edge_decay: float = 0.0    # s; > 0: the fit's edge shift fades like exp(-d / decay)
-    fit_min_gap: float = 0.0   # s; shorter gaps are not fitted
-    edge_poses: bool = False   # also fit the observed poses at the gap's edges
-    edge_floor: float = 3.0    # mm, the floor of the neighbour weights of those fits
-    max_segment: int = 0       # the radius may widen up to this for a gap ...
-    min_neighbours: int = 3    # ... while fewer neighbours than this are seen through it
+    edge_decay: float = 0.0  # s; > 0: the fit's edge shift fades like exp(-d / decay)
+    fit_min_gap: float = 0.0  # s; shorter gaps are not fitted
+    edge_poses: bool = False  # also fit the observed poses at the gap's edges
+    edge_floor: float = 3.0  # mm, the floor of the neighbour weights of those fits
+    max_segment: int = 0  # the radius may widen up to this for a gap ...
+    min_neighbours: int = 3  # ... while fewer neighbours than this are seen through it
     rigid_partner: float = 0.0  # mm; markers whose distance to k varies less also fit
 
     def __post_init__(self):
@@ -175,9 +175,16 @@ class Featurizer:
         lengths[bones & ~seen] = self.reference[bones & ~seen] * scale
         return lengths
 
-    def positions(self, pred: np.ndarray, Y: np.ndarray, centre: np.ndarray,
-                  fill: np.ndarray, match_edges: bool = True,
-                  rate: float | None = None, every: int = 1) -> np.ndarray:
+    def positions(
+        self,
+        pred: np.ndarray,
+        Y: np.ndarray,
+        centre: np.ndarray,
+        fill: np.ndarray,
+        match_edges: bool = True,
+        rate: float | None = None,
+        every: int = 1,
+    ) -> np.ndarray:
         """Positions from predicted features, keeping every observed sample.
 
         Parameters
@@ -236,31 +243,47 @@ class Featurizer:
             known = [observed[:, k]]  # frames each anchor's residual may be known at
             if self.kind == "bone" and self.anchors:
                 for c in self.tree.children(k):  # y_k = y_c - u_c L_c where c is seen
-                    anchors.append(lambda r, c=c: np.where(
-                        observed[r, c, None], Y[r, c] - F1[r, c] * lengths[c], np.nan))
+                    anchors.append(
+                        lambda r, c=c: np.where(
+                            observed[r, c, None], Y[r, c] - F1[r, c] * lengths[c], np.nan
+                        )
+                    )
                     known.append(observed[:, k] & observed[:, c])
             seen = observed[W, k]
             if match_edges and seen.any():  # each anchor meets the gap edges
-                anchors = [_meeting_edges(a, Y[:, k], m, W)
-                           for a, m in zip(anchors, known, strict=True)]
+                anchors = [
+                    _meeting_edges(a, Y[:, k], m, W) for a, m in zip(anchors, known, strict=True)
+                ]
             else:
                 anchors = [a(W) for a in anchors]
             guess = _nanmean(anchors)
             if self.kind == "bone" and self.segment > 0:  # the gaps the fit can be made for
                 if unseen is None:  # (N + 1, M) unseen frames counted so far, for all k
-                    unseen = np.vstack([np.zeros((1, observed.shape[1]), int),
-                                        np.cumsum(~observed, axis=0)])
-                fitted = self._fit_gaps(k, F1, lengths, Y, observed, est, match_edges, rate,
-                                        every, unseen)[W]
+                    unseen = np.vstack(
+                        [np.zeros((1, observed.shape[1]), int), np.cumsum(~observed, axis=0)]
+                    )
+                fitted = self._fit_gaps(
+                    k, F1, lengths, Y, observed, est, match_edges, rate, every, unseen
+                )[W]
                 guess = np.where(np.isfinite(fitted), fitted, guess)
             est[W[~seen], k] = guess[~seen]
             todo = fill[W, k]
             out[W[todo], k] = guess[todo]
         return out
 
-    def _fit_gaps(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
-                  observed: np.ndarray, est: np.ndarray, match_edges: bool,
-                  rate: float | None, every: int, unseen: np.ndarray) -> np.ndarray:
+    def _fit_gaps(
+        self,
+        k: int,
+        F1: np.ndarray,
+        lengths: np.ndarray,
+        Y: np.ndarray,
+        observed: np.ndarray,
+        est: np.ndarray,
+        match_edges: bool,
+        rate: float | None,
+        every: int,
+        unseen: np.ndarray,
+    ) -> np.ndarray:
         """(N, 3) marker ``k`` in each of its gaps the neighbourhood fit can be made for
         (:func:`~mocapkit.fill.lstm._fit.neighbourhood_fit`), moved onto its bone lengths
         and shifted to meet its observations at the gap's ends; NaN in the other frames.
@@ -284,12 +307,28 @@ class Featurizer:
             partners = [j for j in np.flatnonzero(spread < self.rigid_partner) if j != k]
         radius = self._gap_radius(k, unseen, gaps, partners)
         for r in np.unique(radius):
-            self._fit_runs(k, F1, lengths, Y, observed, est, match_edges, rate, every,
-                           gaps[radius == r], int(r), partners, spread, unseen, out)
+            self._fit_runs(
+                k,
+                F1,
+                lengths,
+                Y,
+                observed,
+                est,
+                match_edges,
+                rate,
+                every,
+                gaps[radius == r],
+                int(r),
+                partners,
+                spread,
+                unseen,
+                out,
+            )
         return out
 
-    def _seen_throughout(self, k: int, unseen: np.ndarray, gaps: np.ndarray,
-                         radius: int, partners: list[int]) -> tuple[list[int], np.ndarray]:
+    def _seen_throughout(
+        self, k: int, unseen: np.ndarray, gaps: np.ndarray, radius: int, partners: list[int]
+    ) -> tuple[list[int], np.ndarray]:
         """The markers within ``radius`` bones of ``k`` or among its rigid ``partners``
         and, per gap, which of them are seen all through it and at its edge frames:
         (G, S) bool (``unseen``: the running count of unseen frames, (N + 1, M))."""
@@ -299,8 +338,9 @@ class Featurizer:
         near += [j for j in partners if j not in near]
         return near, (unseen[hi + 1][:, near] - unseen[lo][:, near]) == 0
 
-    def _gap_radius(self, k: int, unseen: np.ndarray, gaps: np.ndarray,
-                    partners: list[int]) -> np.ndarray:
+    def _gap_radius(
+        self, k: int, unseen: np.ndarray, gaps: np.ndarray, partners: list[int]
+    ) -> np.ndarray:
         """(G,) neighbourhood radius per gap: ``segment`` bones, widened (up to
         ``max_segment``) while fewer than ``min_neighbours`` markers are seen all through
         the gap, as when a whole limb is hidden with the marker."""
@@ -314,11 +354,24 @@ class Featurizer:
                 break
         return radius
 
-    def _fit_runs(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
-                  observed: np.ndarray, est: np.ndarray, match_edges: bool,
-                  rate: float | None, every: int, gaps: np.ndarray, radius: int,
-                  partners: list[int], spread: np.ndarray, unseen: np.ndarray,
-                  out: np.ndarray) -> None:
+    def _fit_runs(
+        self,
+        k: int,
+        F1: np.ndarray,
+        lengths: np.ndarray,
+        Y: np.ndarray,
+        observed: np.ndarray,
+        est: np.ndarray,
+        match_edges: bool,
+        rate: float | None,
+        every: int,
+        gaps: np.ndarray,
+        radius: int,
+        partners: list[int],
+        spread: np.ndarray,
+        unseen: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
         """:meth:`_fit_gaps` for ``gaps`` with a neighbourhood of ``radius`` bones,
         written into ``out``."""
         n = len(Y)
@@ -334,19 +387,42 @@ class Featurizer:
         pos = rows - lo[gap_of]
         sub = at[(pos % max(every, 1) == 0) | (rows == hi[gap_of])]
         if self.edge_poses and len(near) >= 3:
-            fit = self._with_edge_poses(k, F1, lengths, Y, observed, near, rows[sub], lo,
-                                        hi, gap_of[sub], whole[gap_of[sub]], spread[near])
+            fit = self._with_edge_poses(
+                k,
+                F1,
+                lengths,
+                Y,
+                observed,
+                near,
+                rows[sub],
+                lo,
+                hi,
+                gap_of[sub],
+                whole[gap_of[sub]],
+                spread[near],
+            )
         else:
-            fit = neighbourhood_fit(k, F1, lengths, Y, observed, self.tree, near,
-                                    self.rigid_floor, rows[sub], whole[gap_of[sub]],
-                                    spread=spread[near])
+            fit = neighbourhood_fit(
+                k,
+                F1,
+                lengths,
+                Y,
+                observed,
+                self.tree,
+                near,
+                self.rigid_floor,
+                rows[sub],
+                whole[gap_of[sub]],
+                spread=spread[near],
+            )
         if len(sub) < len(rows):
             fit = np.stack([np.interp(at, sub, fit[:, i]) for i in range(3)], axis=1)
         if self.bone_iterations > 0:  # back onto the bones to its parent and seen children
             p = self.tree.parent[k]
             ends = ([(est[rows, p], lengths[k])] if p >= 0 else []) + [
                 (np.where(observed[rows, c, None], Y[rows, c], np.nan), lengths[c])
-                for c in self.tree.children(k)]
+                for c in self.tree.children(k)
+            ]
             fit = onto_bones(fit, ends, self.bone_iterations)
         ok = np.isfinite(fit).all(axis=1)
         complete = np.bincount(gap_of, weights=~ok, minlength=len(gaps)) == 0
@@ -364,15 +440,28 @@ class Featurizer:
             t = (rows - lo[gap_of]) / np.maximum(size - 1, 1)[gap_of]
             shift = r_a[gap_of] + (r_b - r_a)[gap_of] * t[:, None]
             if self.edge_decay > 0 and rate:  # fading with the distance to the nearest edge
-                d = np.minimum(np.where(has_a[gap_of], rows - lo[gap_of], n),
-                               np.where(has_b[gap_of], hi[gap_of] - rows, n))
+                d = np.minimum(
+                    np.where(has_a[gap_of], rows - lo[gap_of], n),
+                    np.where(has_b[gap_of], hi[gap_of] - rows, n),
+                )
                 shift *= np.exp(-d / (self.edge_decay * rate))[:, None]
         out[rows[inside]] = (fit + shift)[inside]
 
-    def _with_edge_poses(self, k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
-                         observed: np.ndarray, near: list[int], rows: np.ndarray,
-                         lo: np.ndarray, hi: np.ndarray, gap_of: np.ndarray,
-                         allowed: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    def _with_edge_poses(
+        self,
+        k: int,
+        F1: np.ndarray,
+        lengths: np.ndarray,
+        Y: np.ndarray,
+        observed: np.ndarray,
+        near: list[int],
+        rows: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        gap_of: np.ndarray,
+        allowed: np.ndarray,
+        spread: np.ndarray,
+    ) -> np.ndarray:
         """(R, 3) marker ``k`` at gap rows ``rows``: the fit of the predicted pose
         averaged with the fits of the neighbourhood's observed poses at the gap's two
         edges, each weighted by ``1 / (residual^2 + (1 mm)^2)``.
@@ -387,23 +476,38 @@ class Featurizer:
         poses = [predicted_pose(k, F1, lengths, self.tree, near, rows)]
         for edge in (lo[gap_of], hi[gap_of]):
             seen = observed[edge][:, near] & observed[edge, k][:, None]
-            poses.append(np.where(seen[..., None], Y[edge][:, near] - Y[edge, k][:, None],
-                                  np.nan))
+            poses.append(np.where(seen[..., None], Y[edge][:, near] - Y[edge, k][:, None], np.nan))
         n = len(rows)
         floor = np.repeat([self.rigid_floor, self.edge_floor, self.edge_floor], n)
         fits, res = neighbourhood_fit(
-            k, F1, lengths, Y, observed, self.tree, near, floor, np.tile(rows, 3),
-            np.tile(allowed, (3, 1)), pose=np.concatenate(poses), residual=True,
-            spread=spread)
+            k,
+            F1,
+            lengths,
+            Y,
+            observed,
+            self.tree,
+            near,
+            floor,
+            np.tile(rows, 3),
+            np.tile(allowed, (3, 1)),
+            pose=np.concatenate(poses),
+            residual=True,
+            spread=spread,
+        )
         ests, weights = [fits[:n]], [1.0 / (res[:n] ** 2 + 1.0)]
-        (fa, ra), (fb, rb) = (fits[n:2 * n], res[n:2 * n]), (fits[2 * n:], res[2 * n:])
+        (fa, ra), (fb, rb) = (fits[n : 2 * n], res[n : 2 * n]), (fits[2 * n :], res[2 * n :])
         good_a, good_b = np.isfinite(fa).all(axis=1), np.isfinite(fb).all(axis=1)
         t = (rows - lo[gap_of]) / np.maximum(hi - lo, 1)[gap_of]
         ta = np.where(good_a & good_b, 1.0 - t, good_a.astype(float))  # weight of edge a
-        ests.append(np.where((good_a | good_b)[:, None], np.nan_to_num(fa) * ta[:, None]
-                             + np.nan_to_num(fb) * (1.0 - ta)[:, None], np.nan))
+        ests.append(
+            np.where(
+                (good_a | good_b)[:, None],
+                np.nan_to_num(fa) * ta[:, None] + np.nan_to_num(fb) * (1.0 - ta)[:, None],
+                np.nan,
+            )
+        )
         r = np.where(good_a, ra, 0.0) * ta + np.where(good_b, rb, 0.0) * (1.0 - ta)
-        weights.append(1.0 / (r ** 2 + 1.0))
+        weights.append(1.0 / (r**2 + 1.0))
         E, W = np.stack(ests), np.stack(weights)
         W = np.where(np.isfinite(E).all(axis=2), W, 0.0)
         total = W.sum(axis=0)
@@ -424,8 +528,7 @@ def _nanmean(estimates: list[np.ndarray]) -> np.ndarray:
         return np.where(count > 0, total / count, np.nan)
 
 
-def _meeting_edges(anchor, y: np.ndarray, observed: np.ndarray,
-                   rows: np.ndarray) -> np.ndarray:
+def _meeting_edges(anchor, y: np.ndarray, observed: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """(R, 3) ``anchor(rows)`` shifted by its residual ``y - anchor`` at the ``observed``
     frames, interpolated linearly between the nearest ones where it is finite (held beyond
     them): across a gap the shift goes from the residual at its first edge to the one at
@@ -436,8 +539,9 @@ def _meeting_edges(anchor, y: np.ndarray, observed: np.ndarray,
     cand = np.flatnonzero(observed)
     while cand.size:
         i = np.searchsorted(cand, rows)
-        near = np.unique(np.concatenate([cand[np.maximum(i - 1, 0)],
-                                         cand[np.minimum(i, cand.size - 1)]]))
+        near = np.unique(
+            np.concatenate([cand[np.maximum(i - 1, 0)], cand[np.minimum(i, cand.size - 1)]])
+        )
         r = y[near] - anchor(near)
         bad = ~np.isfinite(r).all(axis=1)
         if not bad.any():

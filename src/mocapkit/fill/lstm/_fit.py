@@ -50,8 +50,7 @@ def _walk(tree: BoneTree, k: int, radius: int) -> list[tuple[int, int, bool]]:
     return out
 
 
-def distance_spread(k: int, near: list[int], Y: np.ndarray,
-                    observed: np.ndarray) -> np.ndarray:
+def distance_spread(k: int, near: list[int], Y: np.ndarray, observed: np.ndarray) -> np.ndarray:
     """(S,) standard deviation (mm) of the distance from ``k`` to each of ``near`` over
     the frames both are seen (inf where under 2): how rigidly they move together
     (``mocapkit._core.distance_spread``, or its reference :func:`distance_spread_numpy`)."""
@@ -59,9 +58,14 @@ def distance_spread(k: int, near: list[int], Y: np.ndarray,
     if core is None:
         return distance_spread_numpy(k, near, Y, observed)
     sd = np.empty(len(near))
-    core.distance_spread(np.ascontiguousarray(Y, dtype=np.float64),
-                         np.ascontiguousarray(observed, dtype=bool), int(k),
-                         np.asarray(near, dtype=np.int64), _spread_step(len(Y)), sd)
+    core.distance_spread(
+        np.ascontiguousarray(Y, dtype=np.float64),
+        np.ascontiguousarray(observed, dtype=bool),
+        int(k),
+        np.asarray(near, dtype=np.int64),
+        _spread_step(len(Y)),
+        sd,
+    )
     return sd
 
 
@@ -70,8 +74,9 @@ def _spread_step(n: int) -> int:
     return max(1, n // 1000)
 
 
-def distance_spread_numpy(k: int, near: list[int], Y: np.ndarray,
-                          observed: np.ndarray) -> np.ndarray:
+def distance_spread_numpy(
+    k: int, near: list[int], Y: np.ndarray, observed: np.ndarray
+) -> np.ndarray:
     """The NumPy reference of :func:`distance_spread`."""
     every = slice(None, None, _spread_step(len(Y)))
     both = observed[every][:, near] & observed[every][:, [k]]
@@ -79,13 +84,14 @@ def distance_spread_numpy(k: int, near: list[int], Y: np.ndarray,
     dist = np.sqrt(np.einsum("nsi,nsi->ns", diff, diff))
     count = both.sum(axis=0)
     mean = dist.sum(axis=0) / np.maximum(count, 1)
-    sd = np.sqrt(np.maximum((dist ** 2).sum(axis=0) / np.maximum(count, 1) - mean ** 2, 0))
-    sd[count < 2] = np.inf   # a neighbour never seen with k weighs 0
+    sd = np.sqrt(np.maximum((dist**2).sum(axis=0) / np.maximum(count, 1) - mean**2, 0))
+    sd[count < 2] = np.inf  # a neighbour never seen with k weighs 0
     return sd
 
 
-def predicted_pose(k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree,
-                   near: list[int], rows: np.ndarray) -> np.ndarray:
+def predicted_pose(
+    k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree, near: list[int], rows: np.ndarray
+) -> np.ndarray:
     """(R, S, 3) offsets from ``k`` of the markers ``near`` at frames ``rows``: the
     (N, M, 3) unit bone directions ``F1`` at ``lengths``, chained outward from ``k``."""
     F1r = F1[rows]
@@ -100,11 +106,21 @@ def predicted_pose(k: int, F1: np.ndarray, lengths: np.ndarray, tree: BoneTree,
     return np.stack([P[j] for j in near], axis=1)
 
 
-def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray,
-                    observed: np.ndarray, tree: BoneTree, near: list[int],
-                    floor: float | np.ndarray = 10.0, rows: np.ndarray | None = None,
-                    allowed: np.ndarray | None = None, pose: np.ndarray | None = None,
-                    residual: bool = False, spread: np.ndarray | None = None):
+def neighbourhood_fit(
+    k: int,
+    F1: np.ndarray,
+    lengths: np.ndarray,
+    Y: np.ndarray,
+    observed: np.ndarray,
+    tree: BoneTree,
+    near: list[int],
+    floor: float | np.ndarray = 10.0,
+    rows: np.ndarray | None = None,
+    allowed: np.ndarray | None = None,
+    pose: np.ndarray | None = None,
+    residual: bool = False,
+    spread: np.ndarray | None = None,
+):
     """(R, 3) marker ``k`` at frames ``rows`` (all when omitted) placed by fitting the
     predicted neighbourhood to the observed one, NaN where fewer than 3 neighbours are
     seen (and ``allowed``, an (R, S) mask over the neighbours ``near``, when given).
@@ -131,7 +147,7 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
     sd = distance_spread(k, near, Y, observed) if spread is None else spread
     seen = observed[rows[:, None], near] & (True if allowed is None else allowed)
     floor = np.maximum(np.broadcast_to(floor, rows.shape), 1e-6)[:, None]
-    w = seen / (sd ** 2 + floor ** 2)                                    # (R, S)
+    w = seen / (sd**2 + floor**2)  # (R, S)
     Pn = predicted_pose(k, F1, lengths, tree, near, rows) if pose is None else pose
     w = np.where(np.isfinite(Pn).all(axis=2), w, 0.0)
     ok = ((w > 0).sum(axis=1) >= 3) & (pose is not None or np.isfinite(Pn).all(axis=(1, 2)))
@@ -143,21 +159,28 @@ def neighbourhood_fit(k: int, F1: np.ndarray, lengths: np.ndarray, Y: np.ndarray
     return (out, res) if residual else out
 
 
-def onto_bones(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
-                iterations: int, tol: float = 1e-4) -> np.ndarray:
+def onto_bones(
+    x: np.ndarray, ends: list[tuple[np.ndarray, float]], iterations: int, tol: float = 1e-4
+) -> np.ndarray:
     """:func:`onto_bones_numpy` by ``mocapkit._core.onto_bones`` where it is built."""
     core = _backend.core()
     if core is None or not ends or iterations < 1:
         return onto_bones_numpy(x, ends, iterations, tol)
     out = np.array(x, dtype=np.float64, order="C")
     A = np.ascontiguousarray(np.stack([a for a, _ in ends]), dtype=np.float64)
-    core.onto_bones(out, A, np.array([length for _, length in ends], dtype=np.float64),
-                    int(iterations), float(tol))
+    core.onto_bones(
+        out,
+        A,
+        np.array([length for _, length in ends], dtype=np.float64),
+        int(iterations),
+        float(tol),
+    )
     return out
 
 
-def onto_bones_numpy(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
-                     iterations: int, tol: float = 1e-4) -> np.ndarray:
+def onto_bones_numpy(
+    x: np.ndarray, ends: list[tuple[np.ndarray, float]], iterations: int, tol: float = 1e-4
+) -> np.ndarray:
     """(N, 3) positions moved towards distance ``L`` from each end ``(a, L)`` (an (N, 3)
     position, NaN in frames it is unknown): each round averages the projections
     ``a + L (x - a) / |x - a|`` of ``x`` onto the spheres of the ends seen in the frame
@@ -165,13 +188,13 @@ def onto_bones_numpy(x: np.ndarray, ends: list[tuple[np.ndarray, float]],
     by ``tol`` (the unit of ``x``); a frame with no end seen is kept."""
     if not ends or iterations < 1:
         return x
-    A = np.stack([a for a, _ in ends])                       # (E, N, 3)
+    A = np.stack([a for a, _ in ends])  # (E, N, 3)
     L = np.array([length for _, length in ends])[:, None, None]
     go = np.isfinite(x).all(axis=1) & np.isfinite(A).all(axis=2).any(axis=0)
     A, xs = A[:, go], x[go]
-    seen = np.isfinite(A).all(axis=2)                       # (E, n)
+    seen = np.isfinite(A).all(axis=2)  # (E, n)
     A = np.where(seen[..., None], A, 0.0)
-    w = seen / seen.sum(axis=0)            # an end's share of the mean (0 where unseen)
+    w = seen / seen.sum(axis=0)  # an end's share of the mean (0 where unseen)
     wL = w * L[..., 0]
     for _ in range(iterations):
         v = xs - A

@@ -19,8 +19,9 @@ def unit_scale(units: str) -> float:
     try:
         return TO_MM[units.strip().lower()]
     except KeyError:
-        raise MocapkitError(f"unknown length unit {units!r}; the LSTM knows "
-                            f"{sorted(TO_MM)}") from None
+        raise MocapkitError(
+            f"unknown length unit {units!r}; the LSTM knows {sorted(TO_MM)}"
+        ) from None
 
 
 def subject_columns(trial: Trial, markers: list[str]) -> tuple[list[list[int]], list[str]]:
@@ -60,9 +61,14 @@ def model_matches(trial: Trial, model=None) -> bool:
     return bool(subjects) and all(seen[:, cols].any(axis=0).all() for cols in subjects)
 
 
-def predict_features(model: LstmModel, z: np.ndarray, unknown: np.ndarray,
-                     step: int = 1, needed: np.ndarray | None = None,
-                     phases: int | None = None) -> np.ndarray:
+def predict_features(
+    model: LstmModel,
+    z: np.ndarray,
+    unknown: np.ndarray,
+    step: int = 1,
+    needed: np.ndarray | None = None,
+    phases: int | None = None,
+) -> np.ndarray:
     """Run the network over a whole sequence in overlapping windows.
 
     Parameters
@@ -101,8 +107,11 @@ def predict_features(model: LstmModel, z: np.ndarray, unknown: np.ndarray,
         if starts[-1] + win < length:
             starts.append(length - win)
         rows_of = np.arange(phase, n, step)
-        pieces += [(phase, s, min(win, length)) for s in starts
-                   if needed is None or needed[rows_of[s:s + win]].any()]
+        pieces += [
+            (phase, s, min(win, length))
+            for s in starts
+            if needed is None or needed[rows_of[s : s + win]].any()
+        ]
     out = np.zeros((step, n, 3 * m))
     weight = np.zeros((step, n))
     zin = z.reshape(n, 3 * m).astype(np.float32)
@@ -111,7 +120,7 @@ def predict_features(model: LstmModel, z: np.ndarray, unknown: np.ndarray,
         return np.full((n, m, 3), np.nan)
     for length in sorted({p[2] for p in pieces}):
         group = [p for p in pieces if p[2] == length]
-        rows = [np.arange(ph, n, step)[s:s + length] for ph, s, _ in group]
+        rows = [np.arange(ph, n, step)[s : s + length] for ph, s, _ in group]
         x = torch.from_numpy(np.stack([zin[r] for r in rows]))
         u = torch.from_numpy(np.stack([uin[r] for r in rows]))
         with torch.inference_mode():
@@ -141,9 +150,15 @@ def _interp_rows(t: np.ndarray, at: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (1 - w) * y[j] + w * y[k]
 
 
-def fill_positions(model: LstmModel, Y: np.ndarray, fill: np.ndarray, rate: float,
-                   match_edges: bool = True, phases: int | None = 1,
-                   fit: bool = True) -> np.ndarray:
+def fill_positions(
+    model: LstmModel,
+    Y: np.ndarray,
+    fill: np.ndarray,
+    rate: float,
+    match_edges: bool = True,
+    phases: int | None = 1,
+    fit: bool = True,
+) -> np.ndarray:
     """Fill ``fill`` samples of (N, M, 3) millimetre positions in model marker order
     (``fit=False``: without the neighbourhood fit the model's config may ask for)."""
     torch = _torch()
@@ -168,8 +183,15 @@ def fill_positions(model: LstmModel, Y: np.ndarray, fill: np.ndarray, rate: floa
     return feat.positions(pred, Y, centre, fill, match_edges, rate, every=step)
 
 
-def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
-              match_edges: bool = True, phases: int | None = 1, fit: bool = True) -> Trial:
+def fill_lstm(
+    trial: Trial,
+    mask: np.ndarray | None = None,
+    model=None,
+    *,
+    match_edges: bool = True,
+    phases: int | None = 1,
+    fit: bool = True,
+) -> Trial:
     """Fill missing markers with a trained LSTM; observed samples are never changed.
 
     Parameters
@@ -203,9 +225,11 @@ def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
     model = load_model(model)
     subjects, lacking = subject_columns(trial, model.markers)
     if not subjects:
-        raise MocapkitError(f"the trial's marker set does not match the LSTM model "
-                            f"{model.name!r}: it lacks {lacking[:8]}"
-                            f"{' ...' if len(lacking) > 8 else ''}")
+        raise MocapkitError(
+            f"the trial's marker set does not match the LSTM model "
+            f"{model.name!r}: it lacks {lacking[:8]}"
+            f"{' ...' if len(lacking) > 8 else ''}"
+        )
     missing = trial.missing
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
@@ -219,19 +243,26 @@ def fill_lstm(trial: Trial, mask: np.ndarray | None = None, model=None, *,
         Y = trial.positions[:, cols] * scale
         empty = np.isnan(Y).any(axis=2).all(axis=0)
         if empty.any():
-            raise MocapkitError(f"marker {trial.labels[cols[int(np.argmax(empty))]]!r} is "
-                                f"missing in every frame: the LSTM needs it seen at least once")
+            raise MocapkitError(
+                f"marker {trial.labels[cols[int(np.argmax(empty))]]!r} is "
+                f"missing in every frame: the LSTM needs it seen at least once"
+            )
         fill = missing[:, cols]
         if not fill.any():
             continue
-        filled = fill_positions(model, Y, fill, trial.rate, match_edges, phases,
-                                fit) / scale
+        filled = fill_positions(model, Y, fill, trial.rate, match_edges, phases, fit) / scale
         ok = fill & np.isfinite(filled).all(axis=2)
         for j, c in enumerate(cols):
             out.positions[ok[:, j], c] = filled[ok[:, j], j]
             out.filled[ok[:, j], c] = True
         n_filled += int(ok.sum())
-    out.add_log("fill_lstm", model=model.name, model_path=str(model.path),
-                samples=n_filled, match_edges=match_edges, phases=phases,
-                fit=bool(fit and model.featurizer.segment))
+    out.add_log(
+        "fill_lstm",
+        model=model.name,
+        model_path=str(model.path),
+        samples=n_filled,
+        match_edges=match_edges,
+        phases=phases,
+        fit=bool(fit and model.featurizer.segment),
+    )
     return out

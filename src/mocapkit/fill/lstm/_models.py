@@ -47,9 +47,14 @@ class GapLSTM(nn.Module):
         super().__init__()
         self.config = config
         m = config.n_markers
-        self.lstm = nn.LSTM(4 * m, config.width, config.depth, batch_first=True,
-                            bidirectional=config.bidirectional,
-                            dropout=config.dropout if config.depth > 1 else 0.0)
+        self.lstm = nn.LSTM(
+            4 * m,
+            config.width,
+            config.depth,
+            batch_first=True,
+            bidirectional=config.bidirectional,
+            dropout=config.dropout if config.depth > 1 else 0.0,
+        )
         self.head = nn.Linear(config.width * (2 if config.bidirectional else 1), 3 * m)
         self.register_buffer("mean", torch.zeros(3 * m, dtype=torch.float32))
         self.register_buffer("std", torch.ones(3 * m, dtype=torch.float32))

@@ -26,8 +26,16 @@ class Objective:
     device : str
     """
 
-    def __init__(self, net, tree: BoneTree, reference: np.ndarray, representation: str,
-                 bone_weight: float, noise: float, device: str = "cpu"):
+    def __init__(
+        self,
+        net,
+        tree: BoneTree,
+        reference: np.ndarray,
+        representation: str,
+        bone_weight: float,
+        noise: float,
+        device: str = "cpu",
+    ):
         import torch
 
         self.torch, self.net, self.device = torch, net, device
@@ -49,8 +57,12 @@ class Objective:
         has = self._t(np.isfinite(xin).reshape(B, T, 3 * M), torch.bool)
         z_in = (self._t(np.nan_to_num(xin)).reshape(B, T, 3 * M) - net.mean) / net.std
         z_t = (self._t(xt).reshape(B, T, 3 * M) - net.mean) / net.std
-        return (torch.where(has, z_in, 0.0), self._t(kin, torch.bool), z_t,
-                self._t(kt, torch.bool))
+        return (
+            torch.where(has, z_in, 0.0),
+            self._t(kin, torch.bool),
+            z_t,
+            self._t(kt, torch.bool),
+        )
 
     def losses(self, pred, kin, zt, kt):
         """Feature MSE over all known targets, plus over the hidden ones; the bone term."""
@@ -62,7 +74,7 @@ class Objective:
         bone = torch.zeros((), device=self.device)
         if self.bone_w > 0:
             f = net.denormalize(pred).reshape(B, T, -1, 3)
-            if self.rep == "bone":   # Eq. 4: sum |F2| over a bone = L^2 after standardising
+            if self.rep == "bone":  # Eq. 4: sum |F2| over a bone = L^2 after standardising
                 s = f.abs().sum(3) / self.ref.clamp_min(1e-6) ** 2
                 bone = ((s - 1.0) ** 2)[:, :, self.bones].mean()
             else:
@@ -76,8 +88,9 @@ class Objective:
         """One optimiser step on a sampler batch; returns (loss, fit, bone)."""
         torch = self.torch
         zin, kin, zt, kt = self.tensors(batch)
-        zin = torch.where(kin.repeat_interleave(3, dim=2),
-                          zin + self.noise * torch.randn_like(zin), zin)  # Eq. 7
+        zin = torch.where(
+            kin.repeat_interleave(3, dim=2), zin + self.noise * torch.randn_like(zin), zin
+        )  # Eq. 7
         fit, bone = self.losses(self.net(zin, (~kin).float()), kin, zt, kt)
         loss = fit + self.bone_w * bone
         opt.zero_grad()

@@ -36,7 +36,7 @@ def local_differences(F: np.ndarray, tree: BoneTree) -> np.ndarray:
 
 def integrate(F1: np.ndarray, tree: BoneTree) -> np.ndarray:
     """``F = E^-1 F1``: accumulate local differences from the roots outwards."""
-    D = np.moveaxis(F1, 1, 0)          # marker-major: each marker's rows are contiguous
+    D = np.moveaxis(F1, 1, 0)  # marker-major: each marker's rows are contiguous
     F = np.empty_like(D)
     for k in tree.order:
         p = tree.parent[k]
@@ -73,9 +73,9 @@ def inherit_signs(signs: np.ndarray, missing: np.ndarray) -> np.ndarray:
     """
     n = len(signs)
     idx = np.where(~missing, np.arange(n)[:, None], -1)
-    prev = np.maximum.accumulate(idx, axis=0)                       # last observed frame <= t
+    prev = np.maximum.accumulate(idx, axis=0)  # last observed frame <= t
     nxt = np.where(~missing, np.arange(n)[:, None], n)
-    nxt = np.minimum.accumulate(nxt[::-1], axis=0)[::-1]            # first observed frame >= t
+    nxt = np.minimum.accumulate(nxt[::-1], axis=0)[::-1]  # first observed frame >= t
     src = np.where(prev >= 0, prev, nxt)
     found = src < n
     cols = np.broadcast_to(np.arange(signs.shape[1]), src.shape)
@@ -91,8 +91,9 @@ def bone_lengths(Y: np.ndarray, tree: BoneTree) -> np.ndarray:
     return d
 
 
-def standardize_bones(Y: np.ndarray, tree: BoneTree,
-                      reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def standardize_bones(
+    Y: np.ndarray, tree: BoneTree, reference: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 2: move every marker so that each bone has its reference length.
 
     Along each chain, with ``dy_1 = 0`` at the root::
@@ -120,13 +121,13 @@ def standardize_bones(Y: np.ndarray, tree: BoneTree,
     for k in tree.order:
         p = tree.parent[k]
         if p < 0:
-            Ys[:, k] = Y[:, k]                                       # y^s_1 = y^i_1, dy_1 = 0
+            Ys[:, k] = Y[:, k]  # y^s_1 = y^i_1, dy_1 = 0
             continue
         bone = Y[:, k] - Y[:, p]
         with np.errstate(invalid="ignore", divide="ignore"):
             u = bone / np.linalg.norm(bone, axis=1, keepdims=True)
-        Ys[:, k] = Y[:, p] + dY[:, p] + u * reference[k]             # Eq. 1
-        dY[:, k] = Ys[:, k] - Y[:, k]                                # Eq. 2
+        Ys[:, k] = Y[:, p] + dY[:, p] + u * reference[k]  # Eq. 1
+        dY[:, k] = Ys[:, k] - Y[:, k]  # Eq. 2
     return Ys, dY
 
 
@@ -164,7 +165,7 @@ def standardized_f1(Y: np.ndarray, tree: BoneTree, reference: np.ndarray) -> np.
     F1 = local_differences(Y, tree)
     with np.errstate(invalid="ignore", divide="ignore"):
         norm = np.sqrt(np.einsum("nmi,nmi->nm", F1, F1))
-        scale = np.where(tree.bones, reference / norm, 1.0)           # u_k L_k
+        scale = np.where(tree.bones, reference / norm, 1.0)  # u_k L_k
     return F1 * scale[..., None]
 
 
@@ -179,14 +180,15 @@ def encode(Y: np.ndarray, tree: BoneTree, reference: np.ndarray) -> BoneEncoding
     reference : (M,) ndarray
         Reference bone lengths ``L``.
     """
-    F1 = standardized_f1(Y, tree, reference)                         # F1 = E F
+    F1 = standardized_f1(Y, tree, reference)  # F1 = E F
     known = ~np.isnan(F1).any(axis=2)
     signs = inherit_signs(np.sign(np.nan_to_num(F1)), ~known)
     return BoneEncoding(signed_square(F1), signs, bone_lengths(Y, tree), known)
 
 
-def unit_bones(f2: np.ndarray, tree: BoneTree,
-               signs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def unit_bones(
+    f2: np.ndarray, tree: BoneTree, signs: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Split ``F1 = sign(F1) sqrt(|F2|)`` into bone directions and root coordinates.
 
     Returns
@@ -205,8 +207,9 @@ def unit_bones(f2: np.ndarray, tree: BoneTree,
     return F1, norm
 
 
-def decode(f2: np.ndarray, tree: BoneTree, lengths: np.ndarray,
-           signs: np.ndarray | None = None) -> np.ndarray:
+def decode(
+    f2: np.ndarray, tree: BoneTree, lengths: np.ndarray, signs: np.ndarray | None = None
+) -> np.ndarray:
     """Exact inverse (Eq. 5, then undoing Algorithm 2): ``F2`` back to positions.
 
     Each bone keeps the direction of ``sign(F1) sqrt(|F2|)`` and gets back its actual length
@@ -228,4 +231,4 @@ def decode(f2: np.ndarray, tree: BoneTree, lengths: np.ndarray,
     F1, _ = unit_bones(f2, tree, signs)
     bones = tree.bones
     F1[:, bones] *= lengths[:, bones, None]
-    return integrate(F1, tree)                                        # F = E^-1 F1
+    return integrate(F1, tree)  # F = E^-1 F1

@@ -104,11 +104,14 @@ def bone_tree(markers: Sequence[str], chains: Sequence[Sequence[str]]) -> BoneTr
         for a, b in zip(chain[:-1], chain[1:], strict=True):
             for name in (a, b):
                 if name not in row:
-                    raise MocapkitError(f"bone chain names marker {name!r}, which is not in "
-                                        f"the marker set")
+                    raise MocapkitError(
+                        f"bone chain names marker {name!r}, which is not in the marker set"
+                    )
             if parent[row[b]] >= 0 and parent[row[b]] != row[a]:
-                raise MocapkitError(f"marker {b!r} has two parents in the bone chains "
-                                    f"({markers[parent[row[b]]]!r} and {a!r})")
+                raise MocapkitError(
+                    f"marker {b!r} has two parents in the bone chains "
+                    f"({markers[parent[row[b]]]!r} and {a!r})"
+                )
             parent[row[b]] = row[a]
     return BoneTree(markers, parent, _topological_order(parent, markers))
 

@@ -45,23 +45,23 @@ class TrainOptions:
     model: str = "bilstm"
     width: int = 128
     depth: int = 2
-    rate: float = 60.0            # model frame rate: 120 Hz captures run as two 60 Hz phases
-    chunk: int = 192              # frames per training sequence (model rate)
-    window: int = 384             # frames per inference window (model rate)
+    rate: float = 60.0  # model frame rate: 120 Hz captures run as two 60 Hz phases
+    chunk: int = 192  # frames per training sequence (model rate)
+    window: int = 384  # frames per inference window (model rate)
     batch: int = 32
     lr: float = 1e-3
-    noise: float = 0.3            # alpha of Eq. 7
+    noise: float = 0.3  # alpha of Eq. 7
     bone_loss: float | None = None  # weight of the bone-length term (None: the model's default)
-    inputs: str | None = None     # "zero" or "interp" for unknown rows (None: model default)
+    inputs: str | None = None  # "zero" or "interp" for unknown rows (None: model default)
     max_steps: int = 3000
     max_minutes: float = 25.0
     eval_every: int = 100
-    patience: int = 6             # evaluations without improvement before stopping
+    patience: int = 6  # evaluations without improvement before stopping
     val_fraction: float = 0.1
     test_fraction: float = 0.2
     min_gap_s: float = 0.1
     max_gap_s: float = 3.0
-    group: float = 0.0            # share of chunks that also lose 3-30 markers at once
+    group: float = 0.0  # share of chunks that also lose 3-30 markers at once
     seed: int = 0
     device: str = "auto"
     threads: int | None = None
@@ -69,8 +69,8 @@ class TrainOptions:
 
 @dataclass
 class _Sequence:
-    Y: np.ndarray        # (n, M, 3) mm, hips-centred
-    origin: str          # file and frames, for the record
+    Y: np.ndarray  # (n, M, 3) mm, hips-centred
+    origin: str  # file and frames, for the record
 
 
 def split_ranges(n: int, val: float, test: float) -> dict[str, tuple[int, int]]:
@@ -92,8 +92,7 @@ def _load(sources: Sequence, markers: list[str]) -> list[tuple[str, np.ndarray, 
         if not subjects:
             raise MocapkitError(f"training data lacks markers {lacking[:8]}", path=name)
         for cols in subjects:
-            out.append((name, trial.positions[:, cols] * unit_scale(trial.units),
-                        trial.rate))
+            out.append((name, trial.positions[:, cols] * unit_scale(trial.units), trial.rate))
     return out
 
 
@@ -117,8 +116,15 @@ def _yaw(angle: np.ndarray, up: int) -> np.ndarray:
 class _Sampler:
     """Draws training or validation batches: clean targets and corrupted inputs."""
 
-    def __init__(self, seqs: list[_Sequence], feat: Featurizer, opts: TrainOptions,
-                 up: int, weights: np.ndarray, inputs: str = "zero"):
+    def __init__(
+        self,
+        seqs: list[_Sequence],
+        feat: Featurizer,
+        opts: TrainOptions,
+        up: int,
+        weights: np.ndarray,
+        inputs: str = "zero",
+    ):
         self.seqs = [s for s in seqs if len(s.Y) >= 8]
         if not self.seqs:
             raise MocapkitError("not enough frames to train on")
@@ -135,7 +141,7 @@ class _Sampler:
             if len(Y) <= T:  # short sequence: repeat its last frame
                 Y = np.concatenate([Y, np.repeat(Y[-1:], T - len(Y), axis=0)])
             s = rng.integers(0, len(Y) - T + 1)
-            out[i] = Y[s:s + T]
+            out[i] = Y[s : s + T]
         R = _yaw(rng.uniform(0, 2 * np.pi, n), self.up)
         return np.einsum("bij,btmj->btmi", R, out)
 
@@ -150,18 +156,19 @@ class _Sampler:
                 k = rng.choice(M, p=self.weights)
                 ks = [k]
                 if rng.random() < 0.3:  # a neighbour hidden with it (a wrist bar, a foot)
-                    near = list(tree.children(k)) + ([tree.parent[k]] if tree.parent[k] >= 0
-                                                    else [])
+                    near = list(tree.children(k)) + (
+                        [tree.parent[k]] if tree.parent[k] >= 0 else []
+                    )
                     if near:
                         ks.append(rng.choice(near))
                 length = int(np.exp(rng.uniform(np.log(lo), np.log(hi))))
                 s = rng.integers(0, T - length + 1)
-                mask[b, s:s + length, ks] = True
+                mask[b, s : s + length, ks] = True
             if o.group > 0 and rng.random() < o.group:  # a limb or more behind something
                 k = int(np.exp(rng.uniform(np.log(3), np.log(min(30, M - 1)))))
                 length = int(np.exp(rng.uniform(np.log(lo), np.log(hi))))
                 s = rng.integers(0, T - length + 1)
-                mask[b, s:s + length, rng.choice(M, size=k, replace=False)] = True
+                mask[b, s : s + length, rng.choice(M, size=k, replace=False)] = True
         return mask
 
     def batch(self, rng: np.random.Generator, n: int):
@@ -175,20 +182,30 @@ class _Sampler:
         flat = Y.reshape(B * T, M, 3)
         zero = np.zeros((B * T, 3))
         X, known_t = self.feat.features(flat, zero)
-        Xc, known_in = self.feat.features(np.where(mask.reshape(B * T, M, 1), np.nan, flat),
-                                          zero)
+        Xc, known_in = self.feat.features(np.where(mask.reshape(B * T, M, 1), np.nan, flat), zero)
         known_in &= known_t
         if self.inputs == "interp":
             Xc = fill_unknown(Xc, known_in, period=T)
         shape = (B, T, M)
-        return (Xc.reshape(*shape, 3), known_in.reshape(shape),
-                np.nan_to_num(X).reshape(*shape, 3), known_t.reshape(shape))
+        return (
+            Xc.reshape(*shape, 3),
+            known_in.reshape(shape),
+            np.nan_to_num(X).reshape(*shape, 3),
+            known_t.reshape(shape),
+        )
 
 
-def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]],
-          markers: Sequence[str] | None = None, centre_markers: Sequence[str] = (),
-          options: TrainOptions | None = None, resume: bool = False,
-          progress: bool = True, log=None) -> LstmModel:
+def train(
+    sources: Sequence,
+    out_dir: str | Path,
+    chains: Sequence[Sequence[str]],
+    markers: Sequence[str] | None = None,
+    centre_markers: Sequence[str] = (),
+    options: TrainOptions | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    log=None,
+) -> LstmModel:
     """Train a model and save it (best validation state) into ``out_dir``.
 
     Parameters
@@ -224,8 +241,10 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
         if int(getattr(o, name)) < 1:
             raise MocapkitError(f"training option {name} must be at least 1")
     if not (o.rate > 0 and o.noise >= 0 and 0 <= o.val_fraction + o.test_fraction < 0.9):
-        raise MocapkitError("training options: rate > 0, noise >= 0 and val + test "
-                            "fractions below 0.9 are required")
+        raise MocapkitError(
+            "training options: rate > 0, noise >= 0 and val + test "
+            "fractions below 0.9 are required"
+        )
     if not 0 <= o.group <= 1:
         raise MocapkitError("training option group is a share of chunks, from 0 to 1")
     if o.chunk < 8:
@@ -249,14 +268,23 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
     data = _load(sources, markers)
     parts: dict[str, list[_Sequence]] = {"train": [], "val": [], "test": []}
     split_record = []
-    provisional = Featurizer(rep, tree, np.ones(len(markers)),
-                             [markers.index(m) for m in centre_markers] or
-                             list(range(len(markers))))
+    provisional = Featurizer(
+        rep,
+        tree,
+        np.ones(len(markers)),
+        [markers.index(m) for m in centre_markers] or list(range(len(markers))),
+    )
     for name, Y, rate in data:
         step = max(1, int(round(rate / o.rate)))
         ranges = split_ranges(len(Y), o.val_fraction, o.test_fraction)
-        split_record.append({"file": name, "rate": rate, "frames": len(Y),
-                             **{k: list(v) for k, v in ranges.items()}})
+        split_record.append(
+            {
+                "file": name,
+                "rate": rate,
+                "frames": len(Y),
+                **{k: list(v) for k, v in ranges.items()},
+            }
+        )
         for part, (a, b) in ranges.items():
             for ph in range(step):
                 Yp = Y[a:b][ph::step]
@@ -275,14 +303,29 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
     val_sampler = _Sampler(parts["val"] or parts["train"], feat, o, up, weights, inputs)
 
     config = {
-        "format": FORMAT, "version": 1, "model": o.model, "representation": rep,
-        "markers": markers, "chains": [list(c) for c in chains],
-        "centre_markers": list(centre_markers), "reference_lengths": reference.tolist(),
-        "units": "mm", "rate": o.rate, "window": o.window, "up_axis": up, "inputs": inputs,
+        "format": FORMAT,
+        "version": 1,
+        "model": o.model,
+        "representation": rep,
+        "markers": markers,
+        "chains": [list(c) for c in chains],
+        "centre_markers": list(centre_markers),
+        "reference_lengths": reference.tolist(),
+        "units": "mm",
+        "rate": o.rate,
+        "window": o.window,
+        "up_axis": up,
+        "inputs": inputs,
         "decode": dict(DECODE) if rep == "bone" else {},
-        "net": {"n_markers": len(markers), "width": o.width, "depth": o.depth,
-                "bidirectional": bidir, "dropout": 0.0, "residual": inputs == "interp",
-                "extra": {}},
+        "net": {
+            "n_markers": len(markers),
+            "width": o.width,
+            "depth": o.depth,
+            "bidirectional": bidir,
+            "dropout": 0.0,
+            "residual": inputs == "interp",
+            "extra": {},
+        },
         "training": {"options": asdict(o), "bone_loss": bone_w, "split": split_record},
     }
     model = make_model(config)
@@ -292,10 +335,18 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
     z_rng = np.random.default_rng(o.seed + 7)
     _, _, Xs, Ks = sampler.batch(z_rng, 64)
     flat, kflat = Xs.reshape(-1, len(markers), 3), Ks.reshape(-1, len(markers))
-    mean = np.array([flat[kflat[:, k], k].mean(axis=0) if kflat[:, k].any() else np.zeros(3)
-                     for k in range(len(markers))])
-    std = np.array([flat[kflat[:, k], k].std(axis=0) if kflat[:, k].any() else np.ones(3)
-                    for k in range(len(markers))])
+    mean = np.array(
+        [
+            flat[kflat[:, k], k].mean(axis=0) if kflat[:, k].any() else np.zeros(3)
+            for k in range(len(markers))
+        ]
+    )
+    std = np.array(
+        [
+            flat[kflat[:, k], k].std(axis=0) if kflat[:, k].any() else np.ones(3)
+            for k in range(len(markers))
+        ]
+    )
     std = np.maximum(std, 1e-6 * max(std.max(), 1.0))
     net.mean.copy_(torch.tensor(mean.ravel(), dtype=torch.float32))
     net.std.copy_(torch.tensor(std.ravel(), dtype=torch.float32))
@@ -331,8 +382,14 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
         rng.bit_generator.state = json.loads(state["rng"])
 
     t0, c0 = time.monotonic() - elapsed0, time.process_time() - cpu0
-    bar = tqdm(total=o.max_steps, initial=step, disable=None if progress else True,
-               file=sys.stderr, desc=f"train {o.model}", unit="step")
+    bar = tqdm(
+        total=o.max_steps,
+        initial=step,
+        disable=None if progress else True,
+        file=sys.stderr,
+        desc=f"train {o.model}",
+        unit="step",
+    )
     net.train()
     stop = "max_steps"
     while step < o.max_steps:
@@ -342,8 +399,17 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
         if step % o.eval_every == 0 or step == o.max_steps:
             val = validate()
             elapsed, cpu = time.monotonic() - t0, time.process_time() - c0
-            history.append({"step": step, "loss": loss, "fit": fit, "bone": bone, "val": val,
-                            "seconds": round(elapsed, 1), "cpu_seconds": round(cpu, 3)})
+            history.append(
+                {
+                    "step": step,
+                    "loss": loss,
+                    "fit": fit,
+                    "bone": bone,
+                    "val": val,
+                    "seconds": round(elapsed, 1),
+                    "cpu_seconds": round(cpu, 3),
+                }
+            )
             bar.set_postfix(loss=f"{loss:.3f}", val=f"{val:.3f}")
             if log:
                 log(json.dumps(history[-1]))
@@ -353,10 +419,21 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
                 _save(model, best_state, config, history, step, best, (elapsed, cpu), out_dir)
             else:
                 stale += 1
-            torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "step": step,
-                        "best": best, "stale": stale, "best_net": best_state,
-                        "history": json.dumps(history), "elapsed": elapsed, "cpu": cpu,
-                        "rng": json.dumps(rng.bit_generator.state)}, ckpt)
+            torch.save(
+                {
+                    "net": net.state_dict(),
+                    "opt": opt.state_dict(),
+                    "step": step,
+                    "best": best,
+                    "stale": stale,
+                    "best_net": best_state,
+                    "history": json.dumps(history),
+                    "elapsed": elapsed,
+                    "cpu": cpu,
+                    "rng": json.dumps(rng.bit_generator.state),
+                },
+                ckpt,
+            )
             if stale >= o.patience:
                 stop = "early_stopping"
                 break
@@ -378,9 +455,14 @@ def train(sources: Sequence, out_dir: str | Path, chains: Sequence[Sequence[str]
 
 def _save(model, state, config, history, step, best, times, out_dir) -> None:
     torch = _torch()
-    config["training"].update(steps=step, best_val=best, seconds=round(times[0], 1),
-                              cpu_seconds=round(times[1], 3), threads=torch.get_num_threads(),
-                              history=history)
+    config["training"].update(
+        steps=step,
+        best_val=best,
+        seconds=round(times[0], 1),
+        cpu_seconds=round(times[1], 3),
+        threads=torch.get_num_threads(),
+        history=history,
+    )
     model.config = config
     live = model.net.state_dict()
     model.net.load_state_dict(state)
@@ -388,8 +470,9 @@ def _save(model, state, config, history, step, best, times, out_dir) -> None:
     model.net.load_state_dict(live)
 
 
-def validation_rmse(model: LstmModel, seqs: list[_Sequence], o: TrainOptions,
-                    seed: int = 123) -> float | None:
+def validation_rmse(
+    model: LstmModel, seqs: list[_Sequence], o: TrainOptions, seed: int = 123
+) -> float | None:
     """RMSE (mm) over hidden samples of the validation sequences, at the model rate."""
     rng = np.random.default_rng(seed)
     weights = occlusion_weights(model.markers)
@@ -401,10 +484,18 @@ def validation_rmse(model: LstmModel, seqs: list[_Sequence], o: TrainOptions,
         fill = np.zeros(s.Y.shape[:2], dtype=bool)
         for _ in range(max(1, N // 100)):
             k = rng.choice(len(weights), p=weights)
-            length = int(min(N // 2, np.exp(rng.uniform(np.log(max(1.0, o.min_gap_s * o.rate)),
-                                                         np.log(o.max_gap_s * o.rate)))))
+            length = int(
+                min(
+                    N // 2,
+                    np.exp(
+                        rng.uniform(
+                            np.log(max(1.0, o.min_gap_s * o.rate)), np.log(o.max_gap_s * o.rate)
+                        )
+                    ),
+                )
+            )
             a = rng.integers(1, N - length)
-            fill[a:a + length, k] = True
+            fill[a : a + length, k] = True
         Y = np.where(fill[..., None], np.nan, s.Y)
         out = fill_positions(model, Y, fill, o.rate)
         sq += float(((out - s.Y)[fill] ** 2).sum())
@@ -435,8 +526,10 @@ def marker_set(template=None, which: str | None = None) -> tuple[list[str], list
             raise MocapkitError(f"no template named {which!r}", path=str(template))
     t = templates[0]
     if not t.chains:
-        raise MocapkitError(f"template {t.name!r} defines no bone chains (the LSTM's bones)",
-                            path=None if isinstance(template, Template) else str(template))
+        raise MocapkitError(
+            f"template {t.name!r} defines no bone chains (the LSTM's bones)",
+            path=None if isinstance(template, Template) else str(template),
+        )
     root = t.chains[0][0]
     centre = next((list(g) for g in t.rigid_groups if root in g), [])
     return list(t.marker_names), [list(c) for c in t.chains], centre
