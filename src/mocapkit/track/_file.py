@@ -13,11 +13,11 @@ from collections.abc import Sequence
 
 from mocapkit.errors import MocapkitError
 from mocapkit.template import Template
+from mocapkit.track._relearn import LEARNED_STRETCH_MM
 
 __all__ = ["label_file", "read_label_templates"]
 
 _ADAPT = {"auto": None, "yes": True, "no": False}
-SAVED_STRETCH_MM = 3.0  # tolerance of a template saved from a labeled output
 
 
 def read_label_templates(paths: Sequence[str | os.PathLike]) -> list[Template]:
@@ -174,6 +174,6 @@ def _save_template(labeled, templates: list[Template], path) -> str:
 
     # links chosen on this motion, not the template's; ranges a little wider than the
     # frames labeled (the subject's other trials hold other poses)
-    learned = build_template(labeled, stretch=SAVED_STRETCH_MM)
+    learned = build_template(labeled, stretch=LEARNED_STRETCH_MM)
     write_template(learned, path)
     return str(path)

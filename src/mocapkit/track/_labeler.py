@@ -507,7 +507,7 @@ def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
         first.stats["relearned"] = info
         return first
     second = run(wide, adapt=False)
-    out = _merged(first, second, second.assigned, info, "relearned")
+    out = _merged(first, second, first.assigned, second.assigned, info, "relearned")
     if out is first:
         return first
     out.templates = second.templates  # the ranges that labeled it
@@ -515,15 +515,16 @@ def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
 
 
 def _relabeled(run, first: LabelResult) -> LabelResult:
-    """Label one subject again with the template learned from ``first``'s labels (a
-    calibrated labeling: its template's links and groups are of another pose or body),
-    and merge the two labelings."""
+    """Label one subject again with the template learned from ``first``'s labels (its
+    template's links and groups are of another pose, part of the capture or body), and
+    merge the two labelings."""
     seq = first.sequence
     template = first.templates[0]
+    mine = first.assigned
     # a labeling of less than half the marker-frames (another subject's template) holds
     # too many wrong labels to learn from: its template spreads them (CMU subjects on
     # bench_label_transfer (d): 34-52 % right but 1.8-2.5 -> 4.3-4.5 % wrong)
-    share = labeled_share(first)
+    share = float((mine >= 0).mean()) if mine.size else 0.0  # labeled_share(first)
     learned = (
         None
         if share < KEEP_SHARE
@@ -534,20 +535,26 @@ def _relabeled(run, first: LabelResult) -> LabelResult:
         return first
     second = run([learned], adapt=False)
     # second's slots are the learned template's markers: first's, less those unlearned
-    assigned = np.full_like(first.assigned, -1)
-    assigned[:, [template.index(m) for m in learned.marker_names]] = second.assigned
-    return _merged(first, second, assigned, {"learned_markers": learned.n_markers}, "relabeled")
+    theirs = np.full_like(mine, -1)
+    theirs[:, [template.index(m) for m in learned.marker_names]] = second.assigned
+    info = {"learned_markers": learned.n_markers}
+    return _merged(first, second, mine, theirs, info, "relabeled")
 
 
 def _merged(
-    first: LabelResult, second: LabelResult, second_assigned: np.ndarray, info: dict, key: str
+    first: LabelResult,
+    second: LabelResult,
+    first_assigned: np.ndarray,
+    second_assigned: np.ndarray,
+    info: dict,
+    key: str,
 ) -> LabelResult:
-    """``first`` with its labels merged with ``second``'s (given as ``first``'s slots),
-    or ``first`` as it is when their conflicts take away more labels than the second
-    adds: a second labeling that disagrees that much is no better evidence (on the
+    """``first`` with its labels merged with ``second``'s (both (F, T) in ``first``'s
+    slots), or ``first`` as it is when their conflicts take away more labels than the
+    second adds: a second labeling that disagrees that much is no better evidence (on the
     seed's identical boards at 30 Hz it exchanged two of them for the whole trial)."""
     seq = first.sequence
-    merged, conflicts = merge_assigned(first.assigned, second_assigned)
+    merged, conflicts = merge_assigned(first_assigned, second_assigned)
     n_first, n_merged = int((first.labels >= 0).sum()), int((merged >= 0).sum())
     info = {
         **info,

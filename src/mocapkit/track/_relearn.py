@@ -35,8 +35,8 @@ MIN_SAMPLES = 20  # frames with both ends labeled needed to learn a link's range
 # on the trial's own frames has 0-6 % (tracking lets links stretch by its slack), one
 # from the first 30 % of the capture 40-86 % (bench_label_transfer protocol c)
 RELEARN_SHARE = 0.1
-# tolerance (mm) of a template learned from a labeling, as of one saved from a labeled
-# output (``label --save-template``): the labeled frames hold most of the trial's poses
+# tolerance (mm) of a template learned from a labeling, here and for the one saved from a
+# labeled output (``label --save-template``): the labeled frames hold most of the poses
 LEARNED_STRETCH_MM = 3.0
 MIN_LABELED = 0.2  # share of a marker's frames a labeling must hold to learn from it
 # A marker the labeling never found joins the learned template by the template's links to
