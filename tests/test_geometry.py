@@ -9,17 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocapkit import _backend
+from _marks import needs_core
 from mocapkit._geometry import (
     kabsch_rotations,
     kabsch_svd,
     rigid_align,
     rigid_fits,
     rigid_fits_numpy,
-)
-
-needs_core = pytest.mark.skipif(
-    _backend.core() is None, reason="the C++ extension is missing or disabled"
 )
 
 KINDS = ("general", "colinear", "planar", "coincident", "mirrored")

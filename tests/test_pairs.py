@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from _marks import needs_core
 from mocapkit import _backend
 from mocapkit.io import read_pointcloud
 from mocapkit.pairs import (
@@ -11,8 +12,6 @@ from mocapkit.pairs import (
     sorted_pairs,
     sorted_pairs_reference,
 )
-
-needs_core = pytest.mark.skipif(not _backend.has_core(), reason="C++ extension not built")
 
 
 def _same(a, b):

@@ -6,14 +6,11 @@ import numpy as np
 import pytest
 from track_helpers import segment_template
 
+from _marks import needs_core
 from mocapkit import _backend
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.track import KalmanBank, Labeler
 from mocapkit.track._fast import nearest_step, track_step
-
-needs_core = pytest.mark.skipif(
-    _backend.core() is None, reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)"
-)
 
 
 def _links(rng: np.random.Generator, truth: np.ndarray):

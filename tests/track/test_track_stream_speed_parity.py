@@ -7,14 +7,10 @@ import numpy as np
 import pytest
 from track_helpers import segment_template
 
-from mocapkit import _backend
+from _marks import needs_core
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.template import Link, Marker, Template
 from mocapkit.track import KalmanBank, Labeler
-
-needs_core = pytest.mark.skipif(
-    _backend.core() is None, reason="C++ extension not built or disabled (MOCAPKIT_NO_CORE)"
-)
 
 
 def _bank(model: str) -> KalmanBank:

@@ -5,20 +5,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 from test_lstm_segment import _setup
 
-from mocapkit import _backend
+from _marks import needs_core
 from mocapkit._geometry import kabsch_rotations, kabsch_svd, rigid_fits, rigid_fits_numpy
 from mocapkit.fill.lstm._fit import (
     distance_spread,
     distance_spread_numpy,
     onto_bones,
     onto_bones_numpy,
-)
-
-needs_core = pytest.mark.skipif(
-    _backend.core() is None, reason="the C++ extension is missing or disabled"
 )
 
 
