@@ -491,12 +491,37 @@ def run_case(spec: dict, mode: str, opts: dict, out: dict) -> dict:
         adapted=sorted(res.stats.get("adapted", {})),
         calibrated="calibrated" in res.stats,
         relearned=res.stats.get("relearned"),
+        relabeled=res.stats.get("relabeled"),
     )
+    out["stage"] = "score file"
+    out["file"] = _file_score(res, case.data, target, templates)
     if spec["protocol"] == "b" and mode == "shuffle":
         out["stage"] = "identify"
         out["identify_ms"] = _identify_timing(case.data, templates)
     out["stage"] = "done"
     return out
+
+
+def _file_score(res, raw, target, templates) -> dict | None:
+    """right / wrong / missing as the written output holds them: the labeled trial and
+    the raw capture written as C3D, read back, and scored against the target's markers by
+    position (:func:`mocapkit.evaluate.labeling.score_labels`, as ``mocapkit demo``)."""
+    from mocapkit.evaluate.labeling import score_labels
+    from mocapkit.io import read, write
+    from mocapkit.trial import Trial
+
+    if len(templates) != 1:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        write(raw, Path(tmp) / "raw.c3d")
+        write(res.to_trial(raw if isinstance(raw, Trial) else None), Path(tmp) / "labeled.c3d")
+        got = score_labels(
+            read(Path(tmp) / "labeled.c3d"),
+            target,
+            read(Path(tmp) / "raw.c3d"),
+            list(templates[0].marker_names),
+        )
+    return {k: got[k] for k in ("points", "right_rate", "wrong_rate", "missing_rate")}
 
 
 def _body(rng, n_segments: int, per_segment: int):
@@ -720,6 +745,13 @@ def summarize(rows: list[dict], protocol: str) -> dict:
         out["mean_wrong"] = sum(r["wrong"] for r in scored) / len(scored)
         out["pooled_right"] = sum(r["right"] * r["marker_frames"] for r in scored) / max(n, 1)
         out["pooled_wrong"] = sum(r["wrong"] * r["marker_frames"] for r in scored) / max(n, 1)
+        # the same means from the written files (C3D written, read back, scored by
+        # position), where a run has them
+        files = [r["file"] for r in scored if r.get("file")]
+        if files:
+            out["file_runs"] = len(files)
+            out["file_mean_right"] = sum(f["right_rate"] for f in files) / len(files)
+            out["file_mean_wrong"] = sum(f["wrong_rate"] for f in files) / len(files)
         w = min(scored, key=lambda r: r["right"])
         out["worst_right"] = {
             "case": w["case"],

@@ -83,6 +83,10 @@ def test_one_tiny_case_prints_strict_json(data):
             assert r["frames"] == 60 and r["markers"] >= 3
             assert 0.0 <= r["right"] <= 1.0 and 0.0 <= r["wrong"] <= 1.0
             assert r["fps"] > 0
+            # the figures equal what the written output holds (C3D written, read back,
+            # scored by position)
+            assert r["file"]["right_rate"] == pytest.approx(r["right"], abs=1e-9)
+            assert r["file"]["wrong_rate"] == pytest.approx(r["wrong"], abs=1e-9)
         else:
             assert isinstance(r["error"], str) and "\n" not in r["error"]
     assert SUMMARY_KEYS <= set(out["summary"]["a"])

@@ -15,12 +15,9 @@ import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
-
 SEED = 0
 HIDDEN = 5  # markers occluded in every frame
 GHOSTS = 3  # ghost points in every frame
-MATCH_MM = 0.01  # a labeled point is the true marker's point within this (float32 C3D)
 
 OUTPUTS = (
     "template.toml",
@@ -45,54 +42,6 @@ def _step(name: str, times: dict):
         yield
         bar.update(1)
     times[name] = time.perf_counter() - t0
-
-
-def score_labels(labeled, truth, raw, names: list[str]) -> dict:
-    """Labels of ``labeled`` scored against the markers of ``truth`` by position.
-
-    A marker's label is right in a frame when the point it holds is that marker's true
-    point, wrong when it holds another point (another marker's, a ghost), missing when the
-    raw capture holds the marker's true point and the label is empty.
-
-    Parameters
-    ----------
-    labeled, truth, raw : Trial
-        The labeler's output; the labeled trial the raw capture was made from; the raw
-        capture (every point the labeler was given).
-    names : list of str
-        The markers to score.
-
-    Returns
-    -------
-    dict
-        ``points`` (true marker points in the raw capture), ``right``, ``wrong``,
-        ``missing`` (counts) and their fractions of ``points`` (``*_rate``).
-    """
-    from mocapkit.track import unit_scale
-
-    tol = MATCH_MM * 1000.0 / unit_scale(truth.units)
-    true = truth.positions[:, [truth.index(n) for n in names]]
-    got = np.full_like(true, np.nan)
-    for k, n in enumerate(names):
-        if n in labeled.labels:
-            got[:, k] = labeled.positions[:, labeled.labels.index(n)]
-    held = ~np.isnan(got).any(axis=2)
-    same = (np.abs(got - true) <= tol).all(axis=2)
-    in_raw = np.zeros(held.shape, dtype=bool)
-    for f in range(raw.n_frames):
-        pts = raw.positions[f][~np.isnan(raw.positions[f]).any(axis=1)]
-        if len(pts):
-            in_raw[f] = (np.abs(true[f][:, None] - pts[None]).max(axis=2) <= tol).any(axis=1)
-    n = int(in_raw.sum())
-    out = {
-        "points": n,
-        "right": int((held & same).sum()),
-        "wrong": int((held & ~same).sum()),
-        "missing": int((in_raw & ~held).sum()),
-    }
-    for key in ("right", "wrong", "missing"):
-        out[f"{key}_rate"] = out[key] / max(n, 1)
-    return out
 
 
 def _pages(out: Path, times: dict) -> list[str]:
@@ -143,10 +92,11 @@ def _fill(labeled_path: Path, output: Path, template, progress: bool) -> dict:
 
 def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict:
     """Run the demo into ``out_dir`` (created if absent) and return its figures: the
-    steps' ``times`` (s), the ``accuracy`` (:func:`score_labels`), the reports."""
+    steps' ``times`` (s), the ``accuracy``
+    (:func:`mocapkit.evaluate.labeling.score_labels`), the reports."""
     import mocapkit.data
     from mocapkit.cli._common import write_report
-    from mocapkit.evaluate.labeling import corrupt
+    from mocapkit.evaluate.labeling import corrupt, score_labels
     from mocapkit.io import read, write
     from mocapkit.template import build_template, write_template
     from mocapkit.track import label_file

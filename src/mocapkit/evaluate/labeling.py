@@ -15,6 +15,8 @@ from mocapkit.template.model import Template
 from mocapkit.track import LabelResult, label, scaled_template, unit_scale
 from mocapkit.trial import PointCloudSequence, Trial, split_subject
 
+MATCH_MM = 0.01  # a labeled point is the true marker's point within this (float32 C3D)
+
 
 @dataclass
 class LabelingCase:
@@ -363,6 +365,52 @@ def truth_names(case: LabelingCase, template: Template) -> np.ndarray:
     of ``template``), None for ghosts."""
     names = np.array(template.marker_names + [None], dtype=object)
     return names[np.where(case.truth >= 0, case.truth, len(names) - 1)]
+
+
+def score_labels(labeled, truth, raw, names: list[str]) -> dict:
+    """Labels of ``labeled`` scored against the markers of ``truth`` by position.
+
+    A marker's label is right in a frame when the point it holds is that marker's true
+    point, wrong when it holds another point (another marker's, a ghost), missing when the
+    raw capture holds the marker's true point and the label is empty.
+
+    Parameters
+    ----------
+    labeled, truth, raw : Trial
+        The labeler's output; the labeled trial the raw capture was made from; the raw
+        capture (every point the labeler was given).
+    names : list of str
+        The markers to score.
+
+    Returns
+    -------
+    dict
+        ``points`` (true marker points in the raw capture), ``right``, ``wrong``,
+        ``missing`` (counts) and their fractions of ``points`` (``*_rate``).
+    """
+    tol = MATCH_MM * 1000.0 / unit_scale(truth.units)
+    true = truth.positions[:, [truth.index(n) for n in names]]
+    got = np.full_like(true, np.nan)
+    for k, n in enumerate(names):
+        if n in labeled.labels:
+            got[:, k] = labeled.positions[:, labeled.labels.index(n)]
+    held = ~np.isnan(got).any(axis=2)
+    same = (np.abs(got - true) <= tol).all(axis=2)
+    in_raw = np.zeros(held.shape, dtype=bool)
+    for f in range(raw.n_frames):
+        pts = raw.positions[f][~np.isnan(raw.positions[f]).any(axis=1)]
+        if len(pts):
+            in_raw[f] = (np.abs(true[f][:, None] - pts[None]).max(axis=2) <= tol).any(axis=1)
+    n = int(in_raw.sum())
+    out = {
+        "points": n,
+        "right": int((held & same).sum()),
+        "wrong": int((held & ~same).sum()),
+        "missing": int((in_raw & ~held).sum()),
+    }
+    for key in ("right", "wrong", "missing"):
+        out[f"{key}_rate"] = out[key] / max(n, 1)
+    return out
 
 
 def name_metrics(res: LabelResult, names: np.ndarray) -> dict:
