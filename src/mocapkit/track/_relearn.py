@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mocapkit.template import build_template
-from mocapkit.template.model import Template
+from mocapkit.template.model import Link, Template
 from mocapkit.trial import Trial
 from mocapkit.units import mm_per_unit
 
@@ -149,7 +149,8 @@ def learned_template(
     Returns
     -------
     Template or None
-        None when fewer than half the markers were labeled in half the frames.
+        None when fewer than half the markers (or 3) were labeled in a fifth of the
+        frames (:data:`MIN_LABELED`).
     """
     seen = np.isfinite(positions).all(axis=2).mean(axis=0) >= MIN_LABELED
     if seen.sum() < max(3, 0.5 * template.n_markers):
@@ -167,51 +168,55 @@ def _with_unlearned(learned: Template, template: Template) -> Template:
     missing = [m for m in template.marker_names if m not in have]
     if not missing or template.reference is None:
         return learned
-    ref = {m: template.reference[template.index(m)] for m in template.marker_names}
-    group_of = {m: k for k, g in enumerate(template.rigid_groups) for m in g}
-    per_mm = 1.0 / mm_per_unit(template.units)
-    added, links = [], []
+    links: dict[frozenset, Link] = {}  # one per pair: a link within a group comes twice
+    added = []
     for m in missing:
-        own = []
-        for link in template.links:
-            if m not in link.pair:
-                continue
-            other = link.b if link.a == m else link.a
-            same = group_of.get(m) is not None and group_of.get(m) == group_of.get(other)
-            if same and other in missing:
-                own.append((link, 0.0, 0.0))
-            elif other in have:
-                own.append((link, float(np.linalg.norm(ref[m] - ref[other])), 1.0))
-        near = [d for _, d, to_learned in own if to_learned]
-        if not near:
-            continue
-        for link, d, to_learned in own:
-            if to_learned and d > NEAR_FACTOR * min(near):
-                continue
-            slack = to_learned * (JOINT_MM * per_mm + JOINT_REL * link.max)
-            links.append(dataclasses.replace(link, min=link.min - slack, max=link.max + slack))
-        added.append(m)
+        own = _unlearned_links(m, template, have, set(missing))
+        links.update((ln.pair, ln) for ln in own)
+        added += [m] if own else []
     if not added:
         return learned
     order = [m for m in template.marker_names if m in have or m in added]
-    marker = {mk.name: mk for mk in learned.markers}
-    marker.update({mk.name: mk for mk in template.markers if mk.name in added})
-    idx = {m: i for i, m in enumerate(learned.marker_names)}
+    markers = {mk.name: mk for mk in template.markers if mk.name in added}
+    markers.update({mk.name: mk for mk in learned.markers})
     reference = None
-    if learned.reference is not None:
+    if learned.reference is not None:  # the learned pose; none for the added markers
         reference = np.full((len(order), 3), np.nan)
-        for i, m in enumerate(order):
-            if m in idx:
-                reference[i] = learned.reference[idx[m]]
-    pairs = set()
-    links = [
-        ln
-        for ln in links
-        if ln.a in order and ln.b in order and not (ln.pair in pairs or pairs.add(ln.pair))
-    ]
+        rows = [i for i, m in enumerate(order) if m in have]
+        reference[rows] = learned.reference[[learned.index(order[i]) for i in rows]]
     return dataclasses.replace(
         learned,
-        markers=[marker[m] for m in order],
-        links=learned.links + links,
+        markers=[markers[m] for m in order],
+        links=learned.links + [ln for ln in links.values() if set(ln.pair) <= set(order)],
         reference=reference,
     )
+
+
+def _unlearned_links(marker: str, template: Template, have: set, missing: set) -> list[Link]:
+    """``template``'s links of ``marker`` (one the labeling never found) worth keeping:
+    to the learned markers nearest it in the reference pose (within :data:`NEAR_FACTOR` of
+    the nearest), loosened by ``JOINT_MM + JOINT_REL`` of their length, and, as they are,
+    to the other unlearned markers of its rigid group. None without a learned one."""
+    ref = template.reference
+    here = ref[template.index(marker)]
+    group = next((set(g) for g in template.rigid_groups if marker in g), set())
+    to_learned, in_group = [], []
+    for link in template.links:
+        if marker not in link.pair:
+            continue
+        other = link.b if link.a == marker else link.a
+        d = float(np.linalg.norm(here - ref[template.index(other)]))
+        if other in have and np.isfinite(d):
+            to_learned.append((d, link))
+        elif other in missing and other in group:
+            in_group.append(link)
+    if not to_learned:
+        return []
+    nearest = min(d for d, _ in to_learned)
+    per_mm = 1.0 / mm_per_unit(template.units)
+    kept = []
+    for d, link in to_learned:
+        if d <= NEAR_FACTOR * nearest:
+            slack = JOINT_MM * per_mm + JOINT_REL * link.max
+            kept.append(dataclasses.replace(link, min=link.min - slack, max=link.max + slack))
+    return kept + in_group
