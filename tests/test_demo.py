@@ -114,3 +114,24 @@ def test_demo_default_folder(tmp_path, monkeypatch):
 def test_demo_bad_arguments(argv):
     with pytest.raises(SystemExit):
         main(argv)
+
+
+@pytest.mark.parametrize("units, per_mm", [("mm", 1.0), ("m", 1e-3)])
+def test_score_labels_matches_points_in_the_files_units(make_trial, units, per_mm):
+    """score_labels's 0.01 mm match is in the trial's units: in metres it was once 10 m,
+    so every hidden marker counted as in the raw capture (bench_label_transfer's tennis
+    serve: 86 % right by the file against 98.8 % by the labels)."""
+    from mocapkit.evaluate.labeling import score_labels
+
+    truth = make_trial(40, 100.0, seed=2)
+    truth.positions = truth.positions * per_mm
+    truth.units = units
+    raw = truth.copy()
+    raw.positions[:10, 0] = np.nan  # marker 0 hidden in 10 frames: not in the raw capture
+    labeled = raw.copy()
+    labeled.positions[10:20, 1] = np.nan  # marker 1 left unlabeled in 10 frames
+    labeled.positions[20:25, 2] += 5.0 * per_mm  # marker 2 given a point 5 mm away: wrong
+    names = truth.labels[:3]
+    got = score_labels(labeled, truth, raw, names)
+    assert got["points"] == 3 * 40 - 10
+    assert (got["right"], got["wrong"], got["missing"]) == (110 - 10 - 5, 5, 10)

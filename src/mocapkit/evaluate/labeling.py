@@ -388,7 +388,7 @@ def score_labels(labeled, truth, raw, names: list[str]) -> dict:
         ``points`` (true marker points in the raw capture), ``right``, ``wrong``,
         ``missing`` (counts) and their fractions of ``points`` (``*_rate``).
     """
-    tol = MATCH_MM * 1000.0 / unit_scale(truth.units)
+    tol = MATCH_MM * unit_scale(truth.units) / 1000.0  # unit_scale: units per metre
     true = truth.positions[:, [truth.index(n) for n in names]]
     got = np.full_like(true, np.nan)
     for k, n in enumerate(names):
