@@ -218,10 +218,37 @@ def _result(p: _Plan, records: list, t0: float, workers: int) -> BatchResult:
     )
 
 
-def _lost(task: TrialTask, exc: BaseException) -> TrialRecord:
+def _killed_for_memory(client, exc: BaseException, wait: float = 2.0) -> bool:
+    """Whether the last worker that ran the task was killed by its nanny for passing its
+    memory limit (the event ``worker-restart-memory`` of that worker; the nanny sends it
+    as it kills the worker, so it may reach the scheduler a moment after the death)."""
+    worker = getattr(getattr(exc, "last_worker", None), "address", None)
+    deadline = time.monotonic() + wait
+    while worker is not None:
+        try:
+            events = client.get_events("worker-restart-memory")
+        except (OSError, TimeoutError):
+            return False
+        if any(isinstance(m, dict) and m.get("worker") == worker for _, m in events):
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return False
+
+
+def _lost(task: TrialTask, exc: BaseException, client=None) -> TrialRecord:
     """A task whose worker died (more often than Dask retries it) or that Dask refused."""
     name = type(exc).__name__
-    why = "its worker died on every try" if name == "KilledWorker" else f"{name}: {exc}"
+    if name != "KilledWorker":
+        why = f"{name}: {exc}"
+    elif client is not None and _killed_for_memory(client, exc):
+        tries = exc.allowed_failures + 1
+        why = (
+            f"out of memory: its worker went over the memory limit and was killed ({tries} tries)"
+        )
+    else:
+        why = "its worker died on every try"
     return TrialRecord(
         task.input,
         task.output,
@@ -276,7 +303,7 @@ def _collect(client, p: _Plan, progress: bool, t0: float) -> BatchResult:
                 try:
                     records[i] = fut.result()
                 except Exception as exc:  # the worker died on every try
-                    records[i] = _lost(p.tasks[i], exc)
+                    records[i] = _lost(p.tasks[i], exc, client)
                 bar.update()
                 if time.perf_counter() - last > _WRITE_EVERY:
                     write_batch_json(_result(p, records, t0, workers), p.out_dir / BATCH_JSON)
