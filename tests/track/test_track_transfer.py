@@ -253,3 +253,93 @@ def test_frames_without_points_and_templates_without_geometry(moving, static_tem
     names = Template("names", [Marker(n) for n in static_template.marker_names])
     with pytest.raises(MocapkitError, match="neither links nor a reference pose"):
         label(case.data, [names])
+
+
+def test_consensus_takes_the_two_runs_that_agree():
+    """Three starts: one registration turned about (left for right) labels its own way;
+    the labels kept are those of the two that agree, where both give them."""
+    from mocapkit.track._pose import consensus
+
+    rng = np.random.default_rng(0)
+    good = rng.permutation(12)[None].repeat(50, axis=0)  # (F, M): point of each marker
+    turned = good[:, ::-1].copy()
+    other = good.copy()
+    other[10:20, 3] = -1  # lost a while
+    other[30, 4] = good[30, 5]  # one disagreement
+    point, pair = consensus([turned, good, other])
+    assert pair == (1, 2)
+    want = np.where(good == other, good, -1)
+    np.testing.assert_array_equal(point, want)
+    alone, _ = consensus([good])
+    np.testing.assert_array_equal(alone, good)
+
+
+def _box_template(trial: Trial, stretch: float, scale: float = 1.0):
+    """A Cortex-like template of ``trial``: each link's measured [min, max] (times
+    ``scale``) with a relative ExtraStretch."""
+    from mocapkit.template.model import RELATIVE, Link, Marker, Template
+
+    names = trial.labels
+    links = []
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            d = np.linalg.norm(trial.positions[:, i] - trial.positions[:, j], axis=1)
+            links.append(Link(names[i], names[j], scale * d.min(), scale * d.max()))
+    return Template(
+        "box",
+        [Marker(n) for n in names],
+        links,
+        tolerance=stretch,
+        tolerance_mode=RELATIVE,
+        units=trial.units,
+    )
+
+
+def _moving_box(n_frames: int = 400) -> Trial:
+    """Four markers on a turning, travelling box; two of them 57 mm apart."""
+    box = np.array([[0.0, 0, 0], [197, 0, 0], [0, 212, 0], [40, 0, 41]])
+    t = np.arange(n_frames) / 200.0
+    a = 1.5 * t
+    rot = np.stack(
+        [np.stack([np.cos(a), -np.sin(a), 0 * a], -1), np.stack([np.sin(a), np.cos(a), 0 * a], -1)]
+        + [np.stack([0 * a, 0 * a, 1 + 0 * a], -1)],
+        axis=1,
+    )  # (F, 3, 3) about z
+    pos = np.einsum("fij,mj->fmi", rot, box) + np.stack([300 * t, 0 * t, 800 + 0 * t], -1)[:, None]
+    return Trial(pos, ["box1", "box2", "box3", "box4"], rate=200.0)
+
+
+def test_loose_system_stretch_is_tried_tight():
+    """A system template's 15 % stretch lets markers 57 mm apart take each other's
+    places; labeled with a 2 % stretch first (the relabeling widens what the frames
+    show), and left loose where the tight ranges identify fewer frames."""
+    from mocapkit.track._labeler import _as_sequence
+    from mocapkit.track._transfer import TIGHT_STRETCH, tightened
+
+    trial = _moving_box()
+    seq, _ = _as_sequence(trial)
+    fits = _box_template(trial, 0.15)
+    (tight,), original = tightened(seq, [fits])
+    assert original == {"box": 0.15} and tight.tolerance == TIGHT_STRETCH
+    bigger = _box_template(trial, 0.15, scale=1.1)  # another box's ranges
+    (kept,), original = tightened(seq, [bigger])
+    assert original == {} and kept.tolerance == 0.15
+    case = corrupt(trial, [fits], drop=1, seed=0)
+    res = label(case.data, [fits])
+    assert res.stats["tightened"] == {"box": 0.15}
+    scores = name_metrics(res, truth_names(case, fits))
+    assert scores["accuracy"] > 0.97 and scores["wrong_rate"] < 0.01
+
+
+def test_cortex_box_with_its_mars(data):
+    """libmocap box.mars (ExtraStretch 15 %) on its own box.trc, shuffled with one
+    marker hidden and 3 ghosts a frame: 21.3 % right, 35.5 % wrong with the stretch,
+    99.87 % / 0.18 % tried tight first."""
+    tpl = read_template(data("libmocap/box.mars"))
+    trial = read(data("libmocap/box.trc"))
+    case = corrupt(trial, tpl, drop=1, seed=0)
+    res = label(case.data, tpl)
+    assert res.stats["tightened"] == {"box": 0.15}
+    scores = name_metrics(res, truth_names(case, tpl[0]))
+    assert scores["accuracy"] > 0.99  # measured 0.9987
+    assert scores["wrong_rate"] < 0.005  # measured 0.0018

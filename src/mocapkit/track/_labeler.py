@@ -16,6 +16,7 @@ from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._adapt import adapt_templates
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
+from mocapkit.track._mirror import repair_mirrored_groups
 from mocapkit.track._relearn import (
     RELEARN_SHARE,
     learned_template,
@@ -33,6 +34,7 @@ from mocapkit.track._transfer import (
     has_reference,
     label_by_reference,
     labeled_share,
+    tightened,
 )
 from mocapkit.trial import PointCloudSequence, Trial
 
@@ -453,6 +455,7 @@ def label(
                 "--links FILE)",
                 seq.source.get("path"),
             )
+    templates, tight = tightened(seq, templates)
     fragments = fragmented if fragments is None else fragments
     counts = [instances] * len(templates) if isinstance(instances, int) else list(instances)
     if calibrate is None and can_calibrate(templates, counts):
@@ -477,7 +480,7 @@ def label(
     if calibrate is None and can_calibrate(templates, counts):
         first = run(templates)
         if labeled_share(first) >= KEEP_SHARE:
-            return _relearned(run, first, counts) if relearn else first
+            return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)
         calibrate = True
     if calibrate:
         if not can_calibrate(templates, counts):
@@ -486,9 +489,16 @@ def label(
                 seq.source.get("path"),
             )
         first = label_by_reference(seq, templates[0], fragments=fragments)
-        return _relabeled(run, first) if relearn else first
+        return _tight_noted(_relabeled(run, first) if relearn else first, tight)
     first = run(templates)
-    return _relearned(run, first, counts) if relearn else first
+    return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)
+
+
+def _tight_noted(result: LabelResult, tight: dict[str, float]) -> LabelResult:
+    """``result`` with ``stats["tightened"]``: the templates labeled with the tight
+    stretch first (:func:`~mocapkit.track._transfer.tightened`), and their own."""
+    result.stats["tightened"] = tight
+    return result
 
 
 def _relearned(run, first: LabelResult, counts: list[int]) -> LabelResult:
@@ -673,6 +683,10 @@ def _label_with_ranges(
         frag = fragment_ids(seq.source["channel"], frame_of)
         labels, splits = vote_fragments(labels, frag, frame_of)
         assigned = _assigned(labels, seq, T)
+    if repair and len(fwd.instances) == 1:  # one body: its reference pose has a handedness
+        assigned, stats["mirror_exchanged"] = repair_mirrored_groups(
+            assigned, seq.points, _slot_reference(fwd), mm=metre / 1000.0
+        )
     assigned, stats["final_link_drops"] = check_links(
         assigned, seq.points, fwd.link, fwd.link_lo, fwd.link_hi
     )

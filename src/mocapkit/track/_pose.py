@@ -41,6 +41,7 @@ STEP_MM = 6.0  # a distance to a partner changes by no more in one frame
 SLACK_MM, SLACK_REL = 8.0, 0.05  # a labeled marker may exceed a range by this
 RIGID_WIDTH_MM = 18.0  # a learned range this narrow (tolerance included) is one body
 RECENT = 10  # frames: a marker lost this recently is found by prediction only
+DISAGREE = 0.5  # two starts sharing less of their labels: one of them went astray
 
 
 @dataclass
@@ -60,7 +61,11 @@ class PoseOptions:
         Labeling passes; each after the first takes partners and ranges from the last.
     starts : int
         Independent runs from registered frames a third of the trial apart; a label is
-        kept where they all agree.
+        kept where they all agree. When two of them agree on less than
+        :data:`DISAGREE` of their labels, one more run is made from another frame and
+        the two runs that agree most are kept (a registration can be turned about,
+        taking the left leg for the right, and still keep every distance: its run then
+        stands alone).
     """
 
     partners: int = PARTNERS
@@ -539,16 +544,44 @@ def _registrations(
     return [s[2] for s in scores] or [0], hints
 
 
-def _starts(ranked: list[int], n_frames: int, count: int) -> list[int]:
-    """The best registered frames, a third of the trial apart at least (independent
-    starts: a wrong first labeling is not repeated from another pose)."""
+def _starts(ranked: list[int], n_frames: int, count: int, taken: tuple = ()) -> list[int]:
+    """The best registered frames, a third of the trial apart at least, and a quarter
+    from the ``taken`` ones (independent starts: a wrong first labeling is not repeated
+    from another pose)."""
     out: list[int] = []
     for f in ranked:
-        if all(abs(f - g) >= n_frames / 3 for g in out):
+        if all(abs(f - g) >= n_frames / 3 for g in out) and all(
+            abs(f - g) >= n_frames / 4 for g in taken
+        ):
             out.append(f)
         if len(out) == count:
             break
     return out
+
+
+def _agreement(a: np.ndarray, b: np.ndarray) -> int:
+    """Marker-frames two labelings (F, M) give the same point."""
+    return int(((a == b) & (a >= 0)).sum())
+
+
+def consensus(points: list[np.ndarray]) -> tuple[np.ndarray, tuple[int, int]]:
+    """The labels (F, M) on which the two runs that agree most both agree (-1
+    elsewhere), and those two runs; a single run stands alone."""
+    if len(points) == 1:
+        return points[0], (0, 0)
+    pairs = [(i, j) for i in range(len(points)) for j in range(i + 1, len(points))]
+    agree = [_agreement(points[i], points[j]) for i, j in pairs]
+    i, j = pairs[int(np.argmax(agree))]
+    return np.where(points[i] == points[j], points[i], -1), (i, j)
+
+
+def _astray(runs: list) -> bool:
+    """Whether the first two runs share less than :data:`DISAGREE` of their labels."""
+    if len(runs) < 2:
+        return False
+    a, b = runs[0][0].point, runs[1][0].point
+    fewer = min(int((a >= 0).sum()), int((b >= 0).sum()))
+    return _agreement(a, b) < DISAGREE * fewer
 
 
 def _pass(
@@ -706,11 +739,13 @@ def label_by_pose(
         "start_found": [int((hints[f] >= 0).sum()) for f in starts],
     }
     runs = [_passes(seq, reference, f, hints, prior, spacing, opt, stats) for f in starts]
-    point = runs[0][0].point
-    for track, _ in runs[1:]:  # independent starts must agree
-        point = np.where(point == track.point, point, -1)
-    partners = runs[0][1]
-    start = starts[0]
+    if _astray(runs):  # one more start decides which of the two went astray
+        for f in _starts(ranked, seq.n_frames, 1, tuple(starts)):
+            runs.append(_passes(seq, reference, f, hints, prior, spacing, opt, stats))
+            starts.append(f)
+    point, (best, other) = consensus([track.point for track, _ in runs])
+    stats["start_pair"] = [starts[best], starts[other]]
+    partners, start = runs[best][1], starts[best]
     labels = np.full(len(seq.points), -1, dtype=np.int64)
     off = seq.offsets
     f, m = np.nonzero(point >= 0)

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from mocapkit.template.model import Template
+from mocapkit.template.model import RELATIVE, Template
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._pose import PoseOptions, label_by_pose
 from mocapkit.trial import PointCloudSequence
@@ -27,6 +27,13 @@ PROBE_FRAMES = 12  # frames the template's own ranges are tried on
 MOST = 0.5  # share of a template's markers an identification must find to count
 MIN_REFERENCE = 4  # markers with a reference position the pose labeler needs
 SHORT_RUN = 0.03  # s: shorter runs of one label are dropped (ghosts live a few frames)
+# A system file's links carry their measured [min, max] and a stretch for soft tissue
+# (Cortex's ExtraStretch, 15 % by default): 30-60 mm on a body's links, which lets
+# markers 50 mm apart take each other's places (libmocap box.mars: 21 % right, 35 %
+# wrong). Such a template is tried with this stretch first; the relabeling widens the
+# links that the labeled frames show to need it (label, measure, relabel).
+TIGHT_STRETCH = 0.02
+LOOSE_STRETCH = 0.05  # a relative tolerance above this is tried tight first
 
 
 def has_reference(template: Template) -> bool:
@@ -49,6 +56,28 @@ def fit_share(seq: PointCloudSequence, template: Template, frames: int = PROBE_F
         res = identify(seq.frame(int(f)), [template])
         found += any(m.n_found >= MOST * template.n_markers for m in res.instances)
     return found / max(len(picks), 1)
+
+
+def tightened(
+    seq: PointCloudSequence, templates: list[Template]
+) -> tuple[list[Template], dict[str, float]]:
+    """The templates with a loose relative stretch (:data:`LOOSE_STRETCH`) given the
+    tight one (:data:`TIGHT_STRETCH`) where that identifies at least as many probe
+    frames (:func:`fit_share`) as their own, and some; the others as they are.
+
+    Returns the templates and, for each one tightened, its original stretch.
+    """
+    out, original = [], {}
+    for t in templates:
+        if t.links and t.tolerance_mode == RELATIVE and t.tolerance > LOOSE_STRETCH:
+            tight = t.with_tolerance(TIGHT_STRETCH)
+            share = fit_share(seq, tight)
+            if share > 0 and share >= fit_share(seq, t):
+                out.append(tight)
+                original[t.name] = float(t.tolerance)
+                continue
+        out.append(t)
+    return out, original
 
 
 def can_calibrate(templates: list[Template], instances: list[int]) -> bool:
