@@ -272,6 +272,12 @@ def test_consensus_takes_the_two_runs_that_agree():
     np.testing.assert_array_equal(point, want)
     alone, _ = consensus([good])
     np.testing.assert_array_equal(alone, good)
+    # no two share half their labels (a static trial's starts): the first two, strictly
+    third = np.roll(good, 1, axis=1)
+    third[:20] = good[:20]
+    point, pair = consensus([good, turned, third])
+    assert pair == (0, 1)
+    np.testing.assert_array_equal(point, np.where(good == turned, good, -1))
 
 
 def _box_template(trial: Trial, stretch: float, scale: float = 1.0):

@@ -565,23 +565,28 @@ def _agreement(a: np.ndarray, b: np.ndarray) -> int:
 
 
 def consensus(points: list[np.ndarray]) -> tuple[np.ndarray, tuple[int, int]]:
-    """The labels (F, M) on which the two runs that agree most both agree (-1
-    elsewhere), and those two runs; a single run stands alone."""
+    """The labels (F, M) on which two runs agree (-1 elsewhere), and those two: the two
+    that agree most, where they share :data:`DISAGREE` of their labels at least (a
+    static trial's starts see one pose: none is evidence for another), else the first
+    two; a single run stands alone."""
     if len(points) == 1:
         return points[0], (0, 0)
     pairs = [(i, j) for i in range(len(points)) for j in range(i + 1, len(points))]
-    agree = [_agreement(points[i], points[j]) for i, j in pairs]
-    i, j = pairs[int(np.argmax(agree))]
+    share = [_shared(points[i], points[j]) for i, j in pairs]
+    k = int(np.argmax(share))
+    i, j = pairs[k] if share[k] >= DISAGREE else pairs[0]
     return np.where(points[i] == points[j], points[i], -1), (i, j)
+
+
+def _shared(a: np.ndarray, b: np.ndarray) -> float:
+    """Share of the labels of the one with fewer that two labelings (F, M) agree on."""
+    fewer = min(int((a >= 0).sum()), int((b >= 0).sum()))
+    return _agreement(a, b) / max(fewer, 1)
 
 
 def _astray(runs: list) -> bool:
     """Whether the first two runs share less than :data:`DISAGREE` of their labels."""
-    if len(runs) < 2:
-        return False
-    a, b = runs[0][0].point, runs[1][0].point
-    fewer = min(int((a >= 0).sum()), int((b >= 0).sum()))
-    return _agreement(a, b) < DISAGREE * fewer
+    return len(runs) >= 2 and _shared(runs[0][0].point, runs[1][0].point) < DISAGREE
 
 
 def _pass(
