@@ -4,6 +4,8 @@ force plates and every parameter mocapkit did not change are kept."""
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -12,7 +14,19 @@ import numpy as np
 
 from mocapkit.errors import InputFileError, MocapkitError, MocapkitWarning
 from mocapkit.io._atomic import atomic_path
-from mocapkit.io._c3d_check import check_c3d
+from mocapkit.io._c3d_check import check_c3d, frame_bytes
+from mocapkit.io._c3d_layout import (
+    BLOCK,
+    HEADER_MAX_FRAME,
+    C3DLayoutError,
+    Layout,
+    data_end,
+    ezc3d_frames,
+    header_frames,
+    is_long,
+    parameter_frames,
+    readable_long_copy,
+)
 from mocapkit.io._sidecar import (
     apply_provenance,
     filled_runs,
@@ -34,12 +48,127 @@ def _load(path: Path) -> ezc3d.c3d:
         raise InputFileError("no such file", path)
     if path.stat().st_size < 512:
         raise InputFileError("not a C3D file (shorter than one 512-byte block)", path)
-    check_c3d(path)  # what would crash ezc3d, or be read as wrong data, is refused here
+    lay = check_c3d(path)  # what would crash ezc3d, or be read as wrong data, is refused here
+    frames = _long_frames(lay, path) if is_long(lay) else None
     try:
-        return ezc3d.c3d(str(path), extract_forceplat_data=False)
+        if frames is None:
+            return ezc3d.c3d(str(path), extract_forceplat_data=False)
+        return _load_long(path, lay, frames)
+    except InputFileError:
+        raise
     except Exception as exc:  # ezc3d raises bare OSError/RuntimeError with C++ text
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputFileError(f"cannot read C3D ({reason})", path) from None
+
+
+def _long_frames(lay: Layout, path: Path) -> int | None:
+    """The frames of a file too long for its header to count: as many as its parameters
+    state (TRIAL:ACTUAL_START/END_FIELD, POINT:LONG_FRAMES, a float POINT:FRAMES), or, where
+    none does, as many whole frames as its data holds, less the zero padding that fills the
+    last 512-byte block. Data that ends inside a frame short of the stated count is a
+    truncated file; data that ends on a frame boundary short of it is read as it is, as for
+    a header count (NDI Optotrak writes wrong counts on complete files). ``None`` where the
+    header counts the frames (its last frame is not 65535) and the data do not hold the
+    more the parameters state: the file is read by its header, as any other."""
+    per_frame = frame_bytes(lay)
+    at, end = (lay.data_start - 1) * BLOCK, data_end(lay)
+    if per_frame == 0:
+        raise InputFileError("cannot read C3D (malformed: no points and no analog data)", path)
+    held = (end - at) // per_frame
+    stated = parameter_frames(lay)
+    counted = header_frames(lay)
+    if stated is None or stated <= (counted or 0):
+        return held - _padding_frames(path, at, end, held, per_frame)
+    if held >= stated:
+        return stated
+    if counted is not None:
+        return None
+    if (end - at) % per_frame:
+        raise InputFileError(
+            f"truncated C3D: the data ends inside frame {held + 1} of the {stated} "
+            "its parameters promise",
+            path,
+        )
+    return held
+
+
+def _padding_frames(path: Path, at: int, end: int, held: int, per_frame: int) -> int:
+    """Whole frames at the end of the data (bytes ``at`` to ``end``) that are zero bytes
+    within its last 512-byte block: the padding writers fill the block with (ezc3d before
+    its ROTATION section), not frames. A real frame of zero bytes would have every marker
+    at exactly (0, 0, 0), which readers take for missing."""
+    if end % BLOCK or held == 0:
+        return 0
+    tail_at = max(at, end - (BLOCK - 1))
+    with open(path, "rb") as fh:
+        fh.seek(tail_at)
+        tail = fh.read(end - tail_at)
+    used = len(tail.rstrip(b"\0"))  # bytes up to the last one that is not zero
+    first_free = tail_at + used - at  # where the zero bytes start, from the data's start
+    keep = -(-first_free // per_frame)  # frames holding a byte before it
+    return max(held - keep, 0)
+
+
+def _load_long(path: Path, lay: Layout, frames: int) -> ezc3d.c3d:
+    """A long file read by ezc3d, ``frames`` frames of it: directly where ezc3d reads that
+    many, else from a temporary copy that it reads to the end (see
+    :func:`~mocapkit.io._c3d_layout.readable_long_copy`), holding exactly those frames."""
+    most = ezc3d_frames(lay)
+    if most is None or most >= frames:
+        c = ezc3d.c3d(str(path), extract_forceplat_data=False)
+    else:
+        c = _read_copy(path, lay, frames)
+    got = c["data"]["points"].shape[2]
+    if got < frames:  # never expected: ezc3d stopped short of what the file holds
+        raise InputFileError(f"cannot read C3D (ezc3d read {got} of its {frames} frames)", path)
+    _keep_frames(c, frames, lay)
+    return c
+
+
+def _read_copy(path: Path, lay: Layout, frames: int) -> ezc3d.c3d:
+    with open(path, "rb") as fh:
+        buf = fh.read((lay.data_start - 1) * BLOCK)
+        try:
+            head, data_start = readable_long_copy(buf, lay)
+        except C3DLayoutError as exc:
+            raise InputFileError(f"cannot read C3D ({exc})", path) from None
+        fd, tmp = tempfile.mkstemp(suffix=".c3d")
+        try:
+            with os.fdopen(fd, "wb") as out:
+                out.write(head)
+                fh.seek((lay.data_start - 1) * BLOCK)
+                _copy_bytes(fh, out, frames * frame_bytes(lay))
+            return ezc3d.c3d(tmp, extract_forceplat_data=False)
+        finally:
+            os.unlink(tmp)
+
+
+def _copy_bytes(src, dst, size: int, chunk: int = 16 * 1024 * 1024) -> None:
+    while size > 0:
+        block = src.read(min(chunk, size))
+        if not block:
+            return
+        dst.write(block)
+        size -= len(block)
+
+
+def _keep_frames(c: ezc3d.c3d, frames: int, lay: Layout) -> None:
+    """Cut what ezc3d read to ``frames`` frames (it reads the padding after the last frame
+    as frames) and give its header the file's first frame (a copy numbers from 1)."""
+    data = c["data"]
+    got = data["points"].shape[2]
+    if got > frames:
+        data["points"] = data["points"][:, :, :frames]
+        meta = data["meta_points"]
+        for key in ("residuals", "camera_masks"):
+            if key in meta and meta[key].ndim == 3:
+                meta[key] = meta[key][:, :, :frames]
+        for key in ("analogs", "rotations"):
+            if key in data and data[key].shape[-1] % got == 0:
+                data[key] = data[key][..., : frames * (data[key].shape[-1] // got)]
+    first = lay.first_frame - 1 if lay.first_frame else 0  # ezc3d's 0-based first frame
+    c["header"]["points"]["first_frame"] = first
+    c["header"]["points"]["last_frame"] = first + frames - 1
 
 
 def _header_frames(path: Path) -> int | None:
@@ -116,7 +245,9 @@ def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
     Labels keep their ``Subject:`` prefixes; units, rate, first frame and residuals come
     from the file. Samples with a negative residual are NaN, and so are samples at exactly
     (0, 0, 0) unless ``zeros_as_missing=False`` or the file is mocapkit's and lists them
-    in ``MOCAPKIT:ZEROS`` as observed; their count is logged.
+    in ``MOCAPKIT:ZEROS`` as observed; their count is logged. A file of more frames than
+    the header's 16 bits count is read whole, as many frames as its parameters state or,
+    where none does, as its data holds.
     """
     path = Path(path)
     c = _load(path)
@@ -266,8 +397,7 @@ def _base_file(trial: Trial) -> ezc3d.c3d | None:
     if src.get("format") != "c3d" or not src.get("path") or not Path(src["path"]).exists():
         return None
     try:
-        check_c3d(src["path"])
-        c = ezc3d.c3d(src["path"], extract_forceplat_data=False)
+        c = _load(Path(src["path"]))
     except Exception:  # the source changed since it was read: write without it
         return None
     if c["data"]["points"].shape[2] != trial.n_frames:
@@ -382,11 +512,57 @@ def _set_mocapkit(c: ezc3d.c3d, trial: Trial) -> None:
         _set_strings(c, "MOCAPKIT", "TEMPLATE", _chunks(template))
 
 
+def _set_typed(c: ezc3d.c3d, group: str, name: str, kind: int, values: list) -> None:
+    """A parameter of the given C3D type (2 integer, 4 float) whatever the source file
+    stored: ezc3d's ``add_parameter`` makes every number a float."""
+    groups = c["parameters"]
+    if group not in groups:
+        c.add_parameter(group, name, [0.0])  # creates the group
+    old = groups[group].get(name) or {}
+    groups[group][name] = {
+        "type": kind,
+        "description": old.get("description", ""),
+        "is_locked": old.get("is_locked", False),
+        "value": np.array(values, dtype=np.int64 if kind == 2 else np.float64),
+    }
+
+
+def _words(value: int) -> list[int]:
+    """A 32-bit number as two 16-bit words, low word first, each as the signed value
+    ezc3d writes with those bits."""
+    return [w - 65536 if w > 32767 else w for w in (value & 0xFFFF, value >> 16)]
+
+
+def _set_long(c: ezc3d.c3d, trial: Trial) -> None:
+    """A trial of more than 65535 frames, more than the header's 16-bit frame numbers
+    count: ezc3d writes a header last frame and a POINT:FRAMES of 65535. The true count
+    goes in TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (Vicon; two 16-bit words each, low
+    word first; frames 1 to N as the header's first frame says) and POINT:LONG_FRAMES (a
+    float, where it holds the count exactly). An empty ROTATION group is left out: with it
+    ezc3d reads no more than 65535 frames, without it every frame to the end of the file.
+    (A float POINT:FRAMES, which some readers take, is refused by ezc3d 1.7.)"""
+    n = trial.n_frames
+    if n <= HEADER_MAX_FRAME:
+        return
+    rotations = c["data"].get("rotations")
+    if rotations is None or rotations.ndim < 3 or rotations.shape[2] == 0:
+        for mapping, key in ((c["data"], "rotations"), (c["parameters"], "ROTATION")):
+            if key in mapping:
+                del mapping[key]  # ezc3d's mappings have no pop
+    _set_typed(c, "TRIAL", "ACTUAL_START_FIELD", 2, _words(1))
+    _set_typed(c, "TRIAL", "ACTUAL_END_FIELD", 2, _words(n))
+    if n <= 2**24:  # float32 holds every integer up to 2**24
+        _set_typed(c, "POINT", "LONG_FRAMES", 4, [float(n)])
+    else:
+        c["parameters"]["POINT"].pop("LONG_FRAMES", None)
+
+
 def write_c3d(trial: Trial, path: str | Path) -> None:
     """Write a trial as C3D, keeping everything of its source file it did not change.
 
     Samples at exactly (0, 0, 0) stay observed: C3D readers take such samples for
     missing, so mocapkit lists them in ``MOCAPKIT:ZEROS`` and restores them on reading.
+    A trial of more than 65535 frames states its length in parameters (:func:`_set_long`).
     """
     path = Path(path)
     _check_writable(trial, path)
@@ -401,6 +577,7 @@ def write_c3d(trial: Trial, path: str | Path) -> None:
     c["data"]["meta_points"] = {"residuals": residuals[None], "camera_masks": masks}
     _trim_analog_lists(c)
     _set_mocapkit(c, trial)
+    _set_long(c, trial)
     with atomic_path(path) as tmp:
         try:
             c.write(str(tmp))

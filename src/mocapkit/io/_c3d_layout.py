@@ -229,3 +229,171 @@ def parse_layout(buf: bytes, size: int | None = None) -> Layout:
             lay.params.setdefault(group, {})[name] = p
     lay.size = len(buf) if size is None else size
     return lay
+
+
+# -- trials longer than the header's 16-bit frame numbers -------------------------------------
+#
+# The header numbers its first and last frame in 16 bits, so a trial of more than 65,535
+# frames stores its length in parameters: TRIAL:ACTUAL_START_FIELD and ACTUAL_END_FIELD
+# (Vicon, two 16-bit words each, low word first), POINT:LONG_FRAMES (a float, C3Dserver and
+# the ``c3d`` package) or POINT:FRAMES stored as a float. The header's last frame then reads
+# 65535 (or the low 16 bits of the true one).
+
+HEADER_MAX_FRAME = 65535
+
+
+def header_frames(lay: Layout) -> int | None:
+    """Frames the header's first and last frame numbers count, or ``None`` where they
+    cannot say (a last frame of 65535, the most 16 bits hold, or before the first)."""
+    if lay.last_frame >= HEADER_MAX_FRAME or lay.last_frame < lay.first_frame:
+        return None
+    return lay.last_frame - lay.first_frame + 1
+
+
+def _whole(value: float | None) -> int | None:
+    """A frame count as an integer, or ``None`` when the value is none."""
+    if value is None or not math.isfinite(value) or value <= 0 or value != int(value):
+        return None
+    return int(value)
+
+
+def _field(lay: Layout, name: str) -> int | None:
+    """TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD: two 16-bit words, low word first."""
+    p = lay.get("TRIAL", name)
+    if p is None or p.type != 2 or len(p.raw) < 2:
+        return None
+    n = min(len(p.raw) // 2, 2)
+    words = struct.unpack(f"{lay.endian}{n}H", p.raw[: 2 * n])
+    return words[0] + (words[1] << 16 if n == 2 else 0)
+
+
+def parameter_frames(lay: Layout) -> int | None:
+    """The frame count the parameters state beyond the header, or ``None``.
+
+    The largest of TRIAL:ACTUAL_END_FIELD - ACTUAL_START_FIELD + 1, POINT:LONG_FRAMES and a
+    float POINT:FRAMES (an integer POINT:FRAMES says no more than the header does)."""
+    found = []
+    end = _field(lay, "ACTUAL_END_FIELD")
+    if end is not None:
+        start = _field(lay, "ACTUAL_START_FIELD")
+        start = max(lay.first_frame, 1) if start is None else start
+        if end >= start:
+            found.append(end - start + 1)
+    long_frames = lay.get("POINT", "LONG_FRAMES")
+    if long_frames is not None and long_frames.type in (2, 4) and long_frames.raw:
+        if long_frames.type == 4:
+            found.append(_whole(lay.number("POINT", "LONG_FRAMES")))
+        else:
+            found.append(_whole(struct.unpack(f"{lay.endian}H", long_frames.raw[:2])[0]))
+    frames = lay.get("POINT", "FRAMES")
+    if frames is not None and frames.type == 4:
+        found.append(_whole(lay.number("POINT", "FRAMES")))
+    found = [n for n in found if n]
+    return max(found) if found else None
+
+
+def is_long(lay: Layout) -> bool:
+    """Whether the header cannot count the frames: its last frame is 65535 or the
+    parameters state more frames than 16 bits hold."""
+    stated = parameter_frames(lay)
+    return lay.last_frame >= HEADER_MAX_FRAME or (stated or 0) > HEADER_MAX_FRAME
+
+
+def ezc3d_frames(lay: Layout) -> int | None:
+    """The frames ezc3d reads of a file, at most (fewer where the data ends first):
+    ``None`` where it reads every frame to the end of the file, 0 where it refuses the
+    file (a float POINT:FRAMES).
+
+    ezc3d counts the frames as POINT:FRAMES (an integer) or, when that is 0, as the header
+    does; a count of 65535 in a file without a ROTATION group makes it read to the end."""
+    frames = lay.get("POINT", "FRAMES")
+    first, last = lay.first_frame, lay.last_frame
+    count = last - first + 1 if first else last + 1
+    if frames is not None:
+        if frames.type not in (1, 2) or not frames.raw:
+            return 0
+        fmt = f"{lay.endian}H" if frames.type == 2 else "B"
+        count = struct.unpack(fmt, frames.raw[: struct.calcsize(fmt)])[0] or count
+    if count == HEADER_MAX_FRAME and "ROTATION" not in lay.params:
+        return None
+    return max(count, 0)
+
+
+def data_end(lay: Layout) -> int:
+    """Byte offset where the point and analog frames end: the file's end, or the block
+    where ROTATION:DATA_START puts the rotation data that follows them (trusted in a file
+    of at most 65535 blocks only: a 16-bit block number wraps in a larger one)."""
+    end = lay.size
+    p = lay.get("ROTATION", "DATA_START")
+    if not lay.number("ROTATION", "USED") or p is None or p.type != 2 or len(p.raw) < 2:
+        return end
+    block = struct.unpack(f"{lay.endian}H", p.raw[:2])[0]
+    if end > 0xFFFF * BLOCK or block <= lay.data_start or (block - 1) * BLOCK > end:
+        return end
+    return (block - 1) * BLOCK
+
+
+def _chain(buf: bytes, lay: Layout) -> list[tuple[int, int, int]]:
+    """(start, end, group id) of every item of the parameter section, in file order."""
+    scratch = _header(buf)
+    at, end, out = (lay.param_block - 1) * BLOCK + 4, len(buf), []
+    while at and at + 2 <= end and buf[at] != 0:
+        nxt, stop = _item(buf, at, end, scratch)
+        out.append((at, stop, _int8(buf, at + 1)))
+        at = nxt
+    return out
+
+
+def readable_long_copy(buf: bytes, lay: Layout) -> tuple[bytes, int]:
+    """Header and parameter section of a copy of a long file that ezc3d reads to its end.
+
+    ``buf`` holds the file up to its data at least. The copy's header counts frames 1 to
+    65535, its POINT:FRAMES is the integer 65535 and its ROTATION group (which stops ezc3d
+    at the header's count) is left out; everything else is kept. Returns the bytes, whole
+    512-byte blocks, and the data's first block in the copy, where the frames to read go.
+
+    Raises
+    ------
+    C3DLayoutError
+        Where the file holds rotation data: the copy would lose it.
+    """
+    e = lay.endian
+    rotation = next((gid for gid, name in lay.groups.items() if name == "ROTATION"), None)
+    used = lay.number("ROTATION", "USED")
+    if rotation is not None and used:
+        raise C3DLayoutError(
+            f"rotation data in a file of more than {HEADER_MAX_FRAME} frames, "
+            "which ezc3d cannot read"
+        )
+    frames = lay.get("POINT", "FRAMES")
+    start = lay.get("POINT", "DATA_START")
+    items = []
+    for at, stop, gid in _chain(buf, lay):
+        if rotation is not None and abs(gid) == rotation:
+            continue
+        nchar = abs(_int8(buf, at))
+        off_at = at + 2 + nchar
+        head = bytearray(buf[at:off_at])
+        if rotation is not None and abs(gid) > rotation:  # the ids stay consecutive
+            head[1] = (gid + 1 if gid < 0 else gid - 1) & 0xFF
+        rest = bytes(buf[off_at + 2 : stop])
+        if frames is not None and at == frames.start:
+            described = buf[frames.data_at + len(frames.raw) : stop]
+            rest = bytes((2, 0)) + struct.pack(f"{e}H", HEADER_MAX_FRAME) + bytes(described)
+        items.append((bytes(head), rest, at == (start.start if start else -1)))
+    size = 4 + sum(len(h) + 2 + len(r) for h, r, _ in items) + 1  # a 0 byte ends the chain
+    blocks = -(-size // BLOCK)
+    data_start = lay.param_block + blocks
+    section = bytearray(buf[(lay.param_block - 1) * BLOCK : (lay.param_block - 1) * BLOCK + 4])
+    section[2] = blocks & 0xFF
+    for head, rest, is_start in items:
+        if is_start and start.type == 2 and not start.dims:
+            value = struct.pack(f"{e}H", data_start & 0xFFFF)
+            shift = start.data_at - start.type_at
+            rest = rest[:shift] + value + rest[shift + 2 :]
+        section += head + struct.pack(f"{e}h", 2 + len(rest)) + rest
+    section += bytes(blocks * BLOCK - len(section))
+    header = bytearray(buf[: (lay.param_block - 1) * BLOCK])
+    struct.pack_into(f"{e}HH", header, 6, 1, HEADER_MAX_FRAME)
+    struct.pack_into(f"{e}H", header, 16, data_start & 0xFFFF)
+    return bytes(header + section), data_start
