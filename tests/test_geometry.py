@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from _marks import needs_core
+from mocapkit._backend import backend
 from mocapkit._geometry import (
     kabsch_rotations,
     kabsch_svd,
@@ -248,5 +249,5 @@ def test_weighted_rigid_align_is_the_cpp_twin(monkeypatch):
     R, t = rigid_align(P, Y, w)
     np.testing.assert_allclose(out, t, atol=1e-8)
     np.testing.assert_allclose(res, _rms(R, t, P, Y, w), atol=1e-8)
-    monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")
-    np.testing.assert_allclose(rigid_fits(P, Y, w)[0], t, atol=1e-8)
+    with backend("python"):
+        np.testing.assert_allclose(rigid_fits(P, Y, w)[0], t, atol=1e-8)

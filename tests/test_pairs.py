@@ -67,9 +67,10 @@ def test_fallback_matches_core(monkeypatch):
     rng = np.random.default_rng(3)
     pts = rng.normal(scale=100, size=(25, 3))
     with_core = sorted_pairs(pts)
-    monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")
-    assert _backend.core() is None
-    assert _same(sorted_pairs(pts), with_core)
+    with _backend.backend("python"):
+        assert _backend.core() is None
+        assert _same(sorted_pairs(pts), with_core)
+    assert (_backend.core() is None) == (not _backend.has_core())
 
 
 def test_bad_shapes_raise():

@@ -8,6 +8,7 @@ from track_helpers import segment_template
 
 from _marks import needs_core
 from mocapkit import _backend
+from mocapkit._backend import backend
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.track import KalmanBank, Labeler
 from mocapkit.track._fast import nearest_step, track_step
@@ -191,10 +192,9 @@ def test_core_nearest_step_checks_its_arguments():
 
 
 def _kalman_run(monkeypatch, use_core: bool) -> np.ndarray:
-    if not use_core:
-        monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")
     rng = np.random.default_rng(2)
-    bank = KalmanBank(8, 100.0, model="ca", acceleration=1e5, noise=1.0, speed=4e3)
+    with backend("core" if use_core else "python"):
+        bank = KalmanBank(8, 100.0, model="ca", acceleration=1e5, noise=1.0, speed=4e3)
     assert (bank._ext is not None) == use_core
     states, truth = [], rng.normal(scale=100.0, size=(8, 3))
     for _ in range(200):
@@ -203,7 +203,6 @@ def _kalman_run(monkeypatch, use_core: bool) -> np.ndarray:
         bank.update(truth + rng.normal(size=(8, 3)))
         states.append(bank.x.copy())
     assert bank._steady is not None  # the steady correction ran
-    monkeypatch.delenv("MOCAPKIT_NO_CORE", raising=False)
     return np.array(states)
 
 
@@ -213,10 +212,8 @@ def test_core_steady_update_matches_reference(monkeypatch):
 
 
 def _labels(monkeypatch, case, tpl, rate, use_core: bool) -> tuple[np.ndarray, Labeler, int]:
-    if not use_core:
-        monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")
-    live = Labeler([tpl], rate=rate)
-    monkeypatch.delenv("MOCAPKIT_NO_CORE", raising=False)
+    with backend("core" if use_core else "python"):
+        live = Labeler([tpl], rate=rate)
     assert (live._step.func is not track_step) == use_core
     seq = case.data
     labels, settled = [], 0

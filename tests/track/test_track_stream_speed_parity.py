@@ -8,6 +8,7 @@ import pytest
 from track_helpers import segment_template
 
 from _marks import needs_core
+from mocapkit._backend import backend
 from mocapkit.evaluate.labeling import corrupt
 from mocapkit.template import Link, Marker, Template
 from mocapkit.track import KalmanBank, Labeler
@@ -103,10 +104,8 @@ def test_labeler_lost_markers_same_with_core_and_fallback(
     case = corrupt(trial, [tpl], ghosts=2, drop=drop, seed=7)
     runs = []
     for use_core in (True, False):
-        if not use_core:
-            monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")
-        live = Labeler([tpl], rate=trial.rate)
-        monkeypatch.delenv("MOCAPKIT_NO_CORE", raising=False)
+        with backend("core" if use_core else "python"):
+            live = Labeler([tpl], rate=trial.rate)
         assert (live._ext is not None) == use_core
         labels = [live.push(case.data.frame(f)) for f in range(case.data.n_frames)]
         runs.append((np.concatenate(labels), live))

@@ -8,6 +8,7 @@ import numpy as np
 from test_lstm_segment import _setup
 
 from _marks import needs_core
+from mocapkit._backend import backend
 from mocapkit._geometry import kabsch_rotations, kabsch_svd, rigid_fits, rigid_fits_numpy
 from mocapkit.fill.lstm._fit import (
     distance_spread,
@@ -54,8 +55,8 @@ def test_rigid_fits_in_cpp_match_the_numpy_reference(monkeypatch):
     ref_out, ref_res = rigid_fits_numpy(P, Y, w)
     np.testing.assert_allclose(out, ref_out, atol=1e-8)
     np.testing.assert_allclose(res, ref_res, atol=1e-8)
-    monkeypatch.setenv("MOCAPKIT_NO_CORE", "1")  # the fallback is the reference
-    np.testing.assert_array_equal(rigid_fits(P, Y, w)[0], ref_out)
+    with backend("python"):  # the fallback is the reference
+        np.testing.assert_array_equal(rigid_fits(P, Y, w)[0], ref_out)
 
 
 @needs_core
