@@ -461,10 +461,28 @@ def _reacquire_cost(
     """(L, C) cost of giving lost marker l candidate point c (inf where not allowed): the
     summed disagreement with its labeled partners (:func:`agreement`, all markers at once)
     and a little for each partner that does not agree."""
+    out = np.full((len(lost), len(cand)), np.inf)
+    rows = np.flatnonzero(allowed)  # the others cost inf: computed for these only
+    if rows.size:
+        out[rows] = _cost_rows(lost[rows], cand, points, now, pred[rows], partners, hint, reach)
+    return out
+
+
+def _cost_rows(
+    lost: np.ndarray,
+    cand: np.ndarray,
+    points: np.ndarray,
+    now: np.ndarray,
+    pred: np.ndarray,
+    partners: Partners,
+    hint: np.ndarray,
+    reach: float,
+) -> np.ndarray:
+    """:func:`_reacquire_cost` for lost markers that are all allowed."""
     nb = partners.index[lost]  # (L, K)
     nbc = np.where(nb >= 0, nb, 0)
     at = now[nbc]  # (L, K, 3)
-    known = (nb >= 0) & np.isfinite(at).all(axis=2) & allowed[:, None]
+    known = (nb >= 0) & np.isfinite(at).all(axis=2)
     pts = points[cand]  # (C, 3)
     d = np.linalg.norm(pts[None, :, None, :] - np.nan_to_num(at)[:, None], axis=3)  # L,C,K
     lo, hi = partners.lo[lost][:, None], partners.hi[lost][:, None]
