@@ -2,8 +2,10 @@
 section, item by item, with the offset of every field.
 
 ezc3d's C++ reader trusts the file: a dimension count of 0, a text type where a number is
-expected or a parameter running past its block crash the process. :func:`parse_layout`
-reads the same bytes defensively and raises :class:`C3DLayoutError` with a reason instead;
+expected, a description length of 255 or a parameter running past its block crash the
+process. :func:`parse_layout` reads the same bytes defensively, checks every field of every
+item against the bytes the item holds (up to where its offset puts the next one) and
+raises :class:`C3DLayoutError` with a reason instead;
 :mod:`mocapkit.io._c3d_check` decides from the layout whether ezc3d may see the file.
 """
 
@@ -17,6 +19,7 @@ BLOCK = 512
 INTEL, DEC, MIPS = 84, 85, 86
 TYPE_SIZES = {-1: 1, 1: 1, 2: 2, 4: 4}
 MAX_DIMS = 7
+MAX_DESCRIPTION = 127  # characters: ezc3d reads the length as a signed byte (255 crashes it)
 
 
 class C3DLayoutError(ValueError):
@@ -70,6 +73,9 @@ class Layout:
     rate: float
     params: dict[str, dict[str, Parameter]] = field(default_factory=dict)
     groups: dict[int, str] = field(default_factory=dict)
+    # (group id, negative for a group, and name as stored, up to a 0 byte: what ezc3d
+    # looks up, case and spaces kept) -> number of values (0 for a group)
+    stored: dict[tuple[int, str], int] = field(default_factory=dict)
 
     def get(self, group: str, name: str) -> Parameter | None:
         return self.params.get(group, {}).get(name)
@@ -151,52 +157,121 @@ def _int8(buf: bytes, at: int) -> int:
     return struct.unpack_from("b", buf, at)[0]
 
 
+def _shown(name: str) -> str:
+    """A name for a message: one line, printable, at most 40 characters."""
+    if name.isprintable() and name.isascii() and len(name) <= 40:
+        return name
+    shown = ascii(name)[1:-1]
+    return shown if len(shown) <= 40 else shown[:37] + "..."
+
+
 def _item(buf: bytes, at: int, end: int, lay: Layout) -> tuple[int, int]:
-    """Parse the item at ``at``; return (offset of the next item or 0, end of this item)."""
-    nchar, gid = _int8(buf, at), _int8(buf, at + 1)
-    nchar = abs(nchar)
+    """Parse the item at ``at``; return (offset of the next item or 0, end of this item).
+
+    Every field ezc3d trusts is checked against the item's bytes: they end where its
+    offset puts the next item (ezc3d refuses a file where they do not, and crashes where
+    a length runs far past it), or at ``end`` for the last item (offset 0)."""
+    nchar, gid = abs(_int8(buf, at)), _int8(buf, at + 1)
     name_at = at + 2
     off_at = name_at + nchar
     if off_at + 2 > end:
-        raise C3DLayoutError(f"parameter item at byte {at} runs past the parameter section")
-    name = buf[name_at:off_at].decode("latin-1").strip().upper()
+        kind = "group" if gid < 0 else "parameter"
+        raise C3DLayoutError(
+            f"the name of the {kind} at byte {at} ({nchar} characters) and its offset to "
+            "the next item run past the parameter section"
+        )
+    raw_name = bytes(buf[name_at:off_at])
+    name = raw_name.decode("latin-1").strip().upper()
+    group = _shown(lay.groups.get(gid, f"#{gid}"))
+    label = f"group {_shown(name)}" if gid < 0 else f"parameter {group}:{_shown(name)}"
     step = struct.unpack_from(f"{lay.endian}h", buf, off_at)[0]
     nxt = off_at + step if step else 0
-    if step < 0 or (step and nxt > end):
+    if step < 0 or nxt > end:
         raise C3DLayoutError(
-            f"parameter item {name!r} points to byte {off_at + step}, "
-            "outside the parameter section"
+            f"{label}: its offset to the next item ({step}, at byte {off_at}) points to "
+            f"byte {off_at + step}, outside the parameter section"
         )
+    limit = nxt or end  # this item's bytes end before it
     pos = off_at + 2
     if gid < 0:
-        if pos + 1 > end:
-            raise C3DLayoutError(f"group {name!r} runs past the parameter section")
+        desc_at = pos
+    else:
+        if gid == 0:
+            raise C3DLayoutError(f"{label} at byte {at} belongs to group 0")
+        if pos + 2 > limit:
+            raise C3DLayoutError(
+                f"{label}: its type and dimension count (byte {pos}) lie past its item, "
+                f"which ends at byte {limit}"
+            )
+        ptype, ndims = _int8(buf, pos), buf[pos + 1]
+        if ptype not in TYPE_SIZES:
+            raise C3DLayoutError(f"{label} has unknown type {ptype} (expected -1, 1, 2 or 4)")
+        if ndims > MAX_DIMS:
+            raise C3DLayoutError(f"{label} claims {ndims} dimensions (at most {MAX_DIMS})")
+        data_at = pos + 2 + ndims
+        if data_at > limit:
+            raise C3DLayoutError(
+                f"{label}: its {ndims} dimensions run past its item, which ends at byte {limit}"
+            )
+        dims = tuple(buf[pos + 2 : data_at])
+        size = (math.prod(dims) if ndims else 1) * TYPE_SIZES[ptype]
+        desc_at = data_at + size
+        if desc_at > limit:
+            raise C3DLayoutError(
+                f"{label} claims {size} bytes of values (dimensions {list(dims)}), more than "
+                f"its item holds ({limit - data_at} bytes from byte {data_at})"
+            )
+        p = Parameter("", name, ptype, dims, at, pos, data_at, bytes(buf[data_at:desc_at]))
+        lay.params.setdefault(gid, {})[name] = p  # grouped by id until the groups are known
+    if desc_at + 1 > limit:
+        raise C3DLayoutError(
+            f"{label}: its description length (byte {desc_at}) lies past its item, which "
+            f"ends at byte {limit}"
+        )
+    ndesc = buf[desc_at]
+    stop = desc_at + 1 + ndesc
+    if ndesc > MAX_DESCRIPTION:
+        raise C3DLayoutError(
+            f"{label}: its description length (byte {desc_at}) is {ndesc}, "
+            f"more than {MAX_DESCRIPTION} characters"
+        )
+    if stop > limit:
+        raise C3DLayoutError(
+            f"{label}: its description ({ndesc} bytes from byte {desc_at + 1}) runs past "
+            f"its item, which ends at byte {limit}"
+        )
+    if nxt and stop != nxt:
+        raise C3DLayoutError(
+            f"{label} ends at byte {stop}, but its offset to the next item puts that at byte {nxt}"
+        )
+    if gid < 0:
         lay.groups[-gid] = name
-        return nxt, pos + 1 + buf[pos]
-    if gid == 0:
-        raise C3DLayoutError(f"parameter {name!r} at byte {at} belongs to group 0")
-    if pos + 2 > end:
-        raise C3DLayoutError(f"parameter {name!r} runs past the parameter section")
-    ptype, ndims = _int8(buf, pos), buf[pos + 1]
-    if ptype not in TYPE_SIZES:
-        raise C3DLayoutError(
-            f"parameter {name!r} has unknown type {ptype} (expected -1, 1, 2 or 4)"
-        )
-    if ndims > MAX_DIMS:
-        raise C3DLayoutError(f"parameter {name!r} claims {ndims} dimensions (at most {MAX_DIMS})")
-    dims = tuple(buf[pos + 2 : pos + 2 + ndims])
-    data_at = pos + 2 + ndims
-    size = (math.prod(dims) if ndims else 1) * TYPE_SIZES[ptype]
-    stop = data_at + size
-    if stop + 1 > end or (nxt and stop > nxt):
-        raise C3DLayoutError(
-            f"parameter {name!r} claims {size} bytes of values "
-            f"(dimensions {list(dims)}), more than its place in the file"
-        )
-    lay.params.setdefault(gid, {})[name] = Parameter(  # grouped by id until groups known
-        "", name, ptype, dims, at, pos, data_at, bytes(buf[data_at:stop])
-    )
-    return nxt, stop + 1 + buf[stop]
+    stored = raw_name.split(b"\0", 1)[0].decode("latin-1")
+    lay.stored[gid, stored] = 0 if gid < 0 else p.count
+    return nxt, stop
+
+
+def _items(buf: bytes, lay: Layout, scratch: Layout):
+    """(start, end, group id) of every item of the parameter section, in file order,
+    parsed into ``scratch``. The chain ends at a name length of 0 or an offset of 0; one
+    that runs off the bytes without either is refused (ezc3d would read on, past them)."""
+    at, end, seen = (lay.param_block - 1) * BLOCK + 4, len(buf), 0
+    while at:
+        if at + 1 > end:
+            raise C3DLayoutError(
+                f"the parameter section runs to byte {at}, past the end of the "
+                f"{'file' if end == lay.size else 'parameter section'}, without a last item"
+            )
+        if buf[at] == 0:
+            return
+        if at + 2 > end:
+            raise C3DLayoutError(f"parameter item at byte {at} runs past the parameter section")
+        nxt, stop = _item(buf, at, end, scratch)
+        yield at, stop, _int8(buf, at + 1)
+        at = nxt
+        seen += 1
+        if seen > 100_000:
+            raise C3DLayoutError("the parameter section never ends")
 
 
 def parse_layout(buf: bytes, size: int | None = None) -> Layout:
@@ -211,24 +286,60 @@ def parse_layout(buf: bytes, size: int | None = None) -> Layout:
         Where the bytes break the format: the message names the field.
     """
     lay = _header(buf)
-    start = (lay.param_block - 1) * BLOCK
-    # The block count is often wrong (rewriters keep the original's); the items' own
-    # offsets chain the section, so it ends where they say, within the bytes given.
-    end = len(buf)
-    at, seen = start + 4, 0
-    while at and at + 2 <= end and buf[at] != 0:
-        at, _ = _item(buf, at, end, lay)
-        seen += 1
-        if seen > 100_000:
-            raise C3DLayoutError("the parameter section never ends")
+    lay.size = len(buf) if size is None else size
+    # The block count is often wrong (rewriters keep the original's, ezc3d ignores it);
+    # the items' own offsets chain the section, so it ends where they say, within the
+    # bytes given.
+    for _ in _items(buf, lay, lay):
+        pass
     by_id, lay.params = lay.params, {}
     for gid, params in by_id.items():
         group = lay.groups.get(gid, f"#{gid}")
         for name, p in params.items():
             p.group = group
             lay.params.setdefault(group, {})[name] = p
-    lay.size = len(buf) if size is None else size
+    _check_values(lay)
     return lay
+
+
+# parameters whose first value ezc3d reads wherever they are present: one without any
+# value (a dimension of 0) crashes it, as ANALOG:SCALE or OFFSET absent or without values
+# do where ANALOG:USED counts channels (ezc3d 1.7.2); mocapkit's reader takes the first
+# value of POINT:DATA_START
+_FIRST_VALUE_READ = {
+    "POINT": ("USED", "SCALE", "RATE", "FRAMES", "DATA_START"),
+    "ANALOG": ("USED", "GEN_SCALE", "RATE"),
+    "ROTATION": ("USED", "DATA_START", "RATIO"),
+}
+_PER_CHANNEL = ("SCALE", "OFFSET")
+
+
+def _check_values(lay: Layout) -> None:
+    for group, names in _FIRST_VALUE_READ.items():
+        for name in names:
+            p = lay.get(group, name)
+            if p is not None and p.count == 0:
+                raise C3DLayoutError(
+                    f"parameter {group}:{name} holds no value (dimensions {list(p.dims)})"
+                )
+    channels = lay.number("ANALOG", "USED")
+    if not channels:
+        return
+    analog = [-gid for gid, name in lay.stored if gid < 0 and name == "ANALOG"]
+    for name in _PER_CHANNEL:
+        if any(lay.stored.get((gid, name)) for gid in analog):
+            continue
+        p = lay.get("ANALOG", name)
+        state = (
+            "is missing"
+            if p is None
+            else f"holds no value (dimensions {list(p.dims)})"
+            if p.count == 0
+            else "is not stored under that exact name (ezc3d matches names exactly)"
+        )
+        raise C3DLayoutError(
+            f"parameter ANALOG:{name} {state}, and ANALOG:USED counts {channels:g} channels"
+        )
 
 
 # -- trials longer than the header's 16-bit frame numbers -------------------------------------
@@ -336,12 +447,8 @@ def data_end(lay: Layout) -> int:
 def _chain(buf: bytes, lay: Layout) -> list[tuple[int, int, int]]:
     """(start, end, group id) of every item of the parameter section, in file order."""
     scratch = _header(buf)
-    at, end, out = (lay.param_block - 1) * BLOCK + 4, len(buf), []
-    while at and at + 2 <= end and buf[at] != 0:
-        nxt, stop = _item(buf, at, end, scratch)
-        out.append((at, stop, _int8(buf, at + 1)))
-        at = nxt
-    return out
+    scratch.size = lay.size
+    return list(_items(buf, lay, scratch))
 
 
 def readable_long_copy(buf: bytes, lay: Layout) -> tuple[bytes, int]:
