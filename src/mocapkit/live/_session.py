@@ -125,11 +125,11 @@ class LiveResult:
         )
         labels = np.concatenate([r.labels for r in recs]) if recs else np.empty(0, int)
         return LabelResult(
-            self.names,
-            self.instances,
-            seq,
-            labels.astype(np.int64),
-            [r.flags for r in recs],
+            names=self.names,
+            instances=self.instances,
+            sequence=seq,
+            labels=labels.astype(np.int64),
+            flags=[r.flags for r in recs],
             seconds=self.seconds,
             stats=dict(self.stats),
             templates=self.templates,

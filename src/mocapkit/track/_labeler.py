@@ -46,9 +46,9 @@ SPIKE_ACCELERATION = 400.0  # m/s^2
 SHAPE_FLOOR = 2.0  # mm: link lengths vary at least this much (reconstruction noise)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class LabelResult:
-    """What :func:`label` found.
+    """What :func:`label` found (built by keyword: twelve fields).
 
     Attributes
     ----------
@@ -697,18 +697,18 @@ def _label_with_ranges(
         for m in templates[inst.template].extra.get("adapted", {}).get("left_out", []):
             left_out.append(f"{prefix}:{m}" if prefix else m)
     return LabelResult(
-        fwd.names,
-        groups,
-        seq,
-        labels,
-        flags,
-        swaps,
-        spikes,
-        splits,
-        seconds,
-        stats,
-        templates,
-        left_out,
+        names=fwd.names,
+        instances=groups,
+        sequence=seq,
+        labels=labels,
+        flags=flags,
+        swaps=swaps,
+        spikes=spikes,
+        splits=splits,
+        seconds=seconds,
+        stats=stats,
+        templates=templates,
+        left_out=left_out,
     )
 
 

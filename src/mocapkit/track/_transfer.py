@@ -140,16 +140,13 @@ def label_by_reference(
     flags = [[] for _ in range(seq.n_frames)]
     slots = np.arange(template.n_markers)
     return LabelResult(
-        template.marker_names,
-        [slots],
-        seq,
-        labels,
-        flags,
-        [],
-        0,
-        splits,
-        time.perf_counter() - t0,
-        stats,
-        [template],
-        [],
+        names=template.marker_names,
+        instances=[slots],
+        sequence=seq,
+        labels=labels,
+        flags=flags,
+        splits=splits,
+        seconds=time.perf_counter() - t0,
+        stats=stats,
+        templates=[template],
     )
