@@ -17,6 +17,8 @@ import numpy as np
 
 from mocapkit.template.model import RELATIVE, Template
 from mocapkit.track._fragments import fragment_ids, vote_fragments
+from mocapkit.track._kalman import unit_scale
+from mocapkit.track._mirror import repair_mirrored_groups
 from mocapkit.track._pose import PoseOptions, label_by_pose
 from mocapkit.trial import PointCloudSequence
 
@@ -129,8 +131,11 @@ def label_by_reference(
     assigned, dropped = drop_short_runs(
         _assigned(res.labels, seq, template.n_markers), max(3, round(SHORT_RUN * seq.rate))
     )
-    labels = _labels_of(assigned, len(seq.points))
     res.stats["short_runs_dropped"] = dropped
+    assigned, res.stats["mirror_exchanged"] = repair_mirrored_groups(
+        assigned, seq.points, template.reference, mm=unit_scale(seq.units) / 1000.0
+    )
+    labels = _labels_of(assigned, len(seq.points))
     splits = 0
     if fragments and "channel" in seq.source:
         frame_of = np.repeat(np.arange(seq.n_frames), seq.counts)
