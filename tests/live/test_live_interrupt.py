@@ -12,21 +12,31 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from mocapkit.io import read, write
 from mocapkit.template import write_template
 
 
-def _start(args: list[str]) -> subprocess.Popen:
+def _ignoring_sigint() -> None:
+    """As a background job of a script (or nohup, a CI runner) starts: SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _start(args: list[str], ignored: bool = False) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "mocapkit.cli", *args],
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=_ignoring_sigint if ignored else None,
     )
 
 
-def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path):
+@pytest.mark.parametrize("ignored", [False, True], ids=["plain", "started-ignoring-sigint"])
+def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path, ignored):
+    """``ignored``: started with SIGINT ignored, it still stops on it (it hung until
+    killed: a CI runner's background job)."""
     trial, templates = synthetic
     capture, tpath = tmp_path / "capture.trc", tmp_path / "t.toml"
     write(trial, capture)
@@ -49,7 +59,8 @@ def test_ctrl_c_writes_the_output_atomically(synthetic, tmp_path):
                 str(out),
                 "--report",
                 str(rep),
-            ]
+            ],
+            ignored,
         )
         assert "publishing" not in (line := live.stderr.readline()) and "labeling" in line
         time.sleep(2.0)  # frames stream (the replay loops: the stream never ends)

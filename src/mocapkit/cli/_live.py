@@ -11,9 +11,21 @@ from mocapkit.cli._label import _label_arguments, _label_options, _label_templat
 
 
 # -- live: `mocapkit live SOURCE -t TEMPLATE [-o OUT] [--publish ws://...]` ---------------
+def _stop_on_ctrl_c() -> None:
+    """Make SIGINT raise KeyboardInterrupt even when this process was started with it
+    ignored (a background job of a script, ``nohup``, a CI runner): Ctrl-C or ``kill
+    -INT`` is how a live session or a replay server is stopped."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:  # an int 1, not the enum
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def _live(args) -> int:
     from mocapkit.errors import MocapkitError
     from mocapkit.live import FileSource, Publisher, open_source, run_live
+
+    _stop_on_ctrl_c()
 
     templates = _label_templates(args.template)
     source = open_source(args.source, timeout=args.timeout)
@@ -187,6 +199,7 @@ def _replay(args) -> int:
     from mocapkit.io import read
     from mocapkit.live import ReplayServer
 
+    _stop_on_ctrl_c()
     path = Path(args.input)
     if path.suffix.lower() in (".txt", ".csv") and args.rate is None:
         raise MocapkitError("a point-cloud text file has no frame rate: give --rate", path)
