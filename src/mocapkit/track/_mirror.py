@@ -17,6 +17,7 @@ from itertools import permutations
 import numpy as np
 
 from mocapkit._geometry import rigid_align
+from mocapkit.track._shape import _runs
 
 MAX_GROUP = 6  # markers: larger groups are asymmetric in practice (and 7! orders)
 CONTEXT = 4  # neighbours outside the group that the group is read against
@@ -45,10 +46,10 @@ def symmetries(reference: np.ndarray, mm: float = 1.0) -> list[np.ndarray]:
 
 
 def candidate_groups(reference: np.ndarray, size: int = 4) -> list[np.ndarray]:
-    """Each marker with its ``size - 1`` nearest in the reference pose, where those
-    sets have a symmetry (:func:`symmetries`): the sets a labeling by distances can
-    turn about (a head band, a pelvis). Rigid groups learned from a trial are no guide:
-    a head held still on the trunk is one group with it."""
+    """Each marker with its ``size - 1`` nearest in the reference pose, once each: the
+    sets to look for a symmetry in (:func:`symmetries`; a head band, a pelvis). Rigid
+    groups learned from a trial are no guide: a head held still on the trunk is one
+    group with it."""
     ok = np.nonzero(np.isfinite(reference).all(axis=1))[0]
     if len(ok) < size + MIN_CONTEXT:
         return []
@@ -76,11 +77,6 @@ def _misfit(reference: np.ndarray, pose: np.ndarray) -> np.ndarray:
     moved = np.einsum("fij,kj->fki", r, reference) + t[:, None]
     err = ((moved - y) ** 2).sum(axis=2)
     return np.sqrt((err * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1))
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0], strict=True))
 
 
 def repair_mirrored_groups(
