@@ -239,6 +239,13 @@ def _strings(group: dict, base: str, count: int | None = None) -> list[str]:
     return out + [""] * (count - len(out))
 
 
+def read_c3d_parameters(path: str | Path) -> dict:
+    """The parameter groups of a C3D file as ezc3d gives them, read with the same checks
+    as :func:`read_c3d` (a file that would crash ezc3d raises
+    :class:`~mocapkit.errors.InputFileError`)."""
+    return _load(Path(path))["parameters"]
+
+
 def read_c3d(path: str | Path, zeros_as_missing: bool = True) -> Trial:
     """Read the points of a C3D file.
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.io._c3d import read_c3d_parameters
 from mocapkit.trial import Trial
 
 AXES = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1), "+z": (2, 1), "-z": (2, -1)}
@@ -54,11 +55,9 @@ def read_file_meta(path: str | Path | None) -> FileMeta:
     """The screen axes and ``MOCAPKIT`` group of a C3D file (nothing for other formats)."""
     if path is None or Path(path).suffix.lower() != ".c3d" or not Path(path).exists():
         return FileMeta()
-    import ezc3d
-
-    try:
-        params = ezc3d.c3d(str(path), extract_forceplat_data=False)["parameters"]
-    except Exception:  # the trial was read already: an unreadable header loses only axes
+    try:  # checked as the reader checks: a file that would crash ezc3d is refused
+        params = read_c3d_parameters(path)
+    except MocapkitError:  # the trial was read already: an unreadable header loses only axes
         return FileMeta()
     point = params.get("POINT", {})
 
