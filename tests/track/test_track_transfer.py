@@ -349,3 +349,73 @@ def test_cortex_box_with_its_mars(data):
     scores = name_metrics(res, truth_names(case, tpl[0]))
     assert scores["accuracy"] > 0.99  # measured 0.9987
     assert scores["wrong_rate"] < 0.005  # measured 0.0018
+
+
+OSIM = "opensim-models/Pipelines/"
+SPRINT = "btkdata/Input/TRCSamples/"
+
+
+def _static_to_motion(data, static_path: str, motion_path: str):
+    """Scores of labeling ``motion`` (shuffled, 5 hidden, 3 ghosts a frame) with the
+    template of ``static``, restricted to the markers the motion holds, and the result."""
+    from mocapkit.track._adapt import restricted
+
+    static, motion = read(data(static_path)), read(data(motion_path))
+    tpl = build_template(static)[0]
+    seen = np.isfinite(motion.positions).all(axis=2).any(axis=0)
+    held = {n for n, s in zip(motion.labels, seen, strict=True) if s}
+    tpl = restricted(tpl, [m for m in tpl.marker_names if m in held])
+    case = corrupt(motion, [tpl], seed=0)
+    res = label(case.data, [tpl])
+    truth = truth_names(case, tpl)
+    return res, truth, name_metrics(res, truth)
+
+
+def _marker_share(res, truth, marker: str) -> float:
+    names = np.array(res.names + [None], dtype=object)
+    got = names[np.where(res.labels >= 0, res.labels, len(names) - 1)]
+    mine = truth == marker
+    return float((got[mine] == marker).mean())
+
+
+def test_a_running_subjects_feet_are_found_by_their_shape(data):
+    """Hamner subject02, static -> running at 60 Hz: the feet swing out of the static
+    pose faster than tracking follows and had no labeled marker to be found again by (0
+    of 4,300 foot points right); each is now found whole by four of its markers' shape
+    (track/_clusters.py): 30.1 -> 46.7 % right, wrong 1.5 -> 1.4 %."""
+    res, truth, scores = _static_to_motion(
+        data, OSIM + "Hamner/subject02_static.trc", OSIM + "Hamner/subject02_running.trc"
+    )
+    for foot in ("R.Heel", "L.Toe.Tip", "R.Midfoot.Lat"):
+        assert _marker_share(res, truth, foot) > 0.4, foot  # L.Toe.Tip lowest: 0.49
+    assert scores["accuracy"] > 0.42  # measured 0.467
+    assert scores["wrong_rate"] < 0.02  # measured 0.0136
+
+
+def test_a_forearm_labeled_as_the_wrist_is_moved_back(data):
+    """Rajagopal static_walk_1 -> motion_capture_walk: the static trial's bent elbow put
+    the wrist's label on the forearm marker for the whole walk (2.8 % of the labels
+    wrong); the reference distances to its segment mates move it (track/_shifted.py)."""
+    res, truth, scores = _static_to_motion(
+        data,
+        OSIM + "Rajagopal/ExpData/static_walk_1.trc",
+        OSIM + "Rajagopal/ExpData/motion_capture_walk.trc",
+    )
+    assert res.stats["reference_checked"]["shifted_moved"] >= 1
+    assert _marker_share(res, truth, "R.Forearm") > 0.9
+    assert scores["wrong_rate"] < 0.005  # measured 0.0008 (before: 0.028)
+    assert scores["accuracy"] > 0.95  # measured 0.973
+
+
+def test_starting_blocks_are_labeled_where_the_static_trial_has_them(data):
+    """SprintCalib -> SprintMotion: the four starting-block markers stand where the
+    static trial has them; registered with the runner they were labeled on the runner's
+    points (track/_fixed.py)."""
+    res, truth, scores = _static_to_motion(
+        data, SPRINT + "SprintCalib.trc", SPRINT + "SprintMotion.trc"
+    )
+    blocks = ["StartG", "StartD", "StartAvt", "StartArr"]
+    assert sorted(res.stats["reference_checked"]["fixed_in_lab"]) == sorted(blocks)
+    for m in blocks:
+        assert _marker_share(res, truth, m) > 0.9, m
+    assert scores["wrong_rate"] < 0.012  # measured 0.0061 (before: 0.0146)

@@ -34,6 +34,7 @@ from mocapkit.track._transfer import (
     has_reference,
     label_by_reference,
     labeled_share,
+    reference_checked,
     tightened,
 )
 from mocapkit.trial import PointCloudSequence, Trial
@@ -489,9 +490,25 @@ def label(
                 seq.source.get("path"),
             )
         first = label_by_reference(seq, templates[0], fragments=fragments)
-        return _tight_noted(_relabeled(run, first) if relearn else first, tight)
+        out = _relabeled(run, first) if relearn else first
+        return _tight_noted(_reference_checked(out, templates[0]), tight)
     first = run(templates)
     return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)
+
+
+def _reference_checked(result: LabelResult, template: Template) -> LabelResult:
+    """``result`` with the labels its reference pose says are on the wrong point moved
+    (:func:`~mocapkit.track._transfer.reference_checked`: the relabeling can find a
+    marker the first labeling left out, or label a lab-fixed one on the subject);
+    ``stats["reference_checked"]`` says what moved."""
+    if template.reference is None:
+        return result
+    seq = result.sequence
+    assigned, checks = reference_checked(result.assigned, seq, template)
+    result.stats["reference_checked"] = checks
+    if checks["shifted_moved"] or checks["fixed_in_lab"]:
+        result = dataclasses.replace(result, labels=_labels_of(assigned, len(seq.points)))
+    return result
 
 
 def _tight_noted(result: LabelResult, tight: dict[str, float]) -> LabelResult:

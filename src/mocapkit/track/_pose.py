@@ -24,6 +24,12 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from mocapkit._geometry import rigid_fits
+from mocapkit.track._clusters import (
+    Clusters,
+    clusters_from_reference,
+    find_lost_clusters,
+    rigid_in,
+)
 from mocapkit.track._register import assign_nearest, consistent, headings, register, up_axis
 from mocapkit.trial import PointCloudSequence
 
@@ -66,6 +72,9 @@ class PoseOptions:
         the two runs that agree most are kept (a registration can be turned about,
         taking the left leg for the right, and still keep every distance: its run then
         stands alone).
+    clusters : bool
+        Find a segment whose markers are all lost by its shape
+        (:mod:`mocapkit.track._clusters`).
     """
 
     partners: int = PARTNERS
@@ -74,6 +83,7 @@ class PoseOptions:
     start_frames: int = START_FRAMES
     passes: int = 2
     starts: int = 2
+    clusters: bool = True
 
 
 @dataclass
@@ -511,10 +521,12 @@ def _step(
     gate: float,
     reach: float,
     hint: np.ndarray,
+    clusters: Clusters | None = None,
 ) -> np.ndarray:
     """Label frame ``f`` from frames ``prev`` and ``prev2`` (the frames before it in the
     pass's direction; -1 when there is none); ``hint`` (M,) proposes points (a
-    registration, an earlier pass) that the partners must confirm."""
+    registration, an earlier pass) that the partners must confirm; ``clusters`` find
+    the segments whose markers are all lost by their shape."""
     M = track.pos.shape[1]
     before = None
     if prev >= 0:
@@ -527,6 +539,9 @@ def _step(
     _adopt(idx, hint)
     _drop_disagreeing(idx, points, partners)
     _reacquire(idx, points, partners, hint, track, reach, f)
+    if clusters is not None and find_lost_clusters(idx, points, clusters):
+        _drop_disagreeing(idx, points, partners)
+        _reacquire(idx, points, partners, hint, track, reach, f)
     _drop_disagreeing(idx, points, partners)
     return idx
 
@@ -614,6 +629,7 @@ def _pass(
     partners: Partners,
     gate: float,
     reach: float | None = None,
+    clusters: Clusters | None = None,
 ) -> _Track:
     """One labeling pass from ``start``, forward then backward; ``hints`` (F, M) point
     proposals (``hints[start]`` starts it)."""
@@ -633,7 +649,8 @@ def _pass(
             prev, prev2 = f - step, f - 2 * step
             prev2 = prev2 if 0 <= prev2 < seq.n_frames else -1
             pts = seq.frame(f)
-            track.set(f, _step(track, f, prev, prev2, pts, partners, gate, reach, hints[f]), pts)
+            idx = _step(track, f, prev, prev2, pts, partners, gate, reach, hints[f], clusters)
+            track.set(f, idx, pts)
     return track
 
 
@@ -717,11 +734,14 @@ def _passes(
     """Label, calibrate, relabel from one starting frame: ``opt.passes`` passes, each
     after the first with partners and ranges learned from the one before."""
     partners, track = prior, None
+    every = clusters_from_reference(reference, _mm(reference)) if opt.clusters else None
+    clusters = None  # the first pass has no evidence of which clusters are rigid
     for k in range(max(opt.passes, 1)):
         if k:  # calibrate: partners and their ranges from the pass before
             partners = Partners.learned(track.pos, opt.partners, prior, _mm(reference))
             hints = np.where(track.point >= 0, track.point, hints)
-        track = _pass(seq, start, hints, partners, opt.track_gate * spacing)
+            clusters = rigid_in(every, track.pos, MIN_SAMPLES)
+        track = _pass(seq, start, hints, partners, opt.track_gate * spacing, clusters=clusters)
         if k:  # the reference's partners are no rigid bodies yet
             key = f"start_{start}_pass_{k}_unmirrored"
             stats[key] = unmirror(track, reference, partners)

@@ -16,10 +16,12 @@ import time
 import numpy as np
 
 from mocapkit.template.model import RELATIVE, Template
+from mocapkit.track._fixed import fixed_markers, label_fixed_markers
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._mirror import repair_mirrored_groups
 from mocapkit.track._pose import PoseOptions, label_by_pose
+from mocapkit.track._shifted import repair_shifted_labels
 from mocapkit.trial import PointCloudSequence
 
 # a template whose own ranges label less than this share of its marker-frames is taken
@@ -96,6 +98,21 @@ def labeled_share(result) -> float:
     return float((assigned >= 0).mean()) if assigned.size else 0.0
 
 
+def reference_checked(
+    assigned: np.ndarray, seq: PointCloudSequence, template: Template
+) -> tuple[np.ndarray, dict]:
+    """``assigned`` (F, M) with the labels the reference pose says are on the wrong
+    point moved: stretches shifted along a limb (:mod:`~mocapkit.track._shifted`) and
+    markers fixed in the lab (:mod:`~mocapkit.track._fixed`); and what moved."""
+    mm = unit_scale(seq.units) / 1000.0
+    assigned, moved = repair_shifted_labels(assigned, seq.points, template.reference, mm=mm)
+    fixed = fixed_markers(seq.points, seq.offsets, template.reference, mm=mm)
+    return label_fixed_markers(assigned, fixed), {
+        "shifted_moved": moved,
+        "fixed_in_lab": [template.marker_names[m] for m in fixed],
+    }
+
+
 def label_by_reference(
     seq: PointCloudSequence,
     template: Template,
@@ -132,9 +149,12 @@ def label_by_reference(
         _assigned(res.labels, seq, template.n_markers), max(3, round(SHORT_RUN * seq.rate))
     )
     res.stats["short_runs_dropped"] = dropped
+    mm = unit_scale(seq.units) / 1000.0
     assigned, res.stats["mirror_exchanged"] = repair_mirrored_groups(
-        assigned, seq.points, template.reference, mm=unit_scale(seq.units) / 1000.0
+        assigned, seq.points, template.reference, mm=mm
     )
+    assigned, checks = reference_checked(assigned, seq, template)
+    res.stats.update(checks)
     labels = _labels_of(assigned, len(seq.points))
     splits = 0
     if fragments and "channel" in seq.source:
