@@ -42,8 +42,8 @@ def test_a_forearm_labeled_as_the_wrist_is_moved_to_the_forearm():
     shifted = right.copy()
     shifted[:, WRIST] = right[:, FOREARM]  # the forearm's point named the wrist
     shifted[:, FOREARM] = -1
-    fixed, moved = repair_shifted_labels(shifted, points, REFERENCE)
-    assert moved == 1
+    fixed, counts = repair_shifted_labels(shifted, points, REFERENCE)
+    assert counts == {"moved": 1, "dropped": 0}
     np.testing.assert_array_equal(fixed[:, FOREARM], right[:, FOREARM])
     assert (fixed[:, WRIST] == -1).all()
 
@@ -52,8 +52,8 @@ def test_labels_that_fit_their_mates_are_kept():
     points, right = _labeled(_walk())
     partial = right.copy()
     partial[:, FOREARM] = -1  # a marker left out is no reason to move the others
-    fixed, moved = repair_shifted_labels(partial, points, REFERENCE)
-    assert moved == 0
+    fixed, counts = repair_shifted_labels(partial, points, REFERENCE)
+    assert counts == {"moved": 0, "dropped": 0}
     np.testing.assert_array_equal(fixed, partial)
 
 
@@ -64,6 +64,13 @@ def test_nothing_moves_where_two_free_markers_fit_alike():
     shifted = right.copy()
     shifted[:, WRIST] = right[:, FOREARM]
     shifted[:, [FOREARM, 5]] = -1
-    fixed, moved = repair_shifted_labels(shifted, points, reference)
-    assert moved == 0
+    fixed, counts = repair_shifted_labels(shifted, points, reference)
+    assert counts == {"moved": 0, "dropped": 0}
     np.testing.assert_array_equal(fixed, shifted)
+    # a doubtful marker's stretch that fits no marker clearly is unlabeled instead
+    doubtful = np.zeros(len(reference), dtype=bool)
+    doubtful[WRIST] = True
+    fixed, counts = repair_shifted_labels(shifted, points, reference, doubtful=doubtful)
+    assert counts == {"moved": 0, "dropped": 1}
+    assert (fixed[:, WRIST] == -1).all()
+    np.testing.assert_array_equal(fixed[:, :WRIST], shifted[:, :WRIST])

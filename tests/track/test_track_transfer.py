@@ -419,3 +419,19 @@ def test_starting_blocks_are_labeled_where_the_static_trial_has_them(data):
     for m in blocks:
         assert _marker_share(res, truth, m) > 0.9, m
     assert scores["wrong_rate"] < 0.012  # measured 0.0061 (before: 0.0146)
+
+
+def test_arms_only_the_relabeling_found_are_dropped_where_they_fit_nothing(data):
+    """Gait2354 subject01, static -> walk: the first labeling never finds the arms (held
+    otherwise in the static trial); the relabeling labels them by the static template's
+    loosened links, and put R.Bicep on the left elbow's point for 131 frames (3.2 % of
+    the labels wrong). Such labels whose segment mates contradict the reference pose by
+    twice the misfit, and fit no other marker, are dropped."""
+    res, truth, scores = _static_to_motion(
+        data,
+        OSIM + "Gait2354_Simbody/subject01_static.trc",
+        OSIM + "Gait2354_Simbody/subject01_walk1.trc",
+    )
+    assert res.stats["reference_checked"]["doubtful_dropped"] >= 1
+    assert scores["wrong_rate"] < 0.015  # measured 0.0093 (before: 0.032)
+    assert scores["accuracy"] > 0.77  # measured 0.799, as before

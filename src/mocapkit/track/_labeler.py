@@ -18,6 +18,7 @@ from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._mirror import repair_mirrored_groups
 from mocapkit.track._relearn import (
+    MIN_LABELED,
     RELEARN_SHARE,
     learned_template,
     merge_assigned,
@@ -491,12 +492,16 @@ def label(
             )
         first = label_by_reference(seq, templates[0], fragments=fragments)
         out = _relabeled(run, first) if relearn else first
-        return _tight_noted(_reference_checked(out, templates[0]), tight)
+        # markers only the relabeling found: nothing but its loosened links says so
+        doubtful = (first.assigned >= 0).mean(axis=0) < MIN_LABELED
+        return _tight_noted(_reference_checked(out, templates[0], doubtful), tight)
     first = run(templates)
     return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)
 
 
-def _reference_checked(result: LabelResult, template: Template) -> LabelResult:
+def _reference_checked(
+    result: LabelResult, template: Template, doubtful: np.ndarray | None = None
+) -> LabelResult:
     """``result`` with the labels its reference pose says are on the wrong point moved
     (:func:`~mocapkit.track._transfer.reference_checked`: the relabeling can find a
     marker the first labeling left out, or label a lab-fixed one on the subject);
@@ -504,9 +509,9 @@ def _reference_checked(result: LabelResult, template: Template) -> LabelResult:
     if template.reference is None:
         return result
     seq = result.sequence
-    assigned, checks = reference_checked(result.assigned, seq, template)
+    assigned, checks = reference_checked(result.assigned, seq, template, doubtful)
     result.stats["reference_checked"] = checks
-    if checks["shifted_moved"] or checks["fixed_in_lab"]:
+    if checks["shifted_moved"] or checks["doubtful_dropped"] or checks["fixed_in_lab"]:
         result = dataclasses.replace(result, labels=_labels_of(assigned, len(seq.points)))
     return result
 

@@ -29,6 +29,7 @@ FREE = 0.9  # share of the stretch's frames a candidate marker must be unlabeled
 MISFIT_MM, MISFIT_REL = 25.0, 0.1  # a label this far off its mates' distances is wrong
 FIT_MM, FIT_REL = 8.0, 0.04  # the marker it really is fits within this
 CLEAR = 3.0  # and the next best candidate fits this much worse
+DROP = 2.0  # times the misfit: a doubtful label this far off, fitting no marker, is dropped
 
 
 def _mates(x: np.ndarray, a: int, mm: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,10 +59,15 @@ def _misfit(ref_d: np.ndarray, got: np.ndarray) -> np.ndarray:
 
 
 def repair_shifted_labels(
-    assigned: np.ndarray, points: np.ndarray, reference: np.ndarray, mm: float = 1.0
-) -> tuple[np.ndarray, int]:
+    assigned: np.ndarray,
+    points: np.ndarray,
+    reference: np.ndarray,
+    mm: float = 1.0,
+    doubtful: np.ndarray | None = None,
+) -> tuple[np.ndarray, dict[str, int]]:
     """Move each stretch of a marker's labels to the unlabeled marker whose reference
-    distances to the stretch's segment mates fit, where its own clearly do not.
+    distances to the stretch's segment mates fit, where its own clearly do not; a
+    ``doubtful`` marker's stretch that fits no marker is unlabeled.
 
     Parameters
     ----------
@@ -72,30 +78,47 @@ def repair_shifted_labels(
         Reference pose, NaN where none.
     mm : float
         Data units per mm.
+    doubtful : (M,) ndarray of bool, optional
+        Markers whose labels nothing else confirmed (a relabeling's, of markers the
+        labeling before it never found): where their mates' distances contradict the
+        reference and fit no other marker, the stretch is unlabeled rather than kept.
 
     Returns
     -------
     assigned : (F, M) ndarray
         A repaired copy.
-    moved : int
-        Stretches moved.
+    counts : dict
+        ``moved`` and ``dropped`` stretches.
     """
     out = assigned.copy()
     ref_d = np.linalg.norm(reference[:, None] - reference[None], axis=2)  # (M, M)
-    moved = 0
-    for a in range(out.shape[1]):
-        for start, stop in _runs(out[:, a] >= 0):
-            if stop - start < MIN_RUN:
-                continue
-            moved += _repair_run(out, points, ref_d, a, start, stop, mm)
-    return out, moved
+    doubtful = np.zeros(out.shape[1], dtype=bool) if doubtful is None else doubtful
+    counts = {"moved": 0, "dropped": 0}
+    # every move first: a doubtful marker's mates may be the shifted labels themselves
+    for drop in (False, True):
+        for a in np.flatnonzero(doubtful) if drop else range(out.shape[1]):
+            for start, stop in _runs(out[:, a] >= 0):
+                if stop - start < MIN_RUN:
+                    continue
+                done = _repair_run(out, points, ref_d, int(a), start, stop, mm, drop)
+                if done:
+                    counts[done] += 1
+    return out, counts
 
 
 def _repair_run(
-    out: np.ndarray, points: np.ndarray, ref_d: np.ndarray, a: int, start: int, stop: int, mm
-) -> int:
-    """Move frames [start, stop) of marker ``a``'s labels where they fit another marker
-    (:func:`repair_shifted_labels`); 1 if moved, else 0."""
+    out: np.ndarray,
+    points: np.ndarray,
+    ref_d: np.ndarray,
+    a: int,
+    start: int,
+    stop: int,
+    mm: float,
+    doubtful: bool,
+) -> str | None:
+    """Move frames [start, stop) of marker ``a``'s labels where they fit another marker,
+    or unlabel them where ``a`` is doubtful and they fit none
+    (:func:`repair_shifted_labels`): "moved", "dropped" or None."""
     span = out[start:stop]
     x = np.where((span >= 0)[..., None], points[np.maximum(span, 0)], np.nan)
     mates, got = _mates(x, a, mm)
@@ -103,21 +126,32 @@ def _repair_run(
         return 0
     own = float(_misfit(ref_d[[a]][:, mates], got)[0])
     if not own > MISFIT_MM * mm + MISFIT_REL * float(np.median(got)):
-        return 0
+        return None
+    b = _fitting(span, ref_d, mates, got, mm)
+    rows = np.arange(start, stop)
+    if b is None:
+        if not doubtful or own <= DROP * (MISFIT_MM * mm + MISFIT_REL * float(np.median(got))):
+            return None
+        out[rows, a] = -1
+        return "dropped"
+    take = out[rows, b] < 0
+    out[rows[take], b] = out[rows[take], a]
+    out[rows[take], a] = -1
+    return "moved"
+
+
+def _fitting(span: np.ndarray, ref_d: np.ndarray, mates, got, mm: float) -> int | None:
+    """The marker unlabeled in (nearly) all frames of ``span`` (F, M) whose reference
+    distances to ``mates`` fit the distances seen (``got``), if one clearly does."""
     free = np.flatnonzero((span < 0).mean(axis=0) >= FREE)
     free = free[np.isfinite(ref_d[free][:, mates]).all(axis=1)]
     if free.size == 0:
-        return 0
+        return None
     fit = _misfit(ref_d[free][:, mates], got)
     order = np.argsort(fit)
     best = float(fit[order[0]])
     if best > FIT_MM * mm + FIT_REL * float(np.median(got)):
-        return 0
+        return None
     if free.size > 1 and fit[order[1]] < CLEAR * max(best, mm):
-        return 0  # two markers fit alike: nothing says which
-    b = int(free[order[0]])
-    rows = np.arange(start, stop)
-    take = out[rows, b] < 0
-    out[rows[take], b] = out[rows[take], a]
-    out[rows[take], a] = -1
-    return 1
+        return None  # two markers fit alike: nothing says which
+    return int(free[order[0]])

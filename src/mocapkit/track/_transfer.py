@@ -99,16 +99,23 @@ def labeled_share(result) -> float:
 
 
 def reference_checked(
-    assigned: np.ndarray, seq: PointCloudSequence, template: Template
+    assigned: np.ndarray,
+    seq: PointCloudSequence,
+    template: Template,
+    doubtful: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """``assigned`` (F, M) with the labels the reference pose says are on the wrong
-    point moved: stretches shifted along a limb (:mod:`~mocapkit.track._shifted`) and
-    markers fixed in the lab (:mod:`~mocapkit.track._fixed`); and what moved."""
+    point moved: stretches shifted along a limb (:mod:`~mocapkit.track._shifted`; those
+    of ``doubtful`` markers that fit none unlabeled) and markers fixed in the lab
+    (:mod:`~mocapkit.track._fixed`); and what moved."""
     mm = unit_scale(seq.units) / 1000.0
-    assigned, moved = repair_shifted_labels(assigned, seq.points, template.reference, mm=mm)
+    assigned, shifted = repair_shifted_labels(
+        assigned, seq.points, template.reference, mm=mm, doubtful=doubtful
+    )
     fixed = fixed_markers(seq.points, seq.offsets, template.reference, mm=mm)
     return label_fixed_markers(assigned, fixed), {
-        "shifted_moved": moved,
+        "shifted_moved": shifted["moved"],
+        "doubtful_dropped": shifted["dropped"],
         "fixed_in_lab": [template.marker_names[m] for m in fixed],
     }
 
