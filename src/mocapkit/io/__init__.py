@@ -17,7 +17,7 @@ import numpy as np
 
 from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.io._atomic import atomic_path, check_not_input, check_output_path
-from mocapkit.io._c3d import read_c3d, write_c3d
+from mocapkit.io._c3d import read_c3d, read_c3d_parameters, write_c3d
 from mocapkit.io._pointcloud import read_pointcloud, write_pointcloud
 from mocapkit.io._trc import read_trc, write_trc
 from mocapkit.trial import MAX_COORDINATE, PointCloudSequence, Trial
@@ -28,6 +28,7 @@ __all__ = [
     "check_output_path",
     "read",
     "read_c3d",
+    "read_c3d_parameters",
     "read_frames",
     "read_pointcloud",
     "read_trc",

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from mocapkit.errors import MocapkitError
-from mocapkit.io._c3d import read_c3d_parameters
+from mocapkit.io import read_c3d_parameters
 from mocapkit.trial import Trial
 
 AXES = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1), "+z": (2, 1), "-z": (2, -1)}
