@@ -74,3 +74,14 @@ def test_nothing_moves_where_two_free_markers_fit_alike():
     assert counts == {"moved": 0, "dropped": 1}
     assert (fixed[:, WRIST] == -1).all()
     np.testing.assert_array_equal(fixed[:, :WRIST], shifted[:, :WRIST])
+
+
+def test_percentiles_by_sorting_equal_numpy_s():
+    from mocapkit.track._shifted import _percentiles
+
+    rng = np.random.default_rng(0)
+    d = rng.normal(100.0, 5.0, size=(57, 9))
+    d[rng.random(d.shape) < 0.3] = np.nan
+    d[0] = 1.0  # every column holds a finite value
+    got = np.array(_percentiles(d, (5.0, 50.0, 95.0)))
+    np.testing.assert_allclose(got, np.nanpercentile(d, [5, 50, 95], axis=0))

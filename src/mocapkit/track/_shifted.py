@@ -32,21 +32,35 @@ CLEAR = 3.0  # and the next best candidate fits this much worse
 DROP = 2.0  # times the misfit: a doubtful label this far off, fitting no marker, is dropped
 
 
+def _percentiles(d: np.ndarray, qs: tuple[float, ...]) -> list[np.ndarray]:
+    """Percentiles ``qs`` of each column of ``d`` (F, C) over its finite values (each
+    column has one at least), interpolated as ``np.percentile`` does; a sort, where
+    ``np.nanpercentile`` loops over the columns."""
+    v = np.sort(d, axis=0)  # NaN last
+    n = np.isfinite(v).sum(axis=0)
+    col = np.arange(v.shape[1])
+    out = []
+    for q in qs:
+        pos = (n - 1) * q / 100.0
+        below = np.floor(pos).astype(np.int64)
+        above = np.minimum(below + 1, n - 1)
+        frac = pos - below
+        out.append(v[below, col] * (1.0 - frac) + v[above, col] * frac)
+    return out
+
+
 def _mates(x: np.ndarray, a: int, mm: float) -> tuple[np.ndarray, np.ndarray]:
     """Markers moving rigidly with marker ``a`` over the frames of ``x`` (F, M, 3) in
     which ``a`` is labeled, the nearest of them (:data:`NEAR_FACTOR`), and the median
     distance to each."""
     d = np.linalg.norm(x - x[:, a : a + 1], axis=2)  # (F, M)
-    seen = np.isfinite(d)
-    seen[:, a] = False
-    enough = seen.mean(axis=0) >= 0.5
-    mates, dist = [], []
-    for c in np.flatnonzero(enough):
-        lo, mid, hi = np.percentile(d[seen[:, c], c], [5, 50, 95])
-        if hi - lo <= RIGID_MM * mm and mid <= MATE_MM * mm:
-            mates.append(c)
-            dist.append(mid)
-    mates, dist = np.array(mates, dtype=np.int64), np.array(dist)
+    d[:, a] = np.nan
+    cols = np.flatnonzero(np.isfinite(d).mean(axis=0) >= 0.5)
+    if cols.size == 0:
+        return cols, np.zeros(0)
+    lo, mid, hi = _percentiles(d[:, cols], (5.0, 50.0, 95.0))
+    rigid = (hi - lo <= RIGID_MM * mm) & (mid <= MATE_MM * mm)
+    mates, dist = cols[rigid], mid[rigid]
     # the nearest: a far one can move with it only while the joint between them rests
     near = dist <= NEAR_FACTOR * dist.min() if dist.size else np.zeros(0, dtype=bool)
     return mates[near], dist[near]
