@@ -39,7 +39,9 @@ def test_clusters_are_four_close_markers_not_in_one_plane():
     clusters = clusters_from_reference(REFERENCE, 1.0)
     sets = [set(m.tolist()) for m in clusters.members]
     assert set(FOOT_ROWS) in sets
-    assert all(len(s) == 4 for s in sets)
+    # a foot twice as large, far away, is another cluster, after the more compact one
+    two = clusters_from_reference(np.vstack([2.0 * FOOT + [3000.0, 0, 0], FOOT]), 1.0)
+    assert [set(m.tolist()) for m in two.members] == [{4, 5, 6, 7}, {0, 1, 2, 3}]
     flat = np.vstack([REFERENCE[:, :2], REFERENCE[:, :2]])  # every marker at z = 0
     assert clusters_from_reference(np.c_[flat, np.zeros(len(flat))], 1.0) is None
 

@@ -18,8 +18,8 @@ from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
 from mocapkit.track._mirror import repair_mirrored_groups
 from mocapkit.track._relearn import (
-    MIN_LABELED,
     RELEARN_SHARE,
+    learnable,
     learned_template,
     merge_assigned,
     widened,
@@ -493,7 +493,7 @@ def label(
         first = label_by_reference(seq, templates[0], fragments=fragments)
         out = _relabeled(run, first) if relearn else first
         # markers only the relabeling found: nothing but its loosened links says so
-        doubtful = (first.assigned >= 0).mean(axis=0) < MIN_LABELED
+        doubtful = ~learnable(first.assigned >= 0)
         return _tight_noted(_reference_checked(out, templates[0], doubtful), tight)
     first = run(templates)
     return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)

@@ -128,6 +128,13 @@ def merge_assigned(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, i
     return out, int(clash.sum() + twice.sum())
 
 
+def learnable(labeled: np.ndarray) -> np.ndarray:
+    """(M,) bool: the markers a labeling (F, M: True where labeled) holds in enough
+    frames (:data:`MIN_LABELED`) for :func:`learned_template` to learn them; the others
+    join the learned template by the old template's links only."""
+    return labeled.mean(axis=0) >= MIN_LABELED
+
+
 def learned_template(
     template: Template, positions: np.ndarray, rate: float, units: str
 ) -> Template | None:
@@ -152,7 +159,7 @@ def learned_template(
         None when fewer than half the markers (or 3) were labeled in a fifth of the
         frames (:data:`MIN_LABELED`).
     """
-    seen = np.isfinite(positions).all(axis=2).mean(axis=0) >= MIN_LABELED
+    seen = learnable(np.isfinite(positions).all(axis=2))
     if seen.sum() < max(3, 0.5 * template.n_markers):
         return None
     keep = [m for m, s in zip(template.marker_names, seen, strict=True) if s]
