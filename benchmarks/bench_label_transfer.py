@@ -76,6 +76,7 @@ Also:
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -96,8 +97,16 @@ BOARD_FRAMES = f"{COTEX}/8Board1.txt"
 BOARD_TABLE = f"{COTEX}/8Board_marker_templates.txt"
 BOARD_RATE = 60.0  # the seed paper's Motion Analysis rate
 
+# BELT_C's static trial as mocapkit.data ships it: in BTKData's copy the left wrist bar's
+# two labels are exchanged (src/mocapkit/data/README.md gives the evidence), which a
+# template built from it carries into the walk
+BELT_C_STATIC = str(
+    Path(importlib.util.find_spec("mocapkit").origin).parent
+    / "data"
+    / "PiG_Calibration-FlatFoot-Full.c3d"
+)
 PAIRS_A = [
-    (f"{BTK}/PiG/PiG_Calibration-FlatFoot-Full.c3d", f"{BTK}/PiG/PiG_Motion-FlatFoot-Full.c3d"),
+    (BELT_C_STATIC, f"{BTK}/PiG/PiG_Motion-FlatFoot-Full.c3d"),
     (f"{BTK}/PiG/PiG_Calibration-FlatFoot-Hole.c3d", f"{BTK}/PiG/PiG_Motion-FlatFoot-Hole.c3d"),
     (f"{BTK}/PiG/PiG_Calibration-FlatFoot-Hole.c3d", f"{BTK}/PiG/PiG_Motion-FlatFoot-One.c3d"),
     (f"{BTK}/PiG/PiG_Calibration3_FF.c3d", f"{BTK}/PiG/PiG_Motion3_FF.c3d"),

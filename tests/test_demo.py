@@ -29,6 +29,29 @@ def test_sample_ships_with_the_package():
     assert "Arnaud Barr" in (s["static"].parent / "LICENSE-BTKData.txt").read_text()
 
 
+def _wrist_bar(trial, side: str) -> tuple[float, float]:
+    """(median |WRA-ELB| - |WRB-ELB|, median signed volume of WRA, WRB, FIN, ELB)."""
+
+    def at(name):
+        return trial.positions[:, trial.labels.index(side + name)]
+
+    a, b, fin, elb = at("WRA"), at("WRB"), at("FIN"), at("ELB")
+    farther = np.linalg.norm(a - elb, axis=1) - np.linalg.norm(b - elb, axis=1)
+    volume = np.einsum("ij,ij->i", np.cross(b - a, fin - a), elb - a)
+    return float(np.nanmedian(farther)), float(np.nanmedian(volume))
+
+
+def test_the_static_trials_left_wrist_bar_is_labeled_as_in_the_walk():
+    """BTKData's static trial has LWRA and LWRB exchanged; the shipped copy does not
+    (data/README.md): in both trials and on both arms the thumb-side marker is the one
+    farther from the elbow, and the left arm's handedness mirrors the right's."""
+    s = mocapkit.data.sample()
+    for trial in (read(s["static"]), read(s["motion"])):
+        (left_far, left_vol), (right_far, right_vol) = (_wrist_bar(trial, c) for c in "LR")
+        assert left_far > 5 and right_far > 5
+        assert np.sign(left_vol) == -np.sign(right_vol)
+
+
 def _recount(out, motion, template):
     """right / wrong / missing of labeled.c3d from corrupt()'s truth: the true slot of
     every raw point, in the order raw.c3d stores them."""
@@ -98,7 +121,8 @@ def test_demo(tmp_path, capsys):
     assert m, printed
     shown = [int(g.replace(",", "")) for g in m.groups()]
     assert shown == [points, right, wrong, missing]
-    assert right / points > 0.5  # it labels (before issue 12: 0 of 10,365 points)
+    # issue 19's target (before issue 12's work: 0 of 10,365 points)
+    assert right / points >= 0.995 and wrong / points <= 0.001, (right, wrong, points)
     for step in ("template", "raw", "label", "fill", "pages"):
         assert re.search(rf"\b{step}\s+[\d.]+ s", printed), step
 

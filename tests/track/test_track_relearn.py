@@ -93,11 +93,13 @@ def test_a_template_learned_on_the_frames_is_not_relabeled(first_part):
     assert "merged_labeled" not in info and "relabeled" not in res.stats  # labeled once
 
 
-def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned(data):
+def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned():
     """Static trial -> walk (the demo's pair): the calibrated labeling's own template (its
     links, ranges and rigid groups of this motion) labels the walk again."""
-    static = read(data("btkdata/Input/C3DSamples/PiG/PiG_Calibration-FlatFoot-Full.c3d"))
-    motion = read(data(PIG))
+    import mocapkit.data
+
+    sample = mocapkit.data.sample()  # the static trial's left wrist bar labeled right
+    static, motion = read(sample["static"]), read(sample["motion"])
     templates = build_template(static)
     case = corrupt(motion, templates, ghosts=3, drop=5, mode="shuffle", seed=0)
     truth = truth_names(case, templates[0])
@@ -108,11 +110,11 @@ def test_a_static_trials_labeling_is_relabeled_with_the_template_it_learned(data
     assert info["kept"] == "merged" and info["learned_markers"] == 35
     assert info["merged_labeled"] == int((twice.labels >= 0).sum())
     m1, m2 = name_metrics(once, truth), name_metrics(twice, truth)
-    # measured: 86.76 % -> 98.69 % right, 0.83 % -> 0.79 % wrong: the right foot (RHEE,
-    # RTOE), which the calibrated labeling never found, joins the learned template by
-    # the static template's links to the ankle marker and is found
-    assert m2["accuracy"] >= m1["accuracy"] + 0.08
-    assert m2["wrong_rate"] <= m1["wrong_rate"] + 0.001
+    # measured: 91.83 % -> 99.81 % right, 0.11 % -> 0.06 % wrong: the markers the
+    # calibrated labeling found in part (the right foot, the left wrist bar) are found
+    # in every frame with the template learned from it
+    assert m2["accuracy"] >= m1["accuracy"] + 0.05
+    assert m2["wrong_rate"] <= m1["wrong_rate"] + 0.0005
     assert twice.names == once.names and twice.templates[0].name == templates[0].name
 
 

@@ -202,18 +202,37 @@ def test_point_cloud_text_needs_a_rate(tmp_path, capsys):
 PIG = "btkdata/Input/C3DSamples/PiG/"
 
 
-def test_static_trial_labels_the_walk(data):
-    """Plug-in Gait, subject BELT_C: the static calibration labels the walk (before: 0
-    of 10,365 points). One start alone mirrored the left wrist bar (the forearm is turned
-    otherwise in the static trial, and neither distances nor handedness tell WRA from
-    WRB): 94 % right, 5 % wrong; two starts that must agree leave it unlabeled."""
+def test_static_trial_labels_the_walk():
+    """Plug-in Gait, subject BELT_C (the demo's pair, mocapkit.data): the static
+    calibration labels the walk (before: 0 of 10,365 points; then 86.8 % right with the
+    right foot never found: one start took its heel and toe exchanged)."""
+    import mocapkit.data
+
+    sample = mocapkit.data.sample()
+    tpl = build_template(read(sample["static"]))[0]
+    case = corrupt(read(sample["motion"]), [tpl], seed=0)
+    scores = name_metrics(label(case.data, [tpl]), truth_names(case, tpl))
+    assert scores["accuracy"] > 0.995  # measured 0.998
+    assert scores["wrong_rate"] < 0.001  # measured 0.0006
+
+
+def test_a_static_trial_labeled_otherwise_misleads_only_where_it_is(data):
+    """BTKData's own copy of that static trial has the left wrist bar's labels exchanged
+    (mocapkit/data/README.md): the wrong labels it leads to are the wrist bar's (70 of
+    74 measured), the other markers are labeled as with the corrected copy."""
     static = read(data(PIG + "PiG_Calibration-FlatFoot-Full.c3d"))
     walk = read(data(PIG + "PiG_Motion-FlatFoot-Full.c3d"))
     tpl = build_template(static)[0]
     case = corrupt(walk, [tpl], seed=0)
-    scores = name_metrics(label(case.data, [tpl]), truth_names(case, tpl))
-    assert scores["accuracy"] > 0.84  # measured 0.868
-    assert scores["wrong_rate"] < 0.015  # measured 0.0083
+    res = label(case.data, [tpl])
+    truth = truth_names(case, tpl)
+    names = np.array(res.names + [None], dtype=object)
+    got = names[np.where(res.labels >= 0, res.labels, len(names) - 1)]
+    bar = np.isin(truth, ["LWRA", "LWRB"])
+    wrong = (got != None) & (got != truth)  # noqa: E711 (elementwise)
+    assert wrong[bar].sum() >= 0.9 * wrong.sum()
+    rest = ~bar & (truth != None)  # noqa: E711
+    assert (got[rest] == truth[rest]).mean() > 0.99
 
 
 def test_labeled_c3d_carries_its_template(moving, tmp_path):

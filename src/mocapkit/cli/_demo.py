@@ -154,7 +154,7 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict:
 
 
 def _pct(k: int, n: int) -> str:
-    return f"{k:,} ({100.0 * k / max(n, 1):.1f} %)"
+    return f"{k:,} ({100.0 * k / max(n, 1):.2f} %)"
 
 
 def summary(res: dict) -> str:

@@ -30,6 +30,7 @@ from mocapkit.track._clusters import (
     find_lost_clusters,
     rigid_in,
 )
+from mocapkit.track._disputed import settled
 from mocapkit.track._register import assign_nearest, consistent, headings, register, up_axis
 from mocapkit.trial import PointCloudSequence
 
@@ -787,6 +788,13 @@ def label_by_pose(
             runs.append(_passes(seq, reference, f, hints, prior, spacing, opt, stats))
             starts.append(f)
     point, (best, other) = consensus([track.point for track, _ in runs])
+    # two runs that share less than DISAGREE of their labels: no agreement to judge by
+    if best != other and _shared(runs[best][0].point, runs[other][0].point) >= DISAGREE:
+        before = int((point >= 0).sum())
+        point = settled(
+            point, runs[best][0].point, runs[other][0].point, seq, reference, _mm(reference)
+        )
+        stats["disputes_settled"] = int((point >= 0).sum()) - before
     stats["start_pair"] = [starts[best], starts[other]]
     partners, start = runs[best][1], starts[best]
     labels = np.full(len(seq.points), -1, dtype=np.int64)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from mocapkit.template.model import RELATIVE, Template
+from mocapkit.track._exchanged import repair_exchanged_pairs
 from mocapkit.track._fixed import fixed_markers, label_fixed_markers
 from mocapkit.track._fragments import fragment_ids, vote_fragments
 from mocapkit.track._kalman import unit_scale
@@ -105,15 +106,18 @@ def reference_checked(
     doubtful: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """``assigned`` (F, M) with the labels the reference pose says are on the wrong
-    point moved: stretches shifted along a limb (:mod:`~mocapkit.track._shifted`; those
+    point moved: two close markers exchanged (:mod:`~mocapkit.track._exchanged`),
+    stretches shifted along a limb (:mod:`~mocapkit.track._shifted`; those
     of ``doubtful`` markers that fit none unlabeled) and markers fixed in the lab
     (:mod:`~mocapkit.track._fixed`); and what moved."""
     mm = unit_scale(seq.units) / 1000.0
+    assigned, exchanged = repair_exchanged_pairs(assigned, seq.points, template.reference, mm=mm)
     assigned, shifted = repair_shifted_labels(
         assigned, seq.points, template.reference, mm=mm, doubtful=doubtful
     )
     fixed = fixed_markers(seq.points, seq.offsets, template.reference, mm=mm)
     return label_fixed_markers(assigned, fixed), {
+        "pairs_exchanged": exchanged,
         "shifted_moved": shifted["moved"],
         "doubtful_dropped": shifted["dropped"],
         "fixed_in_lab": [template.marker_names[m] for m in fixed],
