@@ -87,6 +87,7 @@ def test_demo(tmp_path, capsys):
         "template.toml",
         "raw.c3d",
         "labeled.c3d",
+        "subject.toml",
         "filled.c3d",
         "label.json",
         "fill.json",
@@ -95,6 +96,8 @@ def test_demo(tmp_path, capsys):
     ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     template = read_template(out / "template.toml")[0]
+    # the subject's template, learned from the labeled walk (the report's links)
+    assert set(read_template(out / "subject.toml")[0].marker_names) <= set(template.marker_names)
     s = mocapkit.data.sample()
     assert template.marker_names == build_template(read(s["static"]))[0].marker_names
     motion = read(s["motion"])

@@ -23,6 +23,7 @@ OUTPUTS = (
     "template.toml",
     "raw.c3d",
     "labeled.c3d",
+    "subject.toml",
     "filled.c3d",
     "label.json",
     "fill.json",
@@ -61,6 +62,10 @@ def _pages(out: Path, times: dict) -> list[str]:
             str(out / "fill.json"),
             "--label-report",
             str(out / "label.json"),
+            # the subject's template learned in motion: the static trial's link ranges
+            # are one pose's, and every link of a walk leaves them
+            "-t",
+            str(out / "subject.toml"),
         ],
     ]
     with _step("pages", times):
@@ -124,7 +129,11 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict:
             "ignore", "invalid value encountered in scalar divide", RuntimeWarning
         )
         label_report = label_file(
-            out / "raw.c3d", out / "labeled.c3d", [out / "template.toml"], progress=progress
+            out / "raw.c3d",
+            out / "labeled.c3d",
+            [out / "template.toml"],
+            progress=progress,
+            save_template=out / "subject.toml",  # learned in motion: the report's links
         )
     write_report(label_report, str(out / "label.json"))
     times["label"] = time.perf_counter() - t0
