@@ -9,7 +9,11 @@ and finds nothing. The reference still tells: over the stretch, the hand's marke
 at one distance from each point, and those distances are the reference's with the
 labels exchanged. On PiG ANTO_M (PiG_Calibration-FlatFoot-Hole -> Motion-FlatFoot-Hole,
 bench_label_transfer (a)) the right wrist bar was exchanged for the whole walk: 5.7 % of
-the labels wrong.
+the labels wrong. A pair no marker is rigid with but one as far from both (a forefoot's
+medial and lateral markers and the heel) is read by which of the two lies nearer to each
+of its nearest markers, across a joint as they may be (the ankle's medial and lateral
+markers): SprintCalib -> SprintMotion as trajectories had the right forefoot's pair
+exchanged over the whole sprint.
 """
 
 from __future__ import annotations
@@ -25,6 +29,11 @@ PAIR_NEAREST = 2  # of each marker's nearest
 # exchanged when the exchange's misfit (summed over mates, mm) is at most RATIO of the
 # labels' own and smaller by GAIN_MM
 RATIO, GAIN_MM = 0.4, 8.0
+# without rigid mates (a foot's two forefoot markers, equally far from the heel; the
+# ankle's markers across the joint): which of the two lies nearer to each of the pair's
+# NEAREST neighbours, where the reference says so by NEARER_MM at least, in MOST of the
+# frames; exchanged when every such neighbour (TELLING of them at least) says the other
+NEAREST, NEARER_MM, MOST, TELLING = 4, 8.0, 0.8, 2
 
 
 def repair_exchanged_pairs(
@@ -62,7 +71,10 @@ def repair_exchanged_pairs(
             both = np.flatnonzero((out[start:stop, a] >= 0) & (out[start:stop, b] >= 0))
             if both.size < MIN_RUN:
                 continue
-            if _exchanged(out[start:stop][both], points, ref_d, a, b, mm):
+            span = out[start:stop][both]
+            if _exchanged(span, points, ref_d, a, b, mm) or _nearer_exchanged(
+                span, points, ref_d, a, b, mm
+            ):
                 rows = slice(start, stop)
                 out[rows, a], out[rows, b] = out[rows, b].copy(), out[rows, a].copy()
                 n += 1
@@ -124,3 +136,32 @@ def _rigid_with_both(
     nearest = np.minimum(mid_a, mid_b)
     near = rigid & (nearest <= NEAR_FACTOR * nearest[rigid].min())
     return mid_a[near], mid_b[near], others[near]
+
+
+def _nearer_exchanged(
+    span: np.ndarray, points: np.ndarray, ref_d: np.ndarray, a: int, b: int, mm: float
+) -> bool:
+    """Whether, over ``span`` (F, M), the markers nearest the pair see ``a`` and ``b``
+    the other way round from the reference: for each, which of the two is nearer
+    (d(a, k) - d(b, k), compared with the reference's, :data:`NEARER_MM`), in
+    :data:`MOST` of the frames (:data:`NEAREST`, :data:`TELLING`)."""
+    x = np.where((span >= 0)[..., None], points[np.maximum(span, 0)], np.nan)
+    pair_ref = np.fmin(ref_d[a], ref_d[b])
+    order = [
+        k for k in np.argsort(np.where(np.isfinite(pair_ref), pair_ref, np.inf)) if k not in (a, b)
+    ]
+    told = 0
+    for k in order[:NEAREST]:
+        ref_diff = ref_d[a, k] - ref_d[b, k]
+        if not np.isfinite(ref_diff) or abs(ref_diff) < NEARER_MM * mm:
+            continue
+        diff = np.linalg.norm(x[:, a] - x[:, k], axis=1) - np.linalg.norm(
+            x[:, b] - x[:, k], axis=1
+        )
+        diff = diff[np.isfinite(diff)]
+        if diff.size < MIN_RUN:
+            continue
+        if np.mean(np.sign(diff) == -np.sign(ref_diff)) < MOST:
+            return False  # this one sees them as the reference does, or cannot tell
+        told += 1
+    return told >= TELLING
