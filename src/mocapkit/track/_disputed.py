@@ -43,13 +43,29 @@ def settled(
     the labels the two runs ``first`` and ``second`` (F, M) exchange settled.
 
     A marker whose labels the runs exchange in :data:`MIN_FRAMES` frames or more, and in
-    :data:`MIN_SHARE` of those both label it in, is given
-    one run's points where, typically (the median over those frames), that run's point
-    fits the reference (M, 3) distances to the marker's agreed neighbours and the other
-    run's clearly does not (:data:`FIT_MM`, :data:`FIT_REL`, :data:`LOSER_MM`; ``mm``
-    data units per mm), and the marker that run gives the other's point does not prefer
-    the other run; then in the frames its point fits. A point already labeled in its
-    frame is not taken twice."""
+    :data:`MIN_SHARE` of those both label it in, is given one run's points where,
+    typically (the median over those frames), that run's point fits the reference (M, 3)
+    distances to the marker's agreed neighbours and the other run's clearly does not
+    (:data:`FIT_MM`, :data:`FIT_REL`, :data:`LOSER_MM`; ``mm`` data units per mm), and
+    the marker that run gives the other's point does not prefer the other run; then in
+    the frames its point fits. A point already labeled in its frame is not taken twice.
+
+    Parameters
+    ----------
+    agreed, first, second : (F, M) ndarray of int64
+        Point index in its frame (-1 for none): the consensus and the two runs.
+    seq : PointCloudSequence
+        The points.
+    reference : (M, 3) ndarray
+        Reference pose, NaN where none.
+    mm : float
+        Data units per mm.
+
+    Returns
+    -------
+    (F, M) ndarray of int64
+        ``agreed`` with the settled labels added.
+    """
     dist = np.linalg.norm(reference[:, None] - reference[None], axis=2)
     np.fill_diagonal(dist, np.inf)
     disputed = (agreed < 0) & _exchanged(first, second)
