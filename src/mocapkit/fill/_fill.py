@@ -433,25 +433,7 @@ def fill(
         ``sigma_mm`` (one per frame); gaps left empty with the reason.
     """
     t0 = time.perf_counter()
-    if method not in METHOD_NAMES:
-        raise MocapkitError(
-            f"unknown fill method {method!r}; use one of {', '.join(METHOD_NAMES)}"
-        )
-    if max_gap is not None and int(max_gap) < 1:
-        raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
-    if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
-        raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
-    _check_max_sigma(max_sigma, sigma)
-    if trial.n_markers == 0 or not np.isfinite(trial.positions).any():
-        raise MocapkitError(
-            "nothing to fill: the trial has no observed marker sample", trial.source.get("path")
-        )
-    big = float(np.nanmax(np.abs(trial.positions)))
-    if big > ABSURD:  # differences and squares would overflow: not a position
-        raise MocapkitError(
-            f"coordinates reach {big:.3g} {trial.units}: not a physical position",
-            trial.source.get("path"),
-        )
+    _check_fill_arguments(trial, method, max_gap, smoothing, max_sigma, sigma)
     templates = (
         []
         if template is None
@@ -467,14 +449,7 @@ def fill(
 
     out = trial.copy()
     gaps = analyze_gaps(trial, interior=False)
-    todo: list[GapInfo] = []
-    for g in gaps:
-        if not g.interior:
-            g.note = "before the first or after the last observation"
-        elif max_gap is not None and g.length > max_gap:
-            g.note = f"longer than max_gap ({max_gap} frames)"
-        else:
-            todo.append(g)
+    todo = _gaps_to_fill(gaps, max_gap)
     if not todo:
         return _finish(out, trial, gaps, method, max_gap, t0)
 
@@ -507,42 +482,12 @@ def fill(
         if name in INTERPOLATORS and not (bones and g.length > short):
             batched.setdefault((g.marker, name), []).append(g)
             continue
-        w = p.window(g.marker, g.start, g.stop, _context(p, g.length, method))
-        if name == "average":
-            est, info = average_fill(p, w, cands, validation, bones=bones)
-            if info.get("weights"):
-                g.method = (
-                    "average("
-                    + ", ".join(f"{k} {v:.2f}" for k, v in info["weights"].items())
-                    + ")"
-                )
-                if info.get("bones"):
-                    g.method += " + bones"
-        else:
-            est = GAP_METHODS[name](p, w)
-            g.method = name
-        if est is None or not np.isfinite(est).all():
-            g.method, g.note = None, f"{name}: not applicable (too few visible markers)"
-        else:
-            if bones and name != "average" and g.length > short:
-                est = _bone_projection(p, w, est)
-            out.positions[g.start : g.stop, g.marker] = est
-            out.filled[g.start : g.stop, g.marker] = True
+        _fill_by_model(out, p, g, name, method, (cands, validation), bones, short)
         if progress is not None:
             progress(1)
     # interpolations: one curve per marker through all its samples fills all its gaps
     for (m, name), group in batched.items():
-        rows = np.concatenate([np.arange(g.start, g.stop) for g in group])
-        est = _interpolate(p, name, trial.positions[:, m], rows, m)
-        k = 0
-        for g in group:  # a non-finite estimate (overflow) leaves its gap empty, reported
-            e, k = est[k : k + g.length], k + g.length
-            if np.isfinite(e).all():
-                out.positions[g.start : g.stop, m] = e
-                out.filled[g.start : g.stop, m] = True
-                g.method = name
-            else:
-                g.method, g.note = None, f"{name}: non-finite estimate"
+        _fill_by_curve(out, p, trial, m, name, group)
         if progress is not None:
             progress(len(group))
     for g in todo:
@@ -569,6 +514,99 @@ def fill(
 
         _state_sigma(out, trial, [g for g in todo if g.method], refill, max_sigma, gaps)
     return _finish(out, trial, gaps, method, max_gap, t0)
+
+
+def _check_fill_arguments(
+    trial: Trial, method: str, max_gap, smoothing, max_sigma, sigma: bool
+) -> None:
+    """:class:`MocapkitError` for arguments :func:`fill` cannot work with, or a trial
+    with nothing to fill from."""
+    if method not in METHOD_NAMES:
+        raise MocapkitError(
+            f"unknown fill method {method!r}; use one of {', '.join(METHOD_NAMES)}"
+        )
+    if max_gap is not None and int(max_gap) < 1:
+        raise MocapkitError(f"max_gap must be at least 1 frame, got {max_gap}")
+    if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
+        raise MocapkitError(f"smoothing must be a finite number > 0, got {smoothing}")
+    _check_max_sigma(max_sigma, sigma)
+    if trial.n_markers == 0 or not np.isfinite(trial.positions).any():
+        raise MocapkitError(
+            "nothing to fill: the trial has no observed marker sample", trial.source.get("path")
+        )
+    big = float(np.nanmax(np.abs(trial.positions)))
+    if big > ABSURD:  # differences and squares would overflow: not a position
+        raise MocapkitError(
+            f"coordinates reach {big:.3g} {trial.units}: not a physical position",
+            trial.source.get("path"),
+        )
+
+
+def _gaps_to_fill(gaps: list[GapInfo], max_gap) -> list[GapInfo]:
+    """The interior gaps no longer than ``max_gap``; the others get their note."""
+    todo = []
+    for g in gaps:
+        if not g.interior:
+            g.note = "before the first or after the last observation"
+        elif max_gap is not None and g.length > max_gap:
+            g.note = f"longer than max_gap ({max_gap} frames)"
+        else:
+            todo.append(g)
+    return todo
+
+
+def _fill_by_model(
+    out: Trial,
+    p: Problem,
+    g: GapInfo,
+    name: str,
+    method: str,
+    averaging: tuple,
+    bones: bool,
+    short: int,
+) -> None:
+    """Fill gap ``g`` of ``out`` with method ``name`` (a model over a window of the
+    trial, or the average of ``averaging`` = (candidates, validation)), projected on
+    the bone lengths where asked; ``g`` gets its method or the note of why not."""
+    w = p.window(g.marker, g.start, g.stop, _context(p, g.length, method))
+    if name == "average":
+        cands, validation = averaging
+        est, info = average_fill(p, w, cands, validation, bones=bones)
+        if info.get("weights"):
+            g.method = (
+                "average(" + ", ".join(f"{k} {v:.2f}" for k, v in info["weights"].items()) + ")"
+            )
+            if info.get("bones"):
+                g.method += " + bones"
+    else:
+        est = GAP_METHODS[name](p, w)
+        g.method = name
+    if est is None or not np.isfinite(est).all():
+        g.method, g.note = None, f"{name}: not applicable (too few visible markers)"
+        return
+    if bones and name != "average" and g.length > short:
+        est = _bone_projection(p, w, est)
+    out.positions[g.start : g.stop, g.marker] = est
+    out.filled[g.start : g.stop, g.marker] = True
+
+
+def _fill_by_curve(
+    out: Trial, p: Problem, trial: Trial, m: int, name: str, group: list[GapInfo]
+) -> None:
+    """Fill the gaps ``group`` of marker ``m`` with one interpolating curve ``name``
+    through all its samples; a non-finite estimate (overflow) leaves its gap empty,
+    with a note."""
+    rows = np.concatenate([np.arange(g.start, g.stop) for g in group])
+    est = _interpolate(p, name, trial.positions[:, m], rows, m)
+    k = 0
+    for g in group:
+        e, k = est[k : k + g.length], k + g.length
+        if np.isfinite(e).all():
+            out.positions[g.start : g.stop, m] = e
+            out.filled[g.start : g.stop, m] = True
+            g.method = name
+        else:
+            g.method, g.note = None, f"{name}: non-finite estimate"
 
 
 def _check_max_sigma(max_sigma: float | None, sigma: bool) -> None:
