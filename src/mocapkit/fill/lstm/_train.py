@@ -302,54 +302,14 @@ def train(
     sampler = _Sampler(parts["train"], feat, o, up, weights, inputs)
     val_sampler = _Sampler(parts["val"] or parts["train"], feat, o, up, weights, inputs)
 
-    config = {
-        "format": FORMAT,
-        "version": 1,
-        "model": o.model,
-        "representation": rep,
-        "markers": markers,
-        "chains": [list(c) for c in chains],
-        "centre_markers": list(centre_markers),
-        "reference_lengths": reference.tolist(),
-        "units": "mm",
-        "rate": o.rate,
-        "window": o.window,
-        "up_axis": up,
-        "inputs": inputs,
-        "decode": dict(DECODE) if rep == "bone" else {},
-        "net": {
-            "n_markers": len(markers),
-            "width": o.width,
-            "depth": o.depth,
-            "bidirectional": bidir,
-            "dropout": 0.0,
-            "residual": inputs == "interp",
-            "extra": {},
-        },
-        "training": {"options": asdict(o), "bone_loss": bone_w, "split": split_record},
-    }
+    config = _model_config(
+        o, rep, markers, chains, centre_markers, reference, up, inputs, bidir, bone_w
+    )
+    config["training"]["split"] = split_record
     model = make_model(config)
     net = model.net.to(device)
 
-    # -- normalisation: per-feature mean and std over (rotated) training chunks (sigma(X))
-    z_rng = np.random.default_rng(o.seed + 7)
-    _, _, Xs, Ks = sampler.batch(z_rng, 64)
-    flat, kflat = Xs.reshape(-1, len(markers), 3), Ks.reshape(-1, len(markers))
-    mean = np.array(
-        [
-            flat[kflat[:, k], k].mean(axis=0) if kflat[:, k].any() else np.zeros(3)
-            for k in range(len(markers))
-        ]
-    )
-    std = np.array(
-        [
-            flat[kflat[:, k], k].std(axis=0) if kflat[:, k].any() else np.ones(3)
-            for k in range(len(markers))
-        ]
-    )
-    std = np.maximum(std, 1e-6 * max(std.max(), 1.0))
-    net.mean.copy_(torch.tensor(mean.ravel(), dtype=torch.float32))
-    net.std.copy_(torch.tensor(std.ravel(), dtype=torch.float32))
+    _normalise(net, sampler, len(markers), o.seed)  # sigma(X)
 
     obj = Objective(net, tree, reference, rep, bone_w, o.noise, device)
 
@@ -419,21 +379,8 @@ def train(
                 _save(model, best_state, config, history, step, best, (elapsed, cpu), out_dir)
             else:
                 stale += 1
-            torch.save(
-                {
-                    "net": net.state_dict(),
-                    "opt": opt.state_dict(),
-                    "step": step,
-                    "best": best,
-                    "stale": stale,
-                    "best_net": best_state,
-                    "history": json.dumps(history),
-                    "elapsed": elapsed,
-                    "cpu": cpu,
-                    "rng": json.dumps(rng.bit_generator.state),
-                },
-                ckpt,
-            )
+            counters = {"step": step, "best": best, "stale": stale, "elapsed": elapsed, "cpu": cpu}
+            _checkpoint(ckpt, net, opt, best_state, history, rng, counters)
             if stale >= o.patience:
                 stop = "early_stopping"
                 break
@@ -451,6 +398,81 @@ def train(
     _save(model, best_state, config, history, step, best, (elapsed, cpu), out_dir)
     model.path = out_dir
     return model
+
+
+def _model_config(
+    o, rep, markers, chains, centre_markers, reference, up, inputs, bidir, bone_w
+) -> dict:
+    """The saved model's configuration (``config.json``): what it fills and how it was
+    built; ``training.split`` is added by the caller."""
+    return {
+        "format": FORMAT,
+        "version": 1,
+        "model": o.model,
+        "representation": rep,
+        "markers": markers,
+        "chains": [list(c) for c in chains],
+        "centre_markers": list(centre_markers),
+        "reference_lengths": reference.tolist(),
+        "units": "mm",
+        "rate": o.rate,
+        "window": o.window,
+        "up_axis": up,
+        "inputs": inputs,
+        "decode": dict(DECODE) if rep == "bone" else {},
+        "net": {
+            "n_markers": len(markers),
+            "width": o.width,
+            "depth": o.depth,
+            "bidirectional": bidir,
+            "dropout": 0.0,
+            "residual": inputs == "interp",
+            "extra": {},
+        },
+        "training": {"options": asdict(o), "bone_loss": bone_w},
+    }
+
+
+def _normalise(net, sampler, n_markers: int, seed: int) -> None:
+    """Set the network's input normalisation: per-marker mean and std of the visible
+    samples of 64 (rotated) training chunks, sigma(X)."""
+    torch = _torch()
+
+    z_rng = np.random.default_rng(seed + 7)
+    _, _, Xs, Ks = sampler.batch(z_rng, 64)
+    flat, kflat = Xs.reshape(-1, n_markers, 3), Ks.reshape(-1, n_markers)
+    mean = np.array(
+        [
+            flat[kflat[:, k], k].mean(axis=0) if kflat[:, k].any() else np.zeros(3)
+            for k in range(n_markers)
+        ]
+    )
+    std = np.array(
+        [
+            flat[kflat[:, k], k].std(axis=0) if kflat[:, k].any() else np.ones(3)
+            for k in range(n_markers)
+        ]
+    )
+    std = np.maximum(std, 1e-6 * max(std.max(), 1.0))
+    net.mean.copy_(torch.tensor(mean.ravel(), dtype=torch.float32))
+    net.std.copy_(torch.tensor(std.ravel(), dtype=torch.float32))
+
+
+def _checkpoint(path, net, opt, best_state, history: list, rng, counters: dict) -> None:
+    """Save what :func:`train` needs to resume (``resume=True``): the network, the
+    optimiser, the best state, the history, the random state and ``counters`` (step,
+    best, stale, elapsed, cpu)."""
+    _torch().save(
+        {
+            "net": net.state_dict(),
+            "opt": opt.state_dict(),
+            **counters,
+            "best_net": best_state,
+            "history": json.dumps(history),
+            "rng": json.dumps(rng.bit_generator.state),
+        },
+        path,
+    )
 
 
 def _save(model, state, config, history, step, best, times, out_dir) -> None:
