@@ -164,79 +164,12 @@ class Labeler(Recovery):
         self.counts = _instance_counts(templates, instances)
         scale = unit_scale(units)  # data units per metre
         self.units = units
-        prefixes = instance_names(templates, self.counts)
-        self.instances: list[_Instance] = []
         noise_mm = DEFAULT_NOISE if noise is None else noise
         slack_mm = 5.0 * noise_mm if link_slack is None else float(link_slack)
         rigid_mm = max(slack_mm, RIGID_SLACK if rigid_slack is None else float(rigid_slack))
-        names, links, lo, hi, slacks, slot = [], [], [], [], [], 0
-        rigid_slots = []
-        for t, (tpl, n) in enumerate(zip(templates, self.counts, strict=True)):
-            if tpl.n_markers == 0:
-                raise MocapkitError(f"template {tpl.name!r} has no markers")
-            # a rigid template with a reference pose checks all its pairwise distances
-            tlink, tlo, thi = tracking_links(tpl)
-            rigid = tpl.reference is not None and is_rigid(tpl)
-            rigid_slots.append(np.full(tpl.n_markers * n, rigid))
-            tslack = np.full(len(tlink), (rigid_mm if rigid else slack_mm) * scale / 1000.0)
-            for k in range(n):
-                slots = np.arange(slot, slot + tpl.n_markers)
-                prefix = prefixes[len(self.instances)]
-                self.instances.append(_Instance(t, k, slots))
-                names += [f"{prefix}:{m}" if prefix else m for m in tpl.marker_names]
-                links.append(slots[tlink])
-                lo.append(tlo)
-                hi.append(thi)
-                slacks.append(tslack)
-                slot += tpl.n_markers
-        self.names = names
-        T = len(names)
-        self._rigid_slot = np.concatenate(rigid_slots)
-        self.link = np.concatenate(links).reshape(-1, 2)
-        slack = np.concatenate(slacks)
-        self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
-        self.link_hi = np.concatenate(hi) + slack
-        self._link_mid = 0.5 * (self.link_lo + self.link_hi)
-        self._link_half = 0.5 * (self.link_hi - self.link_lo)
-        # A link's length changes little from one frame to the next (half its range at
-        # most): a marker taking its neighbour's point breaks this even when the new
-        # length is still in range.
-        self.link_step = slack + 0.5 * (np.concatenate(hi) - np.concatenate(lo))
-        # last measured length of each link, kept over short losses (half a second): a
-        # marker found again on its neighbour's point changes a rigid link's length
-        self.prev_len = np.full(len(self.link), np.nan)
-        self._len_frame = np.full(len(self.link), -(10**9), dtype=np.int64)
-        self._len_keep = max(1, round(0.5 * rate))
-        # the two ends of every link, contiguous (indexing with them is the hot path)
-        self._link_a = np.ascontiguousarray(self.link[:, 0])
-        self._link_b = np.ascontiguousarray(self.link[:, 1])
-        # largest link range of each instance: how far around its labeled markers a lost
-        # one is looked for by anchored identification
-        self._margins = [
-            float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(initial=0.0))
-            for i in self.instances
-        ]
-        self.slot_instance = np.concatenate(
-            [np.full(i.slots.size, k) for k, i in enumerate(self.instances)]
-        )
-        # links of each slot, for re-acquisition from labeled neighbours
-        self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
-        # the other end of each of them, and their ranges (re-acquisition gathers these
-        # for every lost marker in every frame)
-        self._slot_other = [
-            np.where(self.link[k, 0] == s, self.link[k, 1], self.link[k, 0])
-            for s, k in enumerate(self._slot_links)
-        ]
-        self._slot_lo = [self.link_lo[k] for k in self._slot_links]
-        self._slot_hi = [self.link_hi[k] for k in self._slot_links]
-        # how far a coasting marker may be found from its prediction: half its shortest
-        # link (the nearest neighbour it could be mistaken for), 1 cm at least
-        self._coast_reach = np.array(
-            [
-                max(0.5 * self.link_lo[k].min(initial=np.inf), 0.01 * scale)
-                for k in self._slot_links
-            ]
-        )
+        self._compile_links(scale, slack_mm, rigid_mm)
+        self._index_slot_links(scale)
+        T = len(self.names)
         acc = (DEFAULT_ACCELERATION if acceleration is None else acceleration) * scale
         sigma = noise_mm * scale / 1000.0
         self.kf = KalmanBank(
@@ -269,7 +202,99 @@ class Labeler(Recovery):
         self.use_identify = bool(identify)
         self.identify_options = dict(identify_options or {})
         self.max_points = int(max_points)
-        self.max_wait = max(1, round(0.1 * rate))  # longest wait between identifications
+        self._reset_state(T, verify_every)
+        self.stats = {
+            "identify": 0,
+            "reid": 0,
+            "reacquired": 0,
+            "link_rejected": 0,
+            "fast_frames": 0,
+        }
+
+    def _compile_links(self, scale: float, slack_mm: float, rigid_mm: float) -> None:
+        """Every instance's slots and names, and the links tracking checks: their ends
+        (``link``), ranges widened by the slack (``link_lo``, ``link_hi``; a rigid
+        template's by ``rigid_mm``) and how much a length may change in one frame."""
+        prefixes = instance_names(self.templates, self.counts)
+        self.instances: list[_Instance] = []
+        names, links, lo, hi, slacks, slot = [], [], [], [], [], 0
+        rigid_slots = []
+        for t, (tpl, n) in enumerate(zip(self.templates, self.counts, strict=True)):
+            if tpl.n_markers == 0:
+                raise MocapkitError(f"template {tpl.name!r} has no markers")
+            # a rigid template with a reference pose checks all its pairwise distances
+            tlink, tlo, thi = tracking_links(tpl)
+            rigid = tpl.reference is not None and is_rigid(tpl)
+            rigid_slots.append(np.full(tpl.n_markers * n, rigid))
+            tslack = np.full(len(tlink), (rigid_mm if rigid else slack_mm) * scale / 1000.0)
+            for k in range(n):
+                slots = np.arange(slot, slot + tpl.n_markers)
+                prefix = prefixes[len(self.instances)]
+                self.instances.append(_Instance(t, k, slots))
+                names += [f"{prefix}:{m}" if prefix else m for m in tpl.marker_names]
+                links.append(slots[tlink])
+                lo.append(tlo)
+                hi.append(thi)
+                slacks.append(tslack)
+                slot += tpl.n_markers
+        self.names = names
+        self._rigid_slot = np.concatenate(rigid_slots)
+        self.link = np.concatenate(links).reshape(-1, 2)
+        slack = np.concatenate(slacks)
+        self.link_lo = np.maximum(np.concatenate(lo) - slack, 0.0)
+        self.link_hi = np.concatenate(hi) + slack
+        self._link_mid = 0.5 * (self.link_lo + self.link_hi)
+        self._link_half = 0.5 * (self.link_hi - self.link_lo)
+        # A link's length changes little from one frame to the next (half its range at
+        # most): a marker taking its neighbour's point breaks this even when the new
+        # length is still in range.
+        self.link_step = slack + 0.5 * (np.concatenate(hi) - np.concatenate(lo))
+        # last measured length of each link, kept over short losses (half a second): a
+        # marker found again on its neighbour's point changes a rigid link's length
+        self.prev_len = np.full(len(self.link), np.nan)
+        self._len_frame = np.full(len(self.link), -(10**9), dtype=np.int64)
+        self._len_keep = max(1, round(0.5 * self.rate))
+
+    def _index_slot_links(self, scale: float) -> None:
+        """Per slot: its links, their other ends and ranges (re-acquisition), how far a
+        coasting marker may be found; per instance, how far around it a lost marker is
+        looked for."""
+        T = len(self.names)
+        # the two ends of every link, contiguous (indexing with them is the hot path)
+        self._link_a = np.ascontiguousarray(self.link[:, 0])
+        self._link_b = np.ascontiguousarray(self.link[:, 1])
+        # largest link range of each instance: how far around its labeled markers a lost
+        # one is looked for by anchored identification
+        self._margins = [
+            float(self.link_hi[np.isin(self.link[:, 0], i.slots)].max(initial=0.0))
+            for i in self.instances
+        ]
+        self.slot_instance = np.concatenate(
+            [np.full(i.slots.size, k) for k, i in enumerate(self.instances)]
+        )
+        # links of each slot, for re-acquisition from labeled neighbours
+        self._slot_links = [np.flatnonzero((self.link == s).any(axis=1)) for s in range(T)]
+        # the other end of each of them, and their ranges (re-acquisition gathers these
+        # for every lost marker in every frame)
+        self._slot_other = [
+            np.where(self.link[k, 0] == s, self.link[k, 1], self.link[k, 0])
+            for s, k in enumerate(self._slot_links)
+        ]
+        self._slot_lo = [self.link_lo[k] for k in self._slot_links]
+        self._slot_hi = [self.link_hi[k] for k in self._slot_links]
+        # how far a coasting marker may be found from its prediction: half its shortest
+        # link (the nearest neighbour it could be mistaken for), 1 cm at least
+        self._coast_reach = np.array(
+            [
+                max(0.5 * self.link_lo[k].min(initial=np.inf), 0.01 * scale)
+                for k in self._slot_links
+            ]
+        )
+
+    def _reset_state(self, T: int, verify_every: float) -> None:
+        """The tracking state of ``T`` slots at the start of a trial: none active, no
+        track, no check done."""
+        self.max_wait = max(1, round(0.1 * self.rate))  # longest wait between identifications
         self.active = np.zeros(T, dtype=bool)
         self.miss = np.zeros(T, dtype=np.int64)
         self.last = np.full((T, 3), np.nan)  # last observed position of each slot
@@ -278,9 +303,9 @@ class Labeler(Recovery):
         self._next_try = np.zeros(T, dtype=np.int64)  # re-acquisition attempts per slot
         self._try_wait = np.ones(T, dtype=np.int64)
         self.flags: set[str] = set()
-        self._next_search = np.zeros(len(templates), dtype=np.int64)
-        self._search_wait = np.ones(len(templates), dtype=np.int64)
-        self._verify_period = max(0, round(verify_every * rate))
+        self._next_search = np.zeros(len(self.templates), dtype=np.int64)
+        self._search_wait = np.ones(len(self.templates), dtype=np.int64)
+        self._verify_period = max(0, round(verify_every * self.rate))
         self._next_verify = self._verify_period
         self._verify_wait = self._verify_period
         # disagreements (tracked as j, identified as k) that the last check saw, and in
@@ -298,13 +323,6 @@ class Labeler(Recovery):
         self.agreements = np.zeros(T, dtype=np.int64)
         self.track_start = np.zeros(T, dtype=np.int64)  # frame each track began
         self._settled = False  # see push
-        self.stats = {
-            "identify": 0,
-            "reid": 0,
-            "reacquired": 0,
-            "link_rejected": 0,
-            "fast_frames": 0,
-        }
 
     @property
     def n_slots(self) -> int:
