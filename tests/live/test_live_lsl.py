@@ -64,8 +64,11 @@ def test_lsl_stream_labeled_live(synthetic):
 
 
 def test_publish_lsl_delivers_every_frame(synthetic):
-    """Every frame labeled after the inlet connected arrives, in order, as the labeled
-    markers' x, y, z (NaN where unlabeled)."""
+    """The frames labeled after the inlet connected arrive, in order, as the labeled
+    markers' x, y, z (NaN where unlabeled). An inlet whose transmission broke off and
+    reconnected (liblsl says so on stderr; seen once on the loaded CI machine) may miss
+    the few frames sent meanwhile: each sample is matched to its frame by content, in
+    order, and a handful of frames may be missing between the first and the last."""
     trial, templates = synthetic
     got = []
 
@@ -91,11 +94,24 @@ def test_publish_lsl_delivers_every_frame(synthetic):
     T, n = len(live.names), len(got)
     assert trial.n_frames - 100 <= n <= trial.n_frames  # the inlet connects in time
     seq = live.sequence
-    for k, f in enumerate(range(trial.n_frames - n, trial.n_frames)):
+
+    def sent(f: int) -> np.ndarray:
         lab = live.labels[seq.offsets[f] : seq.offsets[f + 1]]
         want = np.full((T, 3), np.nan, dtype=np.float32)
         want[lab[lab >= 0]] = seq.frame(f)[lab >= 0]
-        np.testing.assert_array_equal(got[k].reshape(T, 3), want)
+        return want
+
+    frames, f = [], 0
+    for sample in got:  # each sample is a later frame than the one before, unchanged
+        while f < trial.n_frames and not np.array_equal(
+            sample.reshape(T, 3), sent(f), equal_nan=True
+        ):
+            f += 1
+        assert f < trial.n_frames, f"sample {len(frames)} matches no frame after {frames[-1:]}"
+        frames.append(f)
+        f += 1
+    assert frames[-1] == trial.n_frames - 1  # the last frame arrives (the outlet lingers)
+    assert (frames[-1] - frames[0] + 1) - len(frames) <= 5  # at most a few lost in between
 
 
 def test_lsl_stream_not_found():

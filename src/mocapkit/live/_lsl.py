@@ -8,11 +8,16 @@ of K points (NaN where a point is not seen), so each point's place is its trajec
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
 from mocapkit.live._queue import Frame, FrameQueue, LiveError
 from mocapkit.live._source import Source, SourceInfo
+
+# seconds a closing outlet with consumers waits: liblsl sends from its own thread, and an
+# outlet destroyed at once cut off the last frame or two it had been given
+LINGER = 0.5
 
 UNITS = {
     "mm": "mm",
@@ -172,4 +177,7 @@ class LslOutlet:
         self.sent += 1
 
     def close(self) -> None:
+        """Stop publishing, once the consumers had :data:`LINGER` to take the last frames."""
+        if self._outlet is not None and self._outlet.have_consumers():
+            time.sleep(LINGER)
         self._outlet = None

@@ -410,6 +410,8 @@ def run_live(
         source.stop()
         if loop.interim is not None:
             loop.interim.close()
+        if loop.outlet is not None:  # its consumers get the last frames before it goes
+            loop.outlet.close()
         sys.setswitchinterval(switch)
     result.seconds = time.perf_counter() - t0
     result.frames_interim = loop.interim.frames if loop.interim else 0
