@@ -64,11 +64,11 @@ def test_lsl_stream_labeled_live(synthetic):
 
 
 def test_publish_lsl_delivers_every_frame(synthetic):
-    """The frames labeled after the inlet connected arrive, in order, as the labeled
-    markers' x, y, z (NaN where unlabeled). An inlet whose transmission broke off and
-    reconnected (liblsl says so on stderr; seen once on the loaded CI machine) may miss
-    the few frames sent meanwhile: each sample is matched to its frame by content, in
-    order, and a handful of frames may be missing between the first and the last."""
+    """Every frame labeled after the inlet connected arrives, in order, as the labeled
+    markers' x, y, z (NaN where unlabeled), the last one too (the outlet was once
+    destroyed with its last frame unsent). Each sample is matched to its frame by
+    content, so that a missing frame reads as missing rather than as every later frame
+    misplaced."""
     trial, templates = synthetic
     got = []
 
@@ -110,8 +110,7 @@ def test_publish_lsl_delivers_every_frame(synthetic):
         assert f < trial.n_frames, f"sample {len(frames)} matches no frame after {frames[-1:]}"
         frames.append(f)
         f += 1
-    assert frames[-1] == trial.n_frames - 1  # the last frame arrives (the outlet lingers)
-    assert (frames[-1] - frames[0] + 1) - len(frames) <= 5  # at most a few lost in between
+    assert frames == list(range(trial.n_frames - n, trial.n_frames))  # none missing
 
 
 def test_lsl_stream_not_found():
