@@ -179,3 +179,14 @@ def kabsch_rotations(
     if slow.any():
         R[slow] = kabsch_svd(H[slow])
     return R
+
+
+def pairwise_distances(points: np.ndarray) -> np.ndarray:
+    """(M, M) distances between the rows of ``points`` (M, 3); NaN where either row is.
+
+    Examples
+    --------
+    >>> pairwise_distances(np.array([[0.0, 0, 0], [3, 4, 0]]))[0, 1]
+    np.float64(5.0)
+    """
+    return np.linalg.norm(points[:, None] - points[None], axis=2)  # |p_i - p_j|

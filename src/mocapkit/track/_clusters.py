@@ -21,7 +21,7 @@ from itertools import combinations, permutations
 
 import numpy as np
 
-from mocapkit._geometry import rigid_align
+from mocapkit._geometry import pairwise_distances, rigid_align
 
 SIZE = 4  # markers per cluster: the fewest whose mirror image a rotation cannot fit
 NEAR = 4  # a cluster is a marker and three of its nearest this many
@@ -91,7 +91,7 @@ def clusters_from_reference(reference: np.ndarray, mm: float) -> Clusters | None
     alone can straddle a joint where a segment's own four are a little farther: a
     pelvis's with a trochanter.)"""
     ok = np.isfinite(reference).all(axis=1)
-    d = np.linalg.norm(reference[:, None] - reference[None], axis=2)
+    d = pairwise_distances(reference)
     d[~(ok[:, None] & ok[None])] = np.inf
     np.fill_diagonal(d, np.inf)
     seen, rows, sizes = set(), [], []

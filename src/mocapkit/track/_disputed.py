@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocapkit._geometry import pairwise_distances
 from mocapkit.trial import PointCloudSequence
 
 # a marker's nearest in the reference (at most NEIGHBOURS, within NEAR_FACTOR of the
@@ -66,7 +67,7 @@ def settled(
     (F, M) ndarray of int64
         ``agreed`` with the settled labels added.
     """
-    dist = np.linalg.norm(reference[:, None] - reference[None], axis=2)
+    dist = pairwise_distances(reference)
     np.fill_diagonal(dist, np.inf)
     disputed = (agreed < 0) & _exchanged(first, second)
     runs = (first, second)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocapkit._geometry import pairwise_distances
 from mocapkit.track._shape import _runs
 from mocapkit.track._shifted import MATE_MM, NEAR_FACTOR, RIGID_MM, _percentiles
 
@@ -61,7 +62,7 @@ def repair_exchanged_pairs(
         Stretches exchanged.
     """
     out = assigned.copy()
-    ref_d = np.linalg.norm(reference[:, None] - reference[None], axis=2)
+    ref_d = pairwise_distances(reference)
     n = 0
     for a, b in close_pairs(ref_d, mm):
         either = (out[:, a] >= 0) | (out[:, b] >= 0)

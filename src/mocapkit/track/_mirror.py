@@ -16,7 +16,7 @@ from itertools import permutations
 
 import numpy as np
 
-from mocapkit._geometry import rigid_align
+from mocapkit._geometry import pairwise_distances, rigid_align
 from mocapkit.track._shape import _runs
 
 MAX_GROUP = 6  # markers: larger groups are asymmetric in practice (and 7! orders)
@@ -35,7 +35,7 @@ def symmetries(reference: np.ndarray, mm: float = 1.0) -> list[np.ndarray]:
     k = len(reference)
     if not 3 <= k <= MAX_GROUP or not np.isfinite(reference).all():
         return []
-    d = np.linalg.norm(reference[:, None] - reference[None], axis=2)
+    d = pairwise_distances(reference)
     tol = SYMMETRY_MM * mm + SYMMETRY_REL * d
     out = []
     for order in permutations(range(k)):

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from mocapkit._geometry import rigid_fits
+from mocapkit._geometry import pairwise_distances, rigid_fits
 from mocapkit.track._clusters import (
     Clusters,
     clusters_from_reference,
@@ -244,7 +244,7 @@ def marker_spacing(reference: np.ndarray) -> float:
     ref = reference[ok]
     if len(ref) < 2:
         return 1.0
-    d = np.linalg.norm(ref[:, None] - ref[None], axis=2)
+    d = pairwise_distances(ref)
     np.fill_diagonal(d, np.inf)
     return float(np.median(d.min(axis=1)))
 
@@ -252,7 +252,7 @@ def marker_spacing(reference: np.ndarray) -> float:
 def nearest_neighbours(reference: np.ndarray, k: int) -> np.ndarray:
     """(M, k) the k nearest markers of each in the pose (-1 where fewer are known)."""
     M = len(reference)
-    d = np.linalg.norm(reference[:, None] - reference[None], axis=2)
+    d = pairwise_distances(reference)
     d[~np.isfinite(d)] = np.inf
     np.fill_diagonal(d, np.inf)
     k = min(k, max(M - 1, 0))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocapkit._geometry import pairwise_distances
 from mocapkit.track._shape import _runs
 
 MIN_RUN = 20  # frames of a label's stretch to read it
@@ -105,7 +106,7 @@ def repair_shifted_labels(
         ``moved`` and ``dropped`` stretches.
     """
     out = assigned.copy()
-    ref_d = np.linalg.norm(reference[:, None] - reference[None], axis=2)  # (M, M)
+    ref_d = pairwise_distances(reference)  # (M, M)
     doubtful = np.zeros(out.shape[1], dtype=bool) if doubtful is None else doubtful
     counts = {"moved": 0, "dropped": 0}
     # every move first: a doubtful marker's mates may be the shifted labels themselves
