@@ -255,3 +255,28 @@ def test_computed_points_and_unobserved_samples_are_left_out(make_trial):
     plain.positions[10, 0] = plain.positions[20, 1] = np.nan
     (expected,) = build_template(plain)
     assert t.links == expected.links
+
+
+def test_a_motion_template_holds_its_typical_posture(data, tmp_path):
+    """A template built from motion holds the trial's typical posture (the frame whose
+    distances between every two markers are nearest their medians) beside its reference
+    (the frame typical by its links, the least varying distances, which say little of
+    the posture): CMU 135_02's reference is a crouch 1.36 m high, its subject stands
+    1.71 m (another subject's walk, cmu_02_05, labeled by pose from it: 37 % right;
+    from the posture, 1.61 m high: 85 %). A static trial has none; TOML keeps it."""
+    from mocapkit.template import read_template, write_template
+
+    trial = read(data("mocaprecovery/data/135_02.c3d"))
+    t = build_template(trial)[0]
+    up = int(np.argmax(np.nanmax(np.ptp(trial.positions, axis=1), axis=0)))  # vertical
+    standing = float(np.nanpercentile(np.ptp(trial.positions[..., up], axis=1), 90))
+    assert np.ptp(t.posture[:, up]) > 0.9 * standing  # measured 1608 of 1709 mm
+    assert np.ptp(t.reference[:, up]) < 0.85 * standing  # measured 1361: the crouch
+    path = tmp_path / "t.toml"
+    write_template([t], path)
+    back = read_template(path)[0]
+    assert back == t and np.array_equal(back.posture, t.posture, equal_nan=True)
+    static = build_template(
+        read(data("btkdata/Input/C3DSamples/PiG/PiG_Calibration-FlatFoot-Full.c3d"))
+    )[0]
+    assert static.posture is None

@@ -177,3 +177,18 @@ def test_writer_refuses_what_a_format_cannot_hold(tmp_path):
     with pytest.raises(MocapkitError, match="unknown template type"):
         read_template(tmp_path / "t.json") if (tmp_path / "t.json").write_text("{}") else None
     assert not list(tmp_path.glob(".*.tmp"))  # atomic: nothing left behind
+
+
+def test_a_vsk_reference_is_a_model_pose_and_toml_keeps_it(data, tmp_path):
+    """A .vsk's reference is its skeleton at zero ("model"), not a pose the subject took;
+    the native TOML keeps the kind, and an unknown kind is refused."""
+    from mocapkit.template import read_template, write_template
+    from mocapkit.template.model import MODEL, Template
+
+    t = read_template(data("pycgm/SampleData/ROM/Sample_SM.vsk"))[0]
+    assert t.reference_pose == MODEL
+    path = tmp_path / "vsk.toml"
+    write_template([t], path)
+    assert read_template(path)[0].reference_pose == MODEL
+    with pytest.raises(MocapkitError, match="reference_pose"):
+        Template("x", t.markers, reference_pose="guessed")

@@ -3,6 +3,7 @@ the reference-pose labeler, label -> calibrate -> relabel, and the command's opt
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
 from pathlib import Path
@@ -16,7 +17,7 @@ from mocapkit.template import build_template, read_template
 from mocapkit.track import label
 from mocapkit.track._pose import Partners, label_by_pose, predict_from_partners
 from mocapkit.track._register import register
-from mocapkit.track._transfer import fit_share
+from mocapkit.track._transfer import SCALE_TRUSTED, fit_share, scaled_to_subject, subject_scale
 from mocapkit.trial import Trial
 
 # the synthetic articulated body of the suite's top conftest (a per-folder conftest
@@ -454,3 +455,115 @@ def test_arms_only_the_relabeling_found_are_dropped_where_they_fit_nothing(data)
     assert res.stats["reference_checked"]["doubtful_dropped"] >= 1
     assert scores["wrong_rate"] < 0.015  # measured 0.0093 (before: 0.032)
     assert scores["accuracy"] > 0.77  # measured 0.799, as before
+
+
+def test_a_scaled_template_keeps_its_shape_and_tolerances(static_template):
+    big = static_template.scaled(1.2)
+    ref, out = static_template.reference, big.reference
+    ok = np.isfinite(ref).all(axis=1)
+    centre = ref[ok].mean(axis=0)
+    np.testing.assert_allclose(out[ok], centre + 1.2 * (ref[ok] - centre))
+    np.testing.assert_allclose(out[ok].mean(axis=0), centre)  # about its centroid
+    for a, b in zip(static_template.links, big.links, strict=True):
+        assert (b.min, b.max) == pytest.approx((1.2 * a.min, 1.2 * a.max))
+        assert b.tolerance == a.tolerance
+    assert big.tolerance == static_template.tolerance
+    assert static_template.reference is ref  # the original is left as it was
+    with pytest.raises(ValueError, match="scale factor"):
+        static_template.scaled(0.0)
+
+
+@pytest.mark.parametrize("factor", [1.0, 0.87, 1.15])
+def test_the_subjects_size_is_measured_against_the_reference(moving, static_template, factor):
+    """A body ``factor`` times the template's, moving, shuffled, with ghosts and hidden
+    markers: its size is measured to 1 %, and a template of its own size is left as it
+    is."""
+    centre = np.nanmean(moving.positions, axis=(0, 1))
+    bigger = Trial(
+        centre + factor * (moving.positions - centre),
+        list(moving.labels),
+        rate=moving.rate,
+        units=moving.units,
+    )
+    case = corrupt(bigger, [static_template], seed=0)
+    scale, agreement = subject_scale(case.data, static_template.reference)
+    assert scale == pytest.approx(factor, rel=0.01)
+    assert agreement >= SCALE_TRUSTED
+    tpl, info = scaled_to_subject(case.data, static_template)
+    assert info["applied"] == (factor != 1.0)
+    assert (tpl is static_template) == (factor == 1.0)
+
+
+def test_another_subjects_walk_labels_this_one_at_its_size(data):
+    """PiG: BELT_C's walk as the template of ANTO_M's (taller by 21 % in the distances of
+    neighbouring markers): 12.1 % right as it was, 89.5 % scaled (measured, wrong 2.1 %)."""
+    template = build_template(read(data(PIG + "PiG_Motion-FlatFoot-Full.c3d")))[0]
+    case = corrupt(read(data(PIG + "PiG_Motion-FlatFoot-Hole.c3d")), [template], seed=0)
+    res = label(case.data, [template])
+    size = res.stats["calibrated"]["subject_scale"]
+    assert size["applied"] and 1.15 < size["scale"] < 1.27  # measured 1.216
+    scores = name_metrics(res, truth_names(case, template))
+    assert scores["accuracy"] > 0.85
+    assert scores["wrong_rate"] < 0.03
+
+
+def test_a_skeletons_default_pose_is_put_into_the_trials(moving, static_template):
+    """A template whose reference is a model's default pose (``reference_pose`` "model")
+    gets the pose the subject holds in the trial: the markers its registration kept at
+    their points there, the others carried by their neighbours; a measured reference is
+    kept as it is."""
+    from mocapkit.template.model import MEASURED, MODEL
+    from mocapkit.track._transfer import reposed
+
+    case = corrupt(moving, [static_template], seed=0)
+    same, info = reposed(case.data, static_template)
+    assert same is static_template and info == {}
+    model = copy.deepcopy(static_template)
+    model.reference_pose = MODEL
+    out, info = reposed(case.data, model)
+    assert out.reference_pose == MEASURED and out is not model
+    frame, found = info["frame"], info["found"]
+    assert found.sum() >= 0.4 * model.n_markers
+    truth = moving.positions[frame]
+    at_truth = np.linalg.norm(out.reference[found] - truth[found], axis=1) < 1e-9
+    assert at_truth.mean() >= 0.9  # measured 14 of 15 (one on a ghost)
+    assert np.isfinite(out.reference).all()
+    assert model.reference_pose == MODEL  # the given template is left as it was
+
+
+def test_a_vsk_labels_its_static_trial_from_the_subjects_pose(data):
+    """pycgm Sample_SM.vsk: its skeleton at zero has the arms at the sides and the feet
+    together, the subject in Sample_Static.c3d arms out and feet apart. Labeled from
+    the default pose: 39.4 % right, 2.0 % wrong; from the pose the registration found
+    in the trial: 64.5 % right, 0.15 % wrong (measured; the arms are still not found)."""
+    template = read_template(data("pycgm/SampleData/ROM/Sample_SM.vsk"))[0]
+    assert template.reference_pose == "model"
+    case = corrupt(read(data("pycgm/SampleData/ROM/Sample_Static.c3d")), [template], seed=0)
+    res = label(case.data, [template])
+    assert len(res.stats["calibrated"]["reposed"]["found"]) >= 14  # measured 16
+    scores = name_metrics(res, truth_names(case, template))
+    assert scores["accuracy"] > 0.6
+    assert scores["wrong_rate"] < 0.005
+
+
+def test_the_pose_labeler_starts_from_the_posture_the_trial_fits_clearly_better(
+    moving, static_template
+):
+    """A motion template's typical posture replaces its reference as the pose labeler's
+    start only where the trial's registrations keep clearly more markers with it."""
+    from mocapkit.track._transfer import POSTURE_GAIN, from_posture
+
+    case = corrupt(moving, [static_template], seed=0)
+    assert from_posture(case.data, static_template) == (static_template, {})  # none
+    same = copy.deepcopy(static_template)
+    same.posture = same.reference.copy()
+    out, info = from_posture(case.data, same)
+    assert out is same and not info["posture"]  # as good: the reference stays
+    garbled = copy.deepcopy(static_template)
+    garbled.posture = garbled.reference.copy()
+    centre = np.nanmean(garbled.reference, axis=0)
+    garbled.reference = centre + (garbled.reference - centre) * [1.0, 1.0, 0.6]  # a crouch
+    out, info = from_posture(case.data, garbled)
+    assert info["posture"] and info["kept_posture"] >= POSTURE_GAIN * info["kept_reference"]
+    np.testing.assert_array_equal(out.reference, garbled.posture)
+    assert not np.array_equal(garbled.reference, garbled.posture)  # left as it was

@@ -11,7 +11,9 @@ For each subject prefix (``Subject:Marker``) of the trial:
    (``p = percentile / 100``) of its samples in the other frames; see :mod:`._ranges`;
 4. the tolerance is ``stretch`` when given, else ``min_tolerance`` (the measurement noise);
 5. reference pose: the most complete frame, ties broken by the frame closest to the
-   median lengths; bone chains and rigid groups from the link graph.
+   median lengths; in motion also the typical posture (the frame whose distances between
+   every two markers are closest to their medians), which the pose labeler starts from;
+   bone chains and rigid groups from the link graph.
 
 A static trial (:func:`is_static`: most markers stay within a few cm) shows every pair at a
 constant distance, so its rigid groups are not learned: they are the segments of the
@@ -45,6 +47,7 @@ RIGID_MM = 3.0  # a pair whose distance varies less than this (or 2 %) is on one
 SPREAD = 0.05  # pairs are compared by the spread of their central 90 % of lengths
 STATIC_MM = 30.0  # a trial whose median marker moves less than this (central 95 %) is static
 STATIC_FRAMES = 4000  # frames sampled to tell a static trial
+REFERENCE_CANDIDATES = 300  # most complete frames compared to choose the reference pose
 
 
 def _spread(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,6 +163,30 @@ def _reference(x: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     return x[best[0]].copy()
 
 
+def _posture(x: np.ndarray) -> np.ndarray:
+    """The typical posture of a motion (F, M, 3): of its most complete frames, the one
+    whose distances between every two markers are nearest (relative) their medians.
+
+    The reference pose is typical by its links, the least varying distances, which say
+    little of the posture: CMU 135_02's is a crouch 1.36 m high, its subject stands
+    1.71 m; another subject's walk labeled by the pose labeler from it,
+    bench_label_transfer (d): 37 % right; from this posture, 1.61 m high: 85 %. Judged
+    on :data:`REFERENCE_CANDIDATES` frames spread over the trial (F x M^2 distances
+    otherwise)."""
+    seen = (~np.isnan(x).any(axis=2)).sum(axis=1)
+    frames = np.flatnonzero(seen == seen.max())
+    if len(frames) > REFERENCE_CANDIDATES:
+        pick = np.linspace(0, len(frames) - 1, REFERENCE_CANDIDATES).round().astype(int)
+        frames = frames[pick]
+    pose = x[frames].astype(np.float32)
+    d = np.linalg.norm(pose[:, :, None] - pose[:, None, :], axis=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a pair never seen
+        mid = np.nanmedian(d, axis=0)
+        off = np.nanmean(np.abs(d - mid) / np.maximum(mid, 1e-9), axis=(1, 2))
+    return x[frames[int(np.argmin(np.nan_to_num(off, nan=np.inf)))]].copy()
+
+
 def build_one(
     x: np.ndarray,
     names: list[str],
@@ -249,6 +276,7 @@ def build_one(
         chains=chains,
         rigid_groups=groups_named,
         reference=_reference(x, d, lo, hi),
+        posture=None if static else _posture(x),
         units=units,
         extra=extra,
     )

@@ -11,7 +11,7 @@ import numpy as np
 
 from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.template._xml import local, opensim_body_frames, parse_xml, write_xml
-from mocapkit.template.model import Marker, Template
+from mocapkit.template.model import MODEL, Marker, Template
 from mocapkit.units import mm_per_unit
 
 
@@ -84,6 +84,7 @@ def read_opensim(path: Path) -> list[Template]:
             markers,
             rigid_groups=[g for _, g in groups],
             reference=reference,
+            reference_pose=MODEL,  # the model's default pose, every coordinate at zero
             extra={"opensim": opensim, "group_names": [b for b, _ in groups]},
             origin=str(path),
         )

@@ -15,6 +15,8 @@
     chains = [["box1", "box2"]]
     rigid_groups = [["box1", "box2", "box3", "box4"]]
     reference = [[x, y, z], ...]      # nan where unknown
+    reference_pose = "measured"       # or "model": a skeleton's default pose (.vsk)
+    posture = [[x, y, z], ...]        # a motion's typical posture (optional)
     [template.extra]                  # format-specific content kept verbatim
 """
 
@@ -27,7 +29,7 @@ import numpy as np
 import tomli_w
 
 from mocapkit.errors import InputFileError, MocapkitError
-from mocapkit.template.model import ABSOLUTE, Link, Marker, Template
+from mocapkit.template.model import ABSOLUTE, MEASURED, Link, Marker, Template
 
 FORMAT = "mocapkit-template"
 VERSION = 1
@@ -81,6 +83,9 @@ def template_to_dict(t: Template) -> dict:
         out["links"].append(row)
     if t.reference is not None:
         out["reference"] = t.reference.tolist()
+        out["reference_pose"] = t.reference_pose
+    if t.posture is not None:
+        out["posture"] = t.posture.tolist()
     if t.extra:
         out["extra"] = _plain(t.extra)
     return out
@@ -153,7 +158,9 @@ def _template(table: dict, k: int, path: Path) -> Template:
             tolerance_mode=table.get("tolerance_mode", ABSOLUTE),
             chains=[list(c) for c in table.get("chains", [])],
             rigid_groups=[list(g) for g in table.get("rigid_groups", [])],
-            reference=None if ref is None else np.array(ref, dtype=np.float64),
+            reference=_pose(ref),
+            reference_pose=str(table.get("reference_pose", MEASURED)),
+            posture=_pose(table.get("posture")),
             units=str(table.get("units", "mm")),
             extra=table.get("extra", {}),
             origin=str(path),
@@ -190,3 +197,8 @@ def read_toml(path: Path) -> list[Template]:
     if not isinstance(tables, list) or not tables:
         raise InputFileError("no [[template]] tables", path)
     return [_template(t, k, path) for k, t in enumerate(tables)]
+
+
+def _pose(rows) -> np.ndarray | None:
+    """An (M, 3) pose from TOML rows ("nan" where unknown), None for none."""
+    return None if rows is None else np.array(rows, dtype=np.float64)

@@ -27,7 +27,7 @@ import numpy as np
 
 from mocapkit.errors import InputFileError, MocapkitError
 from mocapkit.template._xml import local, parse_xml, write_xml
-from mocapkit.template.model import RELATIVE, Link, Marker, Template
+from mocapkit.template.model import MODEL, RELATIVE, Link, Marker, Template
 
 # skin markers on one segment move by a few percent; this is Cortex's default stretch too
 VSK_STRETCH = 0.15
@@ -256,6 +256,7 @@ def read_vsk(path: Path) -> list[Template]:
             chains=_chains(order, parent, members),
             rigid_groups=[g for _, g in groups],
             reference=reference,
+            reference_pose=MODEL,
             units="mm",
             extra=extra,
             origin=str(path),

@@ -11,6 +11,8 @@ from mocapkit.errors import MocapkitError
 
 ABSOLUTE = "absolute"  # tolerance in the template's units (mm in the seed paper)
 RELATIVE = "relative"  # tolerance as a fraction of the length (Cortex "ExtraStretch")
+MEASURED = "measured"  # a reference pose the subject took
+MODEL = "model"  # a skeleton's default pose (a .vsk's: every joint at zero)
 MAX_MARKERS = 500  # marker sets have tens to a couple of hundred markers; more would hang matching
 
 
@@ -64,6 +66,14 @@ class Template:
         Markers that move as one body.
     reference : (M, 3) ndarray, optional
         Marker coordinates of one labeled frame (NaN where unknown), in template order.
+    reference_pose : {"measured", "model"}
+        ``"measured"``: the reference is a pose the subject took (a frame of a trial, a
+        Cortex ModelPose); ``"model"``: a skeleton's default pose (a ``.vsk``'s, every
+        joint at zero), whose limbs need not be where the subject holds them.
+    posture : (M, 3) ndarray, optional
+        A motion's typical posture (the frame whose distances between every two markers
+        are nearest their medians), which labeling by pose starts from when the
+        template's ranges fit no frame; None: the reference pose.
     units : str
     extra : dict
         Format-specific content that mocapkit does not use but keeps when rewriting.
@@ -80,29 +90,33 @@ class Template:
     rigid_groups: list[list[str]] = field(default_factory=list)
     reference: np.ndarray | None = None
     units: str = "mm"
+    reference_pose: str = MEASURED
+    posture: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
     origin: str | None = field(default=None, compare=False, repr=False)
 
     def __eq__(self, other) -> bool:
-        """Same markers, links, chains, groups, tolerance, units, extra and reference pose."""
+        """Same markers, links, chains, groups, tolerance, units, extra, reference pose
+        and posture."""
         if not isinstance(other, Template):
             return NotImplemented
-        same_ref = (self.reference is None) == (other.reference is None) and (
-            self.reference is None
-            or np.array_equal(self.reference, other.reference, equal_nan=True)
-        )
-        return same_ref and all(
-            getattr(self, k) == getattr(other, k)
-            for k in (
-                "name",
-                "markers",
-                "links",
-                "tolerance",
-                "tolerance_mode",
-                "chains",
-                "rigid_groups",
-                "units",
-                "extra",
+        return (
+            _same_pose(self.reference, other.reference)
+            and _same_pose(self.posture, other.posture)
+            and all(
+                getattr(self, k) == getattr(other, k)
+                for k in (
+                    "name",
+                    "markers",
+                    "links",
+                    "tolerance",
+                    "tolerance_mode",
+                    "chains",
+                    "rigid_groups",
+                    "reference_pose",
+                    "units",
+                    "extra",
+                )
             )
         )
 
@@ -114,14 +128,13 @@ class Template:
                 f"template {self.name!r}: tolerance_mode must be "
                 f"'absolute' or 'relative', got {self.tolerance_mode!r}"
             )
-        if self.reference is not None:
-            ref = np.asarray(self.reference, dtype=np.float64)
-            if ref.shape != (len(self.markers), 3):
-                raise MocapkitError(
-                    f"template {self.name!r}: reference pose must have shape "
-                    f"({len(self.markers)}, 3), got {ref.shape}"
-                )
-            self.reference = ref
+        if self.reference_pose not in (MEASURED, MODEL):
+            raise MocapkitError(
+                f"template {self.name!r}: reference_pose must be "
+                f"'measured' or 'model', got {self.reference_pose!r}"
+            )
+        self.reference = self._pose_array(self.reference, "reference pose")
+        self.posture = self._pose_array(self.posture, "posture")
 
     @property
     def marker_names(self) -> list[str]:
@@ -182,8 +195,55 @@ class Template:
             l.tolerance = None
         return out
 
+    def _pose_array(self, pose, what: str) -> np.ndarray | None:
+        """``pose`` as an (M, 3) float array (None stays None), or an error naming it."""
+        if pose is None:
+            return None
+        out = np.asarray(pose, dtype=np.float64)
+        if out.shape != (len(self.markers), 3):
+            raise MocapkitError(
+                f"template {self.name!r}: {what} must have shape "
+                f"({len(self.markers)}, 3), got {out.shape}"
+            )
+        return out
+
+    def scaled(self, factor: float) -> Template:
+        """A copy for a body ``factor`` times this one's size: every link's range and
+        the reference pose (about its centroid) scaled, tolerances as they are (they
+        are the markers' wobble, which does not grow with the body).
+
+        Examples
+        --------
+        >>> from mocapkit.template.model import Link, Marker, Template
+        >>> t = Template("bar", [Marker("a"), Marker("b")], [Link("a", "b", 100.0, 110.0)])
+        >>> t.scaled(1.1).links[0].max
+        121.00000000000001
+        """
+        import copy
+
+        if not np.isfinite(factor) or factor <= 0:
+            raise ValueError(
+                f"template {self.name!r}: scale factor must be positive, got {factor}"
+            )
+        out = copy.deepcopy(self)
+        for l in out.links:
+            l.min, l.max = l.min * factor, l.max * factor
+        if out.reference is not None:
+            ref = out.reference
+            ok = np.isfinite(ref).all(axis=1)
+            centre = ref[ok].mean(axis=0) if ok.any() else np.zeros(3)
+            out.reference = centre + factor * (ref - centre)
+        return out
+
     def __repr__(self) -> str:
         return (
             f"Template({self.name!r}, {self.n_markers} markers, {len(self.links)} links, "
             f"tolerance {self.tolerance:g} {self.tolerance_mode})"
         )
+
+
+def _same_pose(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Both None, or equal arrays (NaN equal to NaN)."""
+    if a is None or b is None:
+        return a is None and b is None
+    return bool(np.array_equal(a, b, equal_nan=True))

@@ -133,6 +133,8 @@ def restricted(template: Template, names: list[str]) -> Template:
     out.chains = [c for c in out.chains if len(c) > 1]
     if out.reference is not None:
         out.reference = out.reference[idx]
+    if out.posture is not None:
+        out.posture = out.posture[idx]
     out.extra = {
         **out.extra,
         "adapted": {

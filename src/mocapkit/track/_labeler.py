@@ -32,10 +32,13 @@ from mocapkit.track._transfer import (
     KEEP_SHARE,
     can_calibrate,
     fit_share,
+    from_posture,
     has_reference,
     label_by_reference,
     labeled_share,
     reference_checked,
+    reposed,
+    scaled_to_subject,
     tightened,
 )
 from mocapkit.trial import PointCloudSequence, Trial
@@ -250,6 +253,8 @@ def scaled_template(template: Template, units: str) -> Template:
         out.tolerance *= k
     if out.reference is not None:
         out.reference = out.reference * k
+    if out.posture is not None:
+        out.posture = out.posture * k
     out.units = units
     return out
 
@@ -428,7 +433,11 @@ def label(
         another subject), whose link ranges describe other poses. ``None``: when
         labeling with the template's own ranges labels less than half of its
         marker-frames (one template, one subject, with a reference pose): label,
-        calibrate, relabel. ``result.stats["calibrated"]`` says when it was used.
+        calibrate, relabel. The pose it starts from is a motion template's typical
+        posture, a skeleton's default pose (a ``.vsk``'s) put into the one the subject
+        holds in the trial, and another subject's scaled to this one's size.
+        ``result.stats["calibrated"]`` says when it was used (``"reposed"``,
+        ``"subject_scale"``).
     relearn : bool
         Label, learn, relabel: where the link ranges this labeling measured exceed the
         template's, label again with the wider ranges and merge the two
@@ -490,17 +499,42 @@ def label(
                 "calibration labels one subject with one template that has a reference pose",
                 seq.source.get("path"),
             )
-        first = label_by_reference(seq, templates[0], fragments=fragments)
-        out = _relabeled(run, first) if relearn else first
-        # markers only the relabeling found: nothing but its loosened links says so
-        doubtful = ~learnable(first.assigned >= 0)
-        return _tight_noted(_reference_checked(out, templates[0], doubtful), tight)
+        return _tight_noted(_calibrated(run, seq, templates[0], fragments, relearn), tight)
     first = run(templates)
     return _tight_noted(_relearned(run, first, counts) if relearn else first, tight)
 
 
+def _calibrated(
+    run, seq: PointCloudSequence, template: Template, fragments: bool, relearn: bool
+) -> LabelResult:
+    """Label, calibrate, relabel from the reference pose
+    (:func:`~mocapkit.track._transfer.label_by_reference`): a motion's typical posture
+    as the reference where the trial fits it better, a skeleton's default pose put into
+    the subject's, another subject's template at this subject's size; then relabeled by
+    the learned template (:func:`_relabeled`) and checked against the reference
+    (:func:`_reference_checked`)."""
+    template, posture = from_posture(seq, template)
+    template, posed = reposed(seq, template)
+    template, size = scaled_to_subject(seq, template)
+    lab_fixed = posed.get("found")  # of a reference from this trial, those found
+    first = label_by_reference(seq, template, fragments=fragments, lab_fixed=lab_fixed)
+    first.stats["calibrated"].update(subject_scale=size, posture=posture)
+    if posed:
+        first.stats["calibrated"]["reposed"] = {
+            "frame": posed["frame"],
+            "found": [template.marker_names[m] for m in np.flatnonzero(lab_fixed)],
+        }
+    out = _relabeled(run, first) if relearn else first
+    # markers only the relabeling found: nothing but its loosened links says so
+    doubtful = ~learnable(first.assigned >= 0)
+    return _reference_checked(out, template, doubtful, lab_fixed)
+
+
 def _reference_checked(
-    result: LabelResult, template: Template, doubtful: np.ndarray | None = None
+    result: LabelResult,
+    template: Template,
+    doubtful: np.ndarray | None = None,
+    lab_fixed: np.ndarray | None = None,
 ) -> LabelResult:
     """``result`` with the labels its reference pose says are on the wrong point moved
     (:func:`~mocapkit.track._transfer.reference_checked`: the relabeling can find a
@@ -509,7 +543,7 @@ def _reference_checked(
     if template.reference is None:
         return result
     seq = result.sequence
-    assigned, checks = reference_checked(result.assigned, seq, template, doubtful)
+    assigned, checks = reference_checked(result.assigned, seq, template, doubtful, lab_fixed)
     result.stats["reference_checked"] = checks
     if checks["shifted_moved"] or checks["doubtful_dropped"] or checks["fixed_in_lab"]:
         result = dataclasses.replace(result, labels=_labels_of(assigned, len(seq.points)))

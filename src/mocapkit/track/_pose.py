@@ -547,7 +547,7 @@ def _step(
     return idx
 
 
-def _registrations(
+def registrations(
     seq: PointCloudSequence, reference: np.ndarray, spacing: float, opt: PoseOptions
 ) -> tuple[list[int], np.ndarray]:
     """Register the reference pose in frames spread over the trial, keeping the markers
@@ -775,7 +775,7 @@ def label_by_pose(
     opt = options or PoseOptions()
     reference = np.asarray(reference, dtype=np.float64)
     spacing = marker_spacing(reference)
-    ranked, hints = _registrations(seq, reference, spacing, opt)
+    ranked, hints = registrations(seq, reference, spacing, opt)
     prior = Partners.from_reference(reference, opt.partners, segments)
     starts = _starts(ranked, seq.n_frames, opt.starts)
     stats: dict = {

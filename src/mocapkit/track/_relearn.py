@@ -186,16 +186,22 @@ def _with_unlearned(learned: Template, template: Template) -> Template:
     order = [m for m in template.marker_names if m in have or m in added]
     markers = {mk.name: mk for mk in template.markers if mk.name in added}
     markers.update({mk.name: mk for mk in learned.markers})
-    reference = None
-    if learned.reference is not None:  # the learned pose; none for the added markers
-        reference = np.full((len(order), 3), np.nan)
-        rows = [i for i, m in enumerate(order) if m in have]
-        reference[rows] = learned.reference[[learned.index(order[i]) for i in rows]]
+    rows = [i for i, m in enumerate(order) if m in have]
+    taken = [learned.index(order[i]) for i in rows]
+
+    def pose(learned_pose):  # the learned pose; none for the added markers
+        if learned_pose is None:
+            return None
+        out = np.full((len(order), 3), np.nan)
+        out[rows] = learned_pose[taken]
+        return out
+
     return dataclasses.replace(
         learned,
         markers=[markers[m] for m in order],
         links=learned.links + [ln for ln in links.values() if set(ln.pair) <= set(order)],
-        reference=reference,
+        reference=pose(learned.reference),
+        posture=pose(learned.posture),
     )
 
 
