@@ -190,5 +190,9 @@ def test_a_vsk_reference_is_a_model_pose_and_toml_keeps_it(data, tmp_path):
     path = tmp_path / "vsk.toml"
     write_template([t], path)
     assert read_template(path)[0].reference_pose == MODEL
+    from mocapkit.template._show import format_template, template_summary
+
+    assert "reference pose: yes (a skeleton's default pose)" in format_template(t)
+    assert template_summary(t)["reference_kind"] == MODEL
     with pytest.raises(MocapkitError, match="reference_pose"):
         Template("x", t.markers, reference_pose="guessed")

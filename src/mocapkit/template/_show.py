@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from mocapkit.template._symmetry import find_symmetries
 from mocapkit.template._validate import validate_template
-from mocapkit.template.model import ABSOLUTE, Template
+from mocapkit.template.model import ABSOLUTE, MODEL, Template
 
 
 def tolerance_text(t: Template) -> str:
@@ -62,6 +62,8 @@ def template_summary(t: Template, symmetries: list | None = None) -> dict:
         "segments": segments(t),
         "marker_set": t.extra.get("marker_set"),
         "reference_pose": t.reference is not None,
+        "reference_kind": None if t.reference is None else t.reference_pose,
+        "posture": t.posture is not None,
         "issues": [
             {"severity": i.severity, "where": i.where, "message": i.message, "line": i.line}
             for i in validate_template(t)
@@ -97,7 +99,10 @@ def format_template(t: Template) -> str:
         out.append(f"  segments ({len(t.rigid_groups)}, rigid groups){where}:")
         out += [f"    {seg['name']}: " + ", ".join(seg["markers"]) for seg in segments(t)]
     if t.reference is not None:
-        out.append("  reference pose: yes")
+        kind = "a skeleton's default pose" if t.reference_pose == MODEL else "measured"
+        out.append(f"  reference pose: yes ({kind})")
+    if t.posture is not None:
+        out.append("  typical posture: yes (a motion's; labeling by pose may start from it)")
     for issue in validate_template(t):
         out.append(f"  {issue}")
     if syms:
