@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mocapkit.track._clusters import clusters_from_reference, find_lost_clusters, rigid_in
+from mocapkit.track._clusters import (
+    clusters_from_reference,
+    find_lost_clusters,
+    rigid_in,
+    segments_by_shape,
+)
 
 # a right foot (heel, toe, lateral, top: not in one plane), its shank above, a trunk
 FOOT = np.array([[0.0, -50, 0], [0, 150, 0], [45, 60, 10], [0, 90, 55]])
@@ -100,3 +105,49 @@ def test_clusters_seen_bending_are_dropped_and_unseen_ones_kept():
     unseen = bent.copy()
     unseen[:, 3] = np.nan  # never seen whole: nothing known, so kept
     assert rigid_in(clusters, unseen, 20) is not None
+
+
+def _turn(angle: float, axis: int) -> np.ndarray:
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = (
+        np.cos(angle),
+        -np.sin(angle),
+        np.sin(angle),
+        np.cos(angle),
+    )
+    return r
+
+
+def test_segments_are_found_by_their_shape_alone_wherever_their_joints_are():
+    """Two rigid segments (4 and 5 markers) and two loose markers: each segment moved on
+    its own (a skeleton's default pose holds the joints elsewhere) among ghosts is found
+    by its shape, every marker on its point; the mirror image of a segment is not
+    taken; a segment with a hidden basis marker is left to the rest."""
+    rng = np.random.default_rng(4)
+    # a solid four: no rotation fits its mirror image (23.7 mm off, tolerance 10.1)
+    solid = [[0.0, 0.0, 0.0], [150.0, 0.0, 0.0], [20.0, 100.0, 0.0], [100.0, 70.0, 120.0]]
+    thorax = [[0.0, 0.0, 0.0], [0.0, 120.0, 10.0], [70.0, 20.0, 0.0], [30.0, 60.0, 90.0]]
+    thorax += [[-40.0, 80.0, 150.0]]
+    ref = np.vstack(
+        [solid, np.add(thorax, [0.0, 0.0, 600.0]), rng.normal(scale=300.0, size=(2, 3))]
+    )
+    groups = [[0, 1, 2, 3], [4, 5, 6, 7, 8]]
+    now = ref.copy()
+    now[:4] = ref[:4] @ _turn(0.7, 2).T + [400.0, 0.0, 0.0]
+    now[4:9] = ref[4:9] @ _turn(-1.1, 0).T + [-300.0, 200.0, 100.0]
+    ghosts = rng.uniform(-800.0, 800.0, size=(6, 3))
+    points = np.vstack([now, ghosts])
+    order = rng.permutation(len(points))
+    points = points[order]
+    where = np.argsort(order)  # marker k is at row where[k]
+    idx = segments_by_shape(points, ref, groups, 1.0)
+    np.testing.assert_array_equal(idx[:9], where[:9])
+    assert (idx[9:] == -1).all()
+    mirrored = points.copy()
+    mirrored[where[:4]] = mirrored[where[:4]] * [-1.0, 1.0, 1.0]  # the first segment's mirror
+    idx = segments_by_shape(mirrored, ref, groups, 1.0)
+    assert (idx[:4] == -1).all() and (idx[4:9] == where[4:9]).all()
+    hidden = np.delete(points, where[0], axis=0)
+    idx = segments_by_shape(hidden, ref, groups, 1.0)
+    assert (idx[:4] == -1).all()

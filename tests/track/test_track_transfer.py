@@ -567,3 +567,19 @@ def test_the_pose_labeler_starts_from_the_posture_the_trial_fits_clearly_better(
     assert info["posture"] and info["kept_posture"] >= POSTURE_GAIN * info["kept_reference"]
     np.testing.assert_array_equal(out.reference, garbled.posture)
     assert not np.array_equal(garbled.reference, garbled.posture)  # left as it was
+
+
+def test_a_vsk_whose_default_pose_no_frame_fits_starts_from_its_segments(data):
+    """pycgm 59993_Frame_SM.vsk: its skeleton at zero has the knees 6 mm apart, and its
+    registration keeps 7 of 35 markers (4 wrong); the pelvis, head and thorax found by
+    their shape alone give the pose instead: 6.9 % right, 2.2 % wrong before; 40.8 %,
+    2.9 % measured (the trunk and pelvis; most of the legs and the arms still lost)."""
+    folder = "pycgm/SampleData/59993_Frame/"
+    template = read_template(data(folder + "59993_Frame_SM.vsk"))[0]
+    case = corrupt(read(data(folder + "59993_Frame_Static.c3d")), [template], seed=0)
+    res = label(case.data, [template])
+    found = res.stats["calibrated"]["reposed"]["found"]
+    assert {"LASI", "RASI", "LPSI", "RPSI", "C7", "T10", "CLAV", "STRN", "RBAK"} <= set(found)
+    scores = name_metrics(res, truth_names(case, template))
+    assert scores["accuracy"] > 0.35
+    assert scores["wrong_rate"] < 0.035

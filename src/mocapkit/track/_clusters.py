@@ -248,3 +248,57 @@ def find_lost_clusters(idx: np.ndarray, points: np.ndarray, clusters: Clusters) 
         D[:, got] = np.inf
         found += 1
     return found
+
+
+def segments_by_shape(
+    points: np.ndarray, reference: np.ndarray, groups: list[list[int]], mm: float
+) -> np.ndarray:
+    """(M,) the point of each marker of the rigid ``groups`` (marker indices, four or
+    more each) found in one frame by their shape alone, -1 elsewhere.
+
+    A group's first four markers with a reference pose are matched to four points
+    whose six distances agree with the reference's (:data:`SHAPE_MM`,
+    :data:`SHAPE_REL`) and that a proper rotation fits (:data:`FIT_MM`,
+    :data:`FIT_REL`: the mirror image of four markers not in one plane fits none);
+    only where no other four points, or these in another order, fit about as well
+    (:data:`CLEAR`: four markers in one plane, a pelvis's, are taken where their
+    distances tell left from right). Its other
+    markers take the free point nearest where that fit carries them, within the shape
+    tolerance. Nothing but the segment's own geometry is used: the skeleton's default
+    pose may hold its joints anywhere.
+    """
+    idx = np.full(len(reference), -1, dtype=np.int64)
+    if len(points) < SIZE:
+        return idx
+    D = np.linalg.norm(points[:, None] - points[None], axis=2)
+    for group in groups:
+        members = [m for m in group if np.isfinite(reference[m]).all()]
+        if len(members) < SIZE:
+            continue
+        basis = _basis_first(members[:SIZE], reference)
+        ref = reference[basis]
+        shape = np.linalg.norm(ref[:, None] - ref[None], axis=2)
+        quads = _quads(D, shape, SHAPE_MM * mm + SHAPE_REL * shape)
+        if len(quads) == 0:
+            continue
+        R, t = rigid_align(ref, points[quads])  # p_now = R p_ref + t
+        fit = np.einsum("qij,kj->qki", R, ref) + t[:, None]
+        rms = np.sqrt(((fit - points[quads]) ** 2).sum(axis=2).mean(axis=1))
+        order = np.argsort(rms)
+        best = int(order[0])
+        if rms[best] > FIT_MM * mm + FIT_REL * float(shape.max()):
+            continue
+        if len(order) > 1 and rms[order[1]] < CLEAR * rms[best] + 0.1 * mm:
+            continue  # other points, or these in another order, fit about as well
+        taken = quads[best]
+        if np.isin(taken, idx).any():
+            continue  # points another segment took
+        idx[basis] = taken
+        for m in members[SIZE:]:  # the rest where the fit carries them
+            where = R[best] @ reference[m] + t[best]
+            d = np.linalg.norm(points - where, axis=1)
+            d[idx[idx >= 0]] = np.inf
+            k = int(np.argmin(d))
+            if d[k] <= SHAPE_MM * mm + SHAPE_REL * float(shape.max()):
+                idx[m] = k
+    return idx

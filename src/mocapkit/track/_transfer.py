@@ -18,6 +18,7 @@ import numpy as np
 
 from mocapkit._geometry import rigid_align
 from mocapkit.template.model import MEASURED, RELATIVE, Template
+from mocapkit.track._clusters import SIZE, segments_by_shape
 from mocapkit.track._exchanged import repair_exchanged_pairs
 from mocapkit.track._fixed import fixed_markers, label_fixed_markers
 from mocapkit.track._fragments import fragment_ids, vote_fragments
@@ -68,6 +69,7 @@ POSE_FROM = 4  # found markers nearest a lost one whose motion carries it into t
 # 39 -> 64 % and 29 -> 66 % right reposed); 59993_Frame_SM.vsk, whose default pose has
 # the knees 6 mm apart, 7 (4 of them wrong: 2.2 -> 9.1 % wrong labels reposed)
 REPOSE_SHARE = 0.4
+SHAPE_SEGMENTS = 2  # segments found by their shape alone that give a pose to start from
 
 
 def has_reference(template: Template) -> bool:
@@ -226,8 +228,11 @@ def reposed(seq: PointCloudSequence, template: Template) -> tuple[Template, dict
     trial (:func:`~mocapkit.track._pose.registrations`); in the frame where most markers
     kept their distances, those markers take their points' positions and each other
     marker is carried by the rigid motion of the :data:`POSE_FROM` found markers nearest
-    it in the default pose. A frame that kept fewer than :data:`REPOSE_SHARE` of the
-    markers gives no pose: the default pose is kept.
+    it in the default pose. Where no registration kept :data:`REPOSE_SHARE` of the
+    markers (59993_Frame_SM.vsk's default pose has the knees 6 mm apart), the rigid
+    segments of four markers or more are found by their shape alone
+    (:func:`_segments_found`), and at least :data:`SHAPE_SEGMENTS` of them give the
+    pose; else the default pose is kept.
 
     Returns the template (a copy with the trial's pose, ``reference_pose`` "measured")
     and ``{"frame", "found"}``: the frame and (M,) whether each marker was found there
@@ -239,9 +244,11 @@ def reposed(seq: PointCloudSequence, template: Template) -> tuple[Template, dict
     ranked, hints = registrations(seq, ref, marker_spacing(ref), PoseOptions())
     frame = ranked[0]
     idx = hints[frame]
-    found = np.flatnonzero(idx >= 0)
     known = int(np.isfinite(ref).all(axis=1).sum())
-    if len(found) < max(MIN_REFERENCE, POSE_FROM, REPOSE_SHARE * known):
+    if (idx >= 0).sum() < REPOSE_SHARE * known:  # the segments alone, by their shape
+        frame, idx = _segments_found(seq, template)
+    found = np.flatnonzero(idx >= 0)
+    if len(found) < max(MIN_REFERENCE, POSE_FROM, SHAPE_SEGMENTS * SIZE):
         return template, {}
     pts = seq.frame(frame)
     pose = np.full(ref.shape, np.nan)
@@ -254,6 +261,23 @@ def reposed(seq: PointCloudSequence, template: Template) -> tuple[Template, dict
     out = copy.deepcopy(template)
     out.reference, out.reference_pose = pose, MEASURED
     return out, {"frame": int(frame), "found": idx >= 0}
+
+
+def _segments_found(seq: PointCloudSequence, template: Template) -> tuple[int, np.ndarray]:
+    """The frame of :data:`SCALE_FRAMES` spread over ``seq`` in which the template's
+    rigid groups of four or more markers are found by their shape alone
+    (:func:`~mocapkit.track._clusters.segments_by_shape`) with the most markers, and
+    (M,) the point of each marker there (-1 elsewhere)."""
+    groups = [[template.index(n) for n in g] for g in template.rigid_groups if len(g) >= SIZE]
+    mm = unit_scale(seq.units) / 1000.0
+    best = (0, np.full(template.n_markers, -1, dtype=np.int64))
+    if not groups:
+        return best
+    for f in np.unique(np.linspace(0, seq.n_frames - 1, min(SCALE_FRAMES, seq.n_frames))):
+        idx = segments_by_shape(seq.frame(int(f)), template.reference, groups, mm)
+        if (idx >= 0).sum() > (best[1] >= 0).sum():
+            best = (int(f), idx)
+    return best
 
 
 def can_calibrate(templates: list[Template], instances: list[int]) -> bool:
