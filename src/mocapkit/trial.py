@@ -312,12 +312,16 @@ class PointCloudSequence:
         return cls(points, offsets, **kwargs)
 
     @classmethod
-    def from_trial(cls, trial: Trial) -> PointCloudSequence:
+    def from_trial(cls, trial: Trial, held: Sequence[int] = ()) -> PointCloudSequence:
         """Every observed sample of a trial, frame by frame, labels dropped.
 
-        ``source["channel"]`` keeps, for each point, the trial column it came from.
+        ``source["channel"]`` keeps, for each point, the trial column it came from;
+        the columns ``held`` (a model's outputs: no camera saw them) are left out and
+        listed in ``source["held"]``.
         """
         observed = ~trial.missing
+        held = [int(c) for c in held]
+        observed[:, held] = False
         counts = observed.sum(axis=1)
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         points = trial.positions[observed]
@@ -329,7 +333,7 @@ class PointCloudSequence:
             units=trial.units,
             first_frame=trial.first_frame,
             log=list(trial.log),
-            source={"channel": channel, "labels": list(trial.labels)},
+            source={"channel": channel, "labels": list(trial.labels), "held": held},
         )
 
     @property

@@ -583,3 +583,39 @@ def test_a_vsk_whose_default_pose_no_frame_fits_starts_from_its_segments(data):
     scores = name_metrics(res, truth_names(case, template))
     assert scores["accuracy"] > 0.35
     assert scores["wrong_rate"] < 0.035
+
+
+def test_a_processed_trials_model_outputs_are_held_out_and_written_back(data):
+    """A processed Plug-in Gait static trial holds 106 computed points (angles, forces,
+    moments, powers, segment axes, joint centres) beside its 35 markers. Labeled as it
+    is, with its .vsk: the computed points are no candidates (before: 2,750 of 38,775
+    points labeled, 10 markers' worth; now 6,050 of the 9,625 marker samples, all on
+    their markers' points), and the output holds each of them, under its name, as it
+    was."""
+    folder = "pycgm/SampleData/ROM/"
+    trial = read(data(folder + "Sample_Static.c3d"))
+    template = read_template(data(folder + "Sample_SM.vsk"))[0]
+    res = label(trial, [template])
+    held = res.sequence.source["held"]
+    assert len(held) >= 100
+    names = set(template.marker_names)
+    assert not any(trial.labels[c] in names for c in held)
+    out = res.to_trial(like=trial)
+    for c in held:
+        k = out.labels.index(trial.labels[c])
+        np.testing.assert_array_equal(out.positions[:, k], trial.positions[:, c])
+    # the markers: labeled on their own points
+    right = wrong = total = 0
+    for name in template.marker_names:
+        truth = trial.positions[:, trial.labels.index(name)]
+        got = out.positions[:, out.labels.index(name)]
+        seen, labeled = np.isfinite(truth).all(axis=1), np.isfinite(got).all(axis=1)
+        same = labeled & (np.abs(np.nan_to_num(got - truth, nan=1.0)) < 1e-6).all(axis=1)
+        total, right, wrong = (
+            total + seen.sum(),
+            right + same.sum(),
+            wrong + (labeled & ~same).sum(),
+        )
+    assert right > 0.55 * total  # measured 0.629 (the arms still not found)
+    assert wrong < 0.005 * total
+    assert len(res.sequence.points) < 0.3 * int((~trial.missing).sum())

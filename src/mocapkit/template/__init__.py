@@ -3,7 +3,12 @@ validation and near-symmetries."""
 
 from mocapkit.template._build import build_template
 from mocapkit.template._io import link_pairs, read_template, write_template
-from mocapkit.template._lengths import acceptance, raw_marker_columns, template_columns
+from mocapkit.template._lengths import (
+    acceptance,
+    computed_columns,
+    raw_marker_columns,
+    template_columns,
+)
 from mocapkit.template._marker_sets import (
     MarkerSet,
     apply_marker_set,
@@ -31,6 +36,7 @@ __all__ = [
     "apply_marker_set",
     "build_template",
     "check_template",
+    "computed_columns",
     "find_symmetries",
     "get_marker_set",
     "link_pairs",

@@ -80,6 +80,18 @@ def _computed(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def computed_columns(trial: Trial) -> list[int]:
+    """Trial columns that a model computed rather than a camera saw: a C3D's model
+    outputs (POINT:ANGLES, FORCES, MOMENTS, POWERS, SCALARS) and, by name, the segment
+    and joint-centre points models write (:func:`virtual_points`)."""
+    skip = set(trial.source.get("model_outputs", [])) | virtual_points(trial.labels)
+    return [
+        k
+        for k, label in enumerate(trial.labels)
+        if label in skip or split_subject(label)[1] in skip
+    ]
+
+
 def raw_marker_columns(trial: Trial) -> list[int]:
     """Trial columns that hold real markers: labeled, seen, and neither a model output
     (angles, forces, scalars, bones, joint centres) nor a copy of another column."""

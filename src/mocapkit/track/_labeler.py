@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocapkit.errors import MocapkitError
+from mocapkit.template import computed_columns
 from mocapkit.template.model import ABSOLUTE, Template
 from mocapkit.track._adapt import adapt_templates
 from mocapkit.track._fragments import fragment_ids, vote_fragments
@@ -41,7 +42,7 @@ from mocapkit.track._transfer import (
     scaled_to_subject,
     tightened,
 )
-from mocapkit.trial import PointCloudSequence, Trial
+from mocapkit.trial import PointCloudSequence, Trial, split_subject
 
 # Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
 # swap when it landed where a neighbour was going (and the neighbour where it was going,
@@ -167,7 +168,8 @@ class LabelResult:
         ----------
         like : Trial, optional
             The input trial: its rate, units, log and source (analog data, parameters)
-            carry over.
+            carry over, and the model outputs held out of the labeling
+            (``sequence.source["held"]``) are written back as they were.
         """
         seq = self.sequence
         F = seq.n_frames
@@ -190,6 +192,10 @@ class LabelResult:
         pos = np.full((F, T + len(extra), 3), np.nan)
         pos[:, : len(self.names)] = self.positions
         pos[frame_of[free], T + col_of] = seq.points[free]
+        held = list(seq.source.get("held", []))
+        if like is not None and held:  # a model's outputs, as they were
+            pos = np.concatenate([pos, like.positions[:, held]], axis=1)
+            extra = extra + [like.labels[c] for c in held]
         labels = _unique_names(self.names + self.left_out + extra)
         if like is not None:
             out = like.copy()
@@ -204,7 +210,7 @@ class LabelResult:
             units=seq.units,
             first_frame=seq.first_frame,
             log=list(seq.log),
-            source={k: v for k, v in seq.source.items() if k not in ("channel", "labels")},
+            source={k: v for k, v in seq.source.items() if k not in ("channel", "labels", "held")},
         )
 
 
@@ -357,15 +363,26 @@ def drop_unconfirmed(assigned: np.ndarray, confirmed: np.ndarray) -> tuple[np.nd
     return out, dropped
 
 
-def _as_sequence(data: Trial | PointCloudSequence) -> tuple[PointCloudSequence, bool]:
-    """The points to label, and whether their channels are trajectory fragments."""
+def _as_sequence(
+    data: Trial | PointCloudSequence, templates: Sequence[Template] = ()
+) -> tuple[PointCloudSequence, bool]:
+    """The points to label, and whether their channels are trajectory fragments.
+
+    A trial's model outputs (a C3D's POINT:ANGLES, FORCES, MOMENTS, POWERS, SCALARS,
+    and the segment and joint-centre points models write, by name) are no marker: they
+    are held out of the points (a processed Plug-in Gait static trial holds 106 of them
+    beside its 35 markers; angles in degrees and moments in N mm land anywhere) unless a
+    template names them, and :meth:`LabelResult.to_trial` writes them back as they were.
+    """
     if isinstance(data, PointCloudSequence):
         return data, False
     if not isinstance(data, Trial):
         raise MocapkitError(
             f"cannot label a {type(data).__name__}; give a Trial or a PointCloudSequence"
         )
-    seq = PointCloudSequence.from_trial(data)
+    wanted = {m for t in templates for m in t.marker_names}
+    held = [c for c in computed_columns(data) if split_subject(data.labels[c])[1] not in wanted]
+    seq = PointCloudSequence.from_trial(data, held)
     seq.source["path"] = data.source.get("path")
     return seq, data.source.get("format") != "pointcloud"
 
@@ -453,7 +470,7 @@ def label(
     -------
     LabelResult
     """
-    seq, fragmented = _as_sequence(data)
+    seq, fragmented = _as_sequence(data, templates)
     if seq.n_frames == 0 or len(seq.points) == 0:
         raise MocapkitError("nothing to label: the trial holds no points")
     templates = [scaled_template(t, seq.units) for t in templates]
