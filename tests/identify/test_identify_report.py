@@ -205,3 +205,21 @@ def test_8board_report_equals_output(tmp_path, data, rate):
     assert len(amb) > 0.5 * labeled["frames"]
     assert labeled["instances"]["Board5_4"]["partial"] >= left["instances"]["Board5_4"]["partial"]
     assert labeled["all_partial"] >= left["all_partial"]
+
+
+def test_identify_holds_a_processed_trials_model_outputs_out_and_writes_them_back(data, tmp_path):
+    """`identify` on pycgm's processed static trial: its computed points (angles, forces,
+    moments, powers, segment axes, joint centres: 102 of 141 channels) are no
+    candidates, and the output holds each of them under its name, as it was."""
+    folder = "pycgm/SampleData/ROM/"
+    trial_path = data(folder + "Sample_Static.c3d")
+    out, report = tmp_path / "id.c3d", tmp_path / "id.json"
+    args = ["identify", str(trial_path), "-t", str(data(folder + "Sample_SM.vsk"))]
+    assert main([*args, "-o", str(out), "--report", str(report)]) == 0
+    assert json.loads(report.read_text())["model_outputs_held"] >= 100  # measured 102
+    given, written = read(trial_path), read(out)
+    for name in given.source["model_outputs"]:
+        np.testing.assert_array_equal(
+            written.positions[:, written.labels.index(name)],
+            given.positions[:, given.labels.index(name)],
+        )

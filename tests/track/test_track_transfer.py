@@ -586,7 +586,7 @@ def test_a_vsk_whose_default_pose_no_frame_fits_starts_from_its_segments(data):
 
 
 def test_a_processed_trials_model_outputs_are_held_out_and_written_back(data):
-    """A processed Plug-in Gait static trial holds 106 computed points (angles, forces,
+    """A processed Plug-in Gait static trial holds 102 computed points (angles, forces,
     moments, powers, segment axes, joint centres) beside its 35 markers. Labeled as it
     is, with its .vsk: the computed points are no candidates (before: 2,750 of 38,775
     points labeled, 10 markers' worth; now 6,050 of the 9,625 marker samples, all on

@@ -193,13 +193,15 @@ def _add_eval_label(evsub) -> None:
 
 # -- identify: `mocapkit identify FRAMES -t TEMPLATE -o OUT` (every frame alone) -----------
 def _identify(args) -> int:
+    import numpy as np
+
     from mocapkit._limits import check_label_sizes
     from mocapkit.identify import identify_frames
-    from mocapkit.io import read_frames, write
+    from mocapkit.io import write
     from mocapkit.template import read_template
 
-    frames = read_frames(args.frames, rate=args.rate, units=args.units)
     templates = [t for path in args.template for t in read_template(path)]
+    frames, source = _identify_points(args, templates)
     check_label_sizes(frames, templates, args.instances, args.frames)
     trial, report = identify_frames(
         frames,
@@ -210,10 +212,36 @@ def _identify(args) -> int:
         progress=True,
         ambiguous=args.ambiguous,
     )
+    held = frames.source.get("held", [])
+    if held:  # a model's outputs, written back under their names, as they were
+        trial.positions = np.concatenate([trial.positions, source.positions[:, held]], axis=1)
+        trial.labels = list(trial.labels) + [source.labels[c] for c in held]
+        trial.filled = np.concatenate([trial.filled, source.filled[:, held]], axis=1)
+        trial.residuals = None
     write(trial, args.output)
-    report.update(input=str(args.frames), output=str(args.output))
+    report.update(input=str(args.frames), output=str(args.output), model_outputs_held=len(held))
     write_report(report, args.report)
     return 0
+
+
+def _identify_points(args, templates):
+    """The points ``identify`` labels, and the trial they came from (None for a
+    point-cloud text): a processed trial's model outputs (angles, forces, segment and
+    joint-centre points) are held out, as ``label`` holds them, unless a template
+    names them."""
+    from pathlib import Path
+
+    from mocapkit.io import POINTCLOUD_SUFFIXES, read, read_frames
+    from mocapkit.template import computed_columns
+    from mocapkit.trial import PointCloudSequence, split_subject
+
+    path = Path(args.frames)
+    if path.suffix.lower() in POINTCLOUD_SUFFIXES:
+        return read_frames(path, rate=args.rate, units=args.units), None
+    trial = read(path, rate=args.rate, units=args.units)
+    wanted = {m for t in templates for m in t.marker_names}
+    held = [c for c in computed_columns(trial) if split_subject(trial.labels[c])[1] not in wanted]
+    return PointCloudSequence.from_trial(trial, held), trial
 
 
 def _add_identify(sub) -> None:
