@@ -233,14 +233,13 @@ def _identify_points(args, templates):
 
     from mocapkit.io import POINTCLOUD_SUFFIXES, read, read_frames
     from mocapkit.template import computed_columns
-    from mocapkit.trial import PointCloudSequence, split_subject
+    from mocapkit.trial import PointCloudSequence
 
     path = Path(args.frames)
     if path.suffix.lower() in POINTCLOUD_SUFFIXES:
         return read_frames(path, rate=args.rate, units=args.units), None
     trial = read(path, rate=args.rate, units=args.units)
-    wanted = {m for t in templates for m in t.marker_names}
-    held = [c for c in computed_columns(trial) if split_subject(trial.labels[c])[1] not in wanted]
+    held = computed_columns(trial, keep=(m for t in templates for m in t.marker_names))
     return PointCloudSequence.from_trial(trial, held), trial
 
 

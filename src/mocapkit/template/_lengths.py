@@ -4,6 +4,7 @@ of its links frame by frame, robust ranges, and how many frames a template accep
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -80,15 +81,18 @@ def _computed(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def computed_columns(trial: Trial) -> list[int]:
+def computed_columns(trial: Trial, keep: Iterable[str] = ()) -> list[int]:
     """Trial columns that a model computed rather than a camera saw: a C3D's model
     outputs (POINT:ANGLES, FORCES, MOMENTS, POWERS, SCALARS) and, by name, the segment
-    and joint-centre points models write (:func:`virtual_points`)."""
+    and joint-centre points models write (:func:`virtual_points`); less those whose
+    marker name (``Subject:`` prefix dropped) is in ``keep`` (a template's markers)."""
     skip = set(trial.source.get("model_outputs", [])) | virtual_points(trial.labels)
+    keep = set(keep)
     return [
         k
         for k, label in enumerate(trial.labels)
-        if label in skip or split_subject(label)[1] in skip
+        if (label in skip or split_subject(label)[1] in skip)
+        and split_subject(label)[1] not in keep
     ]
 
 

@@ -42,7 +42,7 @@ from mocapkit.track._transfer import (
     scaled_to_subject,
     tightened,
 )
-from mocapkit.trial import PointCloudSequence, Trial, split_subject
+from mocapkit.trial import PointCloudSequence, Trial
 
 # Off its constant-velocity path by more than this (or 10 mm), a marker is suspect: a
 # swap when it landed where a neighbour was going (and the neighbour where it was going,
@@ -370,7 +370,7 @@ def _as_sequence(
 
     A trial's model outputs (a C3D's POINT:ANGLES, FORCES, MOMENTS, POWERS, SCALARS,
     and the segment and joint-centre points models write, by name) are no marker: they
-    are held out of the points (a processed Plug-in Gait static trial holds 106 of them
+    are held out of the points (a processed Plug-in Gait static trial holds 102 of them
     beside its 35 markers; angles in degrees and moments in N mm land anywhere) unless a
     template names them, and :meth:`LabelResult.to_trial` writes them back as they were.
     """
@@ -380,8 +380,7 @@ def _as_sequence(
         raise MocapkitError(
             f"cannot label a {type(data).__name__}; give a Trial or a PointCloudSequence"
         )
-    wanted = {m for t in templates for m in t.marker_names}
-    held = [c for c in computed_columns(data) if split_subject(data.labels[c])[1] not in wanted]
+    held = computed_columns(data, keep=(m for t in templates for m in t.marker_names))
     seq = PointCloudSequence.from_trial(data, held)
     seq.source["path"] = data.source.get("path")
     return seq, data.source.get("format") != "pointcloud"

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from mocapkit._geometry import pairwise_distances, rigid_fits
+from mocapkit.track._adapt import sample_frames
 from mocapkit.track._clusters import (
     Clusters,
     clusters_from_reference,
@@ -556,9 +557,7 @@ def registrations(
     Returns the registered frames, most markers kept first, and (F, M) the kept point of
     each marker in each registered frame (-1 elsewhere).
     """
-    frames = np.unique(
-        np.linspace(0, seq.n_frames - 1, min(opt.start_frames, seq.n_frames)).round().astype(int)
-    )
+    frames = sample_frames(seq.n_frames, opt.start_frames)
     ok = np.isfinite(reference).all(axis=1)
     ref = reference[ok]
     starts = headings(up_axis(ref))

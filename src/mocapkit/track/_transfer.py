@@ -18,6 +18,7 @@ import numpy as np
 
 from mocapkit._geometry import rigid_align
 from mocapkit.template.model import MEASURED, RELATIVE, Template
+from mocapkit.track._adapt import sample_frames
 from mocapkit.track._clusters import SIZE, segments_by_shape
 from mocapkit.track._exchanged import repair_exchanged_pairs
 from mocapkit.track._fixed import fixed_markers, label_fixed_markers
@@ -84,9 +85,7 @@ def fit_share(seq: PointCloudSequence, template: Template, frames: int = PROBE_F
     a static trial's on a moving subject."""
     from mocapkit.identify import identify
 
-    picks = np.unique(
-        np.linspace(0, seq.n_frames - 1, min(frames, seq.n_frames)).round().astype(int)
-    )
+    picks = sample_frames(seq.n_frames, frames)
     found = 0
     for f in picks:
         res = identify(seq.frame(int(f)), [template])
@@ -147,9 +146,8 @@ def subject_scale(seq: PointCloudSequence, reference: np.ndarray) -> tuple[float
     d_ref = np.linalg.norm(ref[:, None] - ref[np.maximum(near, 0)], axis=2)
     gate = REGISTER_GATE * marker_spacing(ref)
     starts = headings(up_axis(ref))
-    frames = np.unique(np.linspace(0, seq.n_frames - 1, min(SCALE_FRAMES, seq.n_frames)))
     ratios = []
-    for f in frames.round().astype(int):
+    for f in sample_frames(seq.n_frames, SCALE_FRAMES):
         pts = seq.frame(int(f))
         if len(pts) < MIN_REFERENCE:
             continue
@@ -273,7 +271,7 @@ def _segments_found(seq: PointCloudSequence, template: Template) -> tuple[int, n
     best = (0, np.full(template.n_markers, -1, dtype=np.int64))
     if not groups:
         return best
-    for f in np.unique(np.linspace(0, seq.n_frames - 1, min(SCALE_FRAMES, seq.n_frames))):
+    for f in sample_frames(seq.n_frames, SCALE_FRAMES):
         idx = segments_by_shape(seq.frame(int(f)), template.reference, groups, mm)
         if (idx >= 0).sum() > (best[1] >= 0).sum():
             best = (int(f), idx)
